@@ -1,0 +1,140 @@
+//! The command line: each sub-command parses its flags and calls one function.
+
+use crate::bench::bench_env;
+use crate::rollout::{Policy, rollout};
+use crate::scene::Scene;
+use clap::{Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+/// The bundled paper scene, opened when no scene is named.
+pub const DEFAULT_SCENE: &str = "scenes/warehouse.ron";
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "agvuav",
+    version,
+    about = "AGV–UAV transport coalition simulator"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Runs episodes back to back under a fixed policy and prints their statistics.
+    Rollout {
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        #[arg(long, value_enum, default_value = "random")]
+        policy: Policy,
+        #[arg(long, default_value_t = 10_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Throughput benchmarks.
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Environment steps per second (sensors on, random actions), one env and N in parallel.
+    Env {
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        /// Parallel instances (default: one per core).
+        #[arg(long)]
+        envs: Option<usize>,
+        /// Seconds to measure each figure.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Finds a scene path given relative to the working directory, or else to the repository.
+pub fn resolve_scene_path(path: &Path) -> PathBuf {
+    if path.exists() || path.is_absolute() {
+        return path.to_path_buf();
+    }
+    let in_repo = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    if in_repo.exists() {
+        in_repo
+    } else {
+        path.to_path_buf()
+    }
+}
+
+/// Loads a scene, or prints why not.
+pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
+    Scene::load(&resolve_scene_path(path))
+        .map(Arc::new)
+        .map_err(|e| format!("error: {e}"))
+}
+
+pub fn run(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        None => open_window(),
+        Some(Command::Rollout { scene, policy, steps, seed, json }) => {
+            load_scene(&scene).map(|scene| {
+                let stats = rollout(scene, policy, steps, seed);
+                if json {
+                    println!("{}", serde_json::to_string(&stats).expect("stats serialise"));
+                } else {
+                    println!(
+                        "scene {}: {} steps, {} episodes ({} finished, {} completed), return {:.2} \
+                         (mean per finished episode {:.2}), {} collisions, {} targets collected, hash {}",
+                        stats.scene,
+                        stats.steps,
+                        stats.episodes,
+                        stats.finished_episodes,
+                        stats.completed_episodes,
+                        stats.total_return,
+                        stats.mean_episode_return,
+                        stats.collisions,
+                        stats.targets_collected,
+                        stats.trajectory_hash
+                    );
+                }
+            })
+        }
+        Some(Command::Bench { what: BenchCommand::Env { scene, envs, seconds, json } }) => {
+            load_scene(&scene).map(|scene| {
+                let envs = envs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+                let b = bench_env(scene, envs.max(1), seconds);
+                if json {
+                    println!("{}", serde_json::to_string(&b).expect("bench serialises"));
+                } else {
+                    println!(
+                        "scene {} (obs {}): single env {:.0} steps/s; {} envs on {} threads {:.0} steps/s",
+                        b.scene, b.obs_len, b.single_env_steps_per_s, b.envs, b.threads, b.vectorized_steps_per_s
+                    );
+                }
+            })
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("{message}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn open_window() -> Result<(), String> {
+    Err(
+        "the window is not built yet: run `agvuav rollout` or `agvuav bench env` (see README.md)"
+            .into(),
+    )
+}

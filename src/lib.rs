@@ -1,0 +1,9 @@
+//! agvuav: an AGV–UAV transport coalition in a smart warehouse (Guo & Li 2023), simulated
+//! with Bevy + rapier, driven headless through a gym-style API or in a window.
+
+pub mod bench;
+pub mod cli;
+pub mod rng;
+pub mod rollout;
+pub mod scene;
+pub mod sim;

@@ -1,0 +1,111 @@
+//! Episodes back to back under a fixed policy (random or zero actions), with totals and a
+//! trajectory hash over every state and reward: the `rollout` command and the
+//! determinism tests.
+
+use crate::rng::{Hasher, Rng, derive_seed};
+use crate::scene::Scene;
+use crate::sim::env::Env;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// A fixed policy for rollouts and benchmarks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Policy {
+    /// Each action entry uniform in [−1, 1], from the run's seed.
+    Random,
+    /// All zeros: the coalition stands still.
+    Zero,
+}
+
+/// Statistics of a rollout; `rollout --json` prints them.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RolloutStats {
+    pub scene: String,
+    pub seed: u64,
+    pub steps: u64,
+    /// Episodes that ran at least one step (the last may be unfinished).
+    pub episodes: u64,
+    /// Episodes that ended (terminated or truncated).
+    pub finished_episodes: u64,
+    /// Episodes that collected every target.
+    pub completed_episodes: u64,
+    /// Sum of all rewards.
+    #[serde(rename = "return")]
+    pub total_return: f64,
+    /// Mean return of the finished episodes (0 when none finished).
+    pub mean_episode_return: f64,
+    pub collisions: u64,
+    pub targets_collected: u64,
+    /// FNV-1a over every state, reward and episode end, as 16 hex digits.
+    pub trajectory_hash: String,
+}
+
+/// A source of actions for [`rollout`].
+pub struct PolicyActions {
+    policy: Policy,
+    rng: Rng,
+}
+
+impl PolicyActions {
+    pub fn new(policy: Policy, seed: u64) -> Self {
+        Self {
+            policy,
+            rng: Rng::new(seed ^ 0xA11C_E5ED),
+        }
+    }
+
+    pub fn next(&mut self) -> [f32; 3] {
+        match self.policy {
+            Policy::Zero => [0.0; 3],
+            Policy::Random => std::array::from_fn(|_| self.rng.range_f32(-1.0, 1.0)),
+        }
+    }
+}
+
+/// Runs `steps` steps of `policy` on one env, episode `e` seeded `derive_seed(seed, e)`.
+pub fn rollout(scene: Arc<Scene>, policy: Policy, steps: u64, seed: u64) -> RolloutStats {
+    let mut env = Env::new(scene.clone());
+    let mut actions = PolicyActions::new(policy, seed);
+    let mut hasher = Hasher::default();
+    let mut stats = RolloutStats {
+        scene: scene.name.clone(),
+        seed,
+        steps,
+        episodes: 0,
+        finished_episodes: 0,
+        completed_episodes: 0,
+        total_return: 0.0,
+        mean_episode_return: 0.0,
+        collisions: 0,
+        targets_collected: 0,
+        trajectory_hash: String::new(),
+    };
+    let mut finished_return = 0.0;
+    let mut need_reset = true;
+    for _ in 0..steps {
+        if need_reset {
+            env.reset_in_place(derive_seed(seed, stats.episodes));
+            env.state().hash_into(&mut hasher);
+            stats.episodes += 1;
+            need_reset = false;
+        }
+        let t = env.step_in_place(actions.next());
+        env.state().hash_into(&mut hasher);
+        hasher.write_f32s(&[t.reward]);
+        stats.total_return += f64::from(t.reward);
+        stats.collisions += u64::from(t.info.new_collisions);
+        stats.targets_collected += u64::from(t.info.new_targets);
+        if t.terminated || t.truncated {
+            hasher.write(&[u8::from(t.terminated), u8::from(t.truncated)]);
+            stats.finished_episodes += 1;
+            stats.completed_episodes += u64::from(t.terminated);
+            finished_return += t.episode.episode_return;
+            need_reset = true;
+        }
+    }
+    if stats.finished_episodes > 0 {
+        stats.mean_episode_return = finished_return / stats.finished_episodes as f64;
+    }
+    stats.trajectory_hash = format!("{:016x}", hasher.finish());
+    stats
+}

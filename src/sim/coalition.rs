@@ -1,0 +1,153 @@
+//! The AGV–UAV coalition: the AGV is a dynamic rapier body driven by horizontal
+//! accelerations; the UAV is a second collider on that body, lifted vertically by its own
+//! acceleration. So the UAV rides on the AGV, takes off only vertically and its horizontal
+//! position is the AGV's, exactly (paper §4.2.1), and rapier resolves both against racks.
+
+use super::arena::Solid;
+use super::episode::EpisodeLayout;
+use super::{Control, SimScene, SimSet, SimStep};
+use bevy::prelude::*;
+use bevy_rapier3d::prelude::*;
+
+pub(super) fn plugin(app: &mut App) {
+    app.add_systems(Startup, spawn_coalition);
+    app.add_systems(
+        SimStep,
+        (
+            place_coalition.in_set(SimSet::Place),
+            apply_action.in_set(SimSet::Act),
+        ),
+    );
+}
+
+/// The ground vehicle's body.
+#[derive(Component, Clone, Copy, Debug)]
+pub struct Agv;
+
+/// The drone: its lift above the docked position and its vertical speed.
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Uav {
+    pub lift_m: f32,
+    pub vertical_speed_mps: f32,
+}
+
+/// The coalition's entities, for systems that need both.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct Coalition {
+    pub agv: Entity,
+    pub uav: Entity,
+}
+
+/// Offset of the UAV's centre above the AGV's centre when docked, metres.
+pub fn docked_offset_m(scene: &crate::scene::Scene) -> f32 {
+    scene.agv.half_extents_m[1] + scene.uav.half_extents_m[1]
+}
+
+/// The UAV's centre in the world, from the AGV's position and the UAV's lift.
+pub fn uav_center(scene: &crate::scene::Scene, agv_translation: Vec3, uav: &Uav) -> Vec3 {
+    agv_translation + Vec3::Y * (docked_offset_m(scene) + uav.lift_m)
+}
+
+fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
+    let agv_half = Vec3::from_array(scene.agv.half_extents_m);
+    let uav_half = Vec3::from_array(scene.uav.half_extents_m);
+    // Soft CCD: contacts are predicted one step of full speed ahead, so the solver stops
+    // the AGV at a wall instead of letting it sink in for a step.
+    let prediction = 1.5 * scene.agv.max_speed_mps * scene.dt_s();
+    let agv = commands
+        .spawn((
+            Name::new("AGV"),
+            Agv,
+            Transform::from_xyz(0.0, agv_half.y, 0.0),
+            RigidBody::Dynamic,
+            LockedAxes::TRANSLATION_LOCKED_Y | LockedAxes::ROTATION_LOCKED,
+            Velocity::zero(),
+            Sleeping::disabled(),
+            SoftCcd { prediction },
+            Collider::cuboid(agv_half.x, agv_half.y, agv_half.z),
+            Friction::coefficient(0.0),
+            Restitution::coefficient(0.0),
+            Solid {
+                half_extents: agv_half,
+            },
+        ))
+        .id();
+    let uav = commands
+        .spawn((
+            Name::new("UAV"),
+            Uav::default(),
+            ChildOf(agv),
+            Transform::from_xyz(0.0, docked_offset_m(&scene), 0.0),
+            Collider::cuboid(uav_half.x, uav_half.y, uav_half.z),
+            Friction::coefficient(0.0),
+            Restitution::coefficient(0.0),
+            Solid {
+                half_extents: uav_half,
+            },
+        ))
+        .id();
+    commands.insert_resource(Coalition { agv, uav });
+}
+
+fn place_coalition(
+    scene: Res<SimScene>,
+    layout: Res<EpisodeLayout>,
+    mut agv: Query<(&mut Transform, &mut Velocity), (With<Agv>, Without<Uav>)>,
+    mut uav: Query<(&mut Uav, &mut Transform), Without<Agv>>,
+) {
+    let [x, z] = layout.0.agv_xz;
+    for (mut transform, mut velocity) in &mut agv {
+        *transform = Transform::from_xyz(x, scene.agv.half_extents_m[1], z);
+        *velocity = Velocity::zero();
+    }
+    for (mut state, mut transform) in &mut uav {
+        *state = Uav::default();
+        transform.translation = Vec3::new(0.0, docked_offset_m(&scene), 0.0);
+    }
+}
+
+/// Integrates the action into the AGV's velocity (speed-limited, with drag) and the UAV's
+/// lift (speed-limited, between docked and `max_lift_m`). Non-finite actions count as 0.
+fn apply_action(
+    scene: Res<SimScene>,
+    control: Res<Control>,
+    mut agv: Query<&mut Velocity, With<Agv>>,
+    mut uav: Query<(&mut Uav, &mut Transform)>,
+) {
+    let dt = scene.dt_s();
+    let a = control.action.map(|v| {
+        if v.is_finite() {
+            v.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        }
+    });
+    for mut velocity in &mut agv {
+        let spec = &scene.agv;
+        let mut v = Vec2::new(velocity.linear.x, velocity.linear.z);
+        v += Vec2::new(a[0], a[1]) * spec.max_accel_mps2 * dt;
+        v *= (1.0 - spec.drag_per_s * dt).max(0.0);
+        v = v.clamp_length_max(spec.max_speed_mps);
+        velocity.linear = Vec3::new(v.x, 0.0, v.y);
+        velocity.angular = Vec3::ZERO;
+    }
+    for (mut state, mut transform) in &mut uav {
+        let spec = &scene.uav;
+        let mut speed = state.vertical_speed_mps + a[2] * spec.max_accel_mps2 * dt;
+        speed = speed.clamp(-spec.max_speed_mps, spec.max_speed_mps);
+        let mut lift = state.lift_m + speed * dt;
+        if lift <= 0.0 {
+            // Docked: it sits on the AGV and cannot push through it.
+            lift = 0.0;
+            speed = speed.max(0.0);
+        } else if lift >= spec.max_lift_m {
+            lift = spec.max_lift_m;
+            speed = speed.min(0.0);
+        }
+        *state = Uav {
+            lift_m: lift,
+            vertical_speed_mps: speed,
+        };
+        transform.translation.y = docked_offset_m(&scene) + lift;
+    }
+}

@@ -1,0 +1,203 @@
+//! The environment API over a headless Bevy world: `reset(seed) -> obs` and
+//! `step(action) -> (obs, reward, terminated, truncated, info)`. Each step runs the same
+//! [`SimStep`] schedule the window runs; there is no second copy of physics or rewards.
+
+use super::coalition::{Coalition, Uav, uav_center};
+use super::episode::{EpisodeState, StepInfo};
+use super::obs::ObsLayout;
+use super::sensors::Observation;
+use super::{Control, SimCommand, SimPlugin, SimStep};
+use crate::rng::Hasher;
+use crate::scene::Scene;
+use bevy::prelude::*;
+use bevy_rapier3d::prelude::Velocity;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// Steps between Bevy's change-tick maintenance (its App does it every frame).
+const CHANGE_TICK_CHECK_INTERVAL: u64 = 4096;
+
+/// What one step returns besides the observation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Transition {
+    pub reward: f32,
+    /// Every target collected: the episode ended for real.
+    pub terminated: bool,
+    /// The step limit was reached: the episode was cut, bootstrap the value.
+    pub truncated: bool,
+    /// This step's reward terms, collisions and pick-ups.
+    pub info: StepInfo,
+    /// Totals of the episode so far.
+    pub episode: EpisodeState,
+}
+
+/// `step`'s full answer, gym-style.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepResult {
+    pub obs: Vec<f32>,
+    pub reward: f32,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: StepInfo,
+    pub episode: EpisodeState,
+}
+
+/// The coalition's physical state, for tests, hashes and displays.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CoalitionState {
+    pub agv_position: Vec3,
+    pub agv_velocity: Vec3,
+    pub uav_position: Vec3,
+    pub uav_lift_m: f32,
+    pub uav_vertical_speed_mps: f32,
+}
+
+impl CoalitionState {
+    pub fn hash_into(&self, hasher: &mut Hasher) {
+        hasher.write_f32s(&self.agv_position.to_array());
+        hasher.write_f32s(&self.agv_velocity.to_array());
+        hasher.write_f32s(&self.uav_position.to_array());
+        hasher.write_f32s(&[self.uav_lift_m, self.uav_vertical_speed_mps]);
+    }
+}
+
+/// One environment instance: a Bevy world holding the simulation plugins.
+pub struct Env {
+    world: World,
+    scene: Arc<Scene>,
+    layout: ObsLayout,
+    coalition: Coalition,
+    steps_since_tick_check: u64,
+}
+
+impl Env {
+    /// Builds the world for a validated scene (see [`Scene::load`]).
+    pub fn new(scene: impl Into<Arc<Scene>>) -> Self {
+        let scene: Arc<Scene> = scene.into();
+        let mut app = App::new();
+        app.add_plugins((
+            TaskPoolPlugin::default(),
+            TransformPlugin,
+            SimPlugin {
+                scene: scene.clone(),
+            },
+        ));
+        app.init_resource::<Time>();
+        app.finish();
+        app.cleanup();
+        // Runs the startup schedules: the rapier context and every entity are spawned.
+        app.update();
+        let world = std::mem::take(app.world_mut());
+        let coalition = *world.resource::<Coalition>();
+        let layout = ObsLayout::for_scene(&scene);
+        Env {
+            world,
+            scene,
+            layout,
+            coalition,
+            steps_since_tick_check: 0,
+        }
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn layout(&self) -> &ObsLayout {
+        &self.layout
+    }
+
+    /// Starts an episode with spawns drawn from `seed`; returns the first observation.
+    pub fn reset(&mut self, seed: u64) -> Vec<f32> {
+        self.reset_in_place(seed);
+        self.observation().to_vec()
+    }
+
+    /// Takes one step with `action = [a_x, a_y, a_z]` (each clamped to [−1, 1]).
+    pub fn step(&mut self, action: [f32; 3]) -> StepResult {
+        let t = self.step_in_place(action);
+        StepResult {
+            obs: self.observation().to_vec(),
+            reward: t.reward,
+            terminated: t.terminated,
+            truncated: t.truncated,
+            info: t.info,
+            episode: t.episode,
+        }
+    }
+
+    /// [`Env::reset`] without copying the observation out; read it with [`Env::observation`].
+    pub fn reset_in_place(&mut self, seed: u64) {
+        *self.world.resource_mut::<SimCommand>() = SimCommand::Reset { seed };
+        self.world.resource_mut::<Control>().action = [0.0; 3];
+        self.run_step();
+    }
+
+    /// [`Env::step`] without copying the observation out.
+    pub fn step_in_place(&mut self, action: [f32; 3]) -> Transition {
+        *self.world.resource_mut::<SimCommand>() = SimCommand::Step;
+        self.world.resource_mut::<Control>().action = action;
+        self.run_step();
+        let info = *self.world.resource::<StepInfo>();
+        let episode = *self.world.resource::<EpisodeState>();
+        Transition {
+            reward: info.reward,
+            terminated: episode.terminated,
+            truncated: episode.truncated,
+            info,
+            episode,
+        }
+    }
+
+    fn run_step(&mut self) {
+        self.world.run_schedule(SimStep);
+        // What Bevy's App::update does after every frame.
+        self.world.clear_trackers();
+        self.steps_since_tick_check += 1;
+        if self.steps_since_tick_check >= CHANGE_TICK_CHECK_INTERVAL {
+            self.world.check_change_ticks();
+            self.steps_since_tick_check = 0;
+        }
+    }
+
+    /// The latest observation, laid out as [`Env::layout`].
+    pub fn observation(&self) -> &[f32] {
+        &self.world.resource::<Observation>().0
+    }
+
+    pub fn episode(&self) -> EpisodeState {
+        *self.world.resource::<EpisodeState>()
+    }
+
+    pub fn state(&self) -> CoalitionState {
+        let agv = self
+            .world
+            .get::<Transform>(self.coalition.agv)
+            .map_or(Vec3::ZERO, |t| t.translation);
+        let velocity = self
+            .world
+            .get::<Velocity>(self.coalition.agv)
+            .map_or(Vec3::ZERO, |v| v.linear);
+        let uav = self
+            .world
+            .get::<Uav>(self.coalition.uav)
+            .copied()
+            .unwrap_or_default();
+        CoalitionState {
+            agv_position: agv,
+            agv_velocity: velocity,
+            uav_position: uav_center(&self.scene, agv, &uav),
+            uav_lift_m: uav.lift_m,
+            uav_vertical_speed_mps: uav.vertical_speed_mps,
+        }
+    }
+
+    /// The world, for tests and tools that inspect entities.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
+}

@@ -1,0 +1,152 @@
+//! The environment as Bevy plugins: one fixed-step schedule, [`SimStep`], run once per
+//! environment step (by [`env::Env`] headless, by a `FixedUpdate` system in the window).
+//! The frame is ordered by one chained [`SimSet`]; rendering knows nothing of it.
+
+pub mod arena;
+pub mod coalition;
+pub mod contacts;
+pub mod env;
+pub mod episode;
+pub mod geometry;
+pub mod obs;
+pub mod sensors;
+pub mod spawn;
+pub mod targets;
+pub mod vec_env;
+
+use crate::scene::Scene;
+use bevy::ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
+use bevy::prelude::*;
+use bevy_rapier3d::prelude::*;
+use std::sync::Arc;
+
+/// One environment step: begin an episode or act, physics, pick-ups, contacts, rewards, sensors.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct SimStep;
+
+/// The order of a step, configured once.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum SimSet {
+    /// Start of an episode: draw the layout from the seed (only on [`SimCommand::Reset`]).
+    BeginEpisode,
+    /// Put the bodies where the layout says (only on [`SimCommand::Reset`]).
+    Place,
+    /// Turn the action into velocities (only on [`SimCommand::Step`]).
+    Act,
+    /// Rapier: sync, step, write back.
+    Physics,
+    /// Targets touched by the AGV or the UAV.
+    Pickup,
+    /// New contacts with racks and walls.
+    Contacts,
+    /// Reward terms, termination and truncation.
+    Reward,
+    /// Ray casts and the coalition's state into the observation.
+    Sense,
+}
+
+/// The scene the simulation runs, shared read-only.
+#[derive(Resource, Clone, Deref)]
+pub struct SimScene(pub Arc<Scene>);
+
+/// What the next run of [`SimStep`] does.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
+pub enum SimCommand {
+    /// Start a new episode with spawns drawn from this seed.
+    Reset { seed: u64 },
+    /// Advance one step with the action in [`Control`].
+    Step,
+}
+
+/// The action applied at the next step: `[a_x, a_y, a_z]`, each in [−1, 1] (clamped).
+/// `a_x`, `a_y` accelerate the AGV along Bevy's X and Z; `a_z` lifts the UAV along Y.
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub struct Control {
+    pub action: [f32; 3],
+}
+
+/// Number of action entries.
+pub const ACTION_LEN: usize = 3;
+/// Names of the action entries, in order.
+pub const ACTION_NAMES: [&str; ACTION_LEN] = ["agv_accel_x", "agv_accel_y", "uav_accel_z"];
+
+/// The simulation, for a given scene.
+pub struct SimPlugin {
+    pub scene: Arc<Scene>,
+}
+
+impl Plugin for SimPlugin {
+    fn build(&self, app: &mut App) {
+        let scene = &self.scene;
+        app.insert_resource(SimScene(scene.clone()))
+            .insert_resource(SimCommand::Reset { seed: 0 })
+            .init_resource::<Control>();
+        app.init_schedule(SimStep);
+        app.edit_schedule(SimStep, |schedule| {
+            schedule.set_executor(SingleThreadedExecutor::new());
+        });
+        app.configure_sets(
+            SimStep,
+            (
+                SimSet::BeginEpisode.run_if(resetting),
+                SimSet::Place.run_if(resetting),
+                SimSet::Act.run_if(stepping),
+                SimSet::Physics,
+                SimSet::Pickup.run_if(stepping),
+                SimSet::Contacts,
+                SimSet::Reward.run_if(stepping),
+                SimSet::Sense,
+            )
+                .chain(),
+        );
+        app.configure_sets(
+            SimStep,
+            (
+                PhysicsSet::SyncBackend,
+                PhysicsSet::StepSimulation,
+                PhysicsSet::Writeback,
+            )
+                .in_set(SimSet::Physics),
+        );
+        let gravity_free = RapierContextInitialization::InitializeDefaultRapierContext {
+            integration_parameters: Default::default(),
+            rapier_configuration: RapierConfiguration {
+                gravity: Vec3::ZERO,
+                ..RapierConfiguration::new(1.0)
+            },
+        };
+        app.add_plugins(
+            RapierPhysicsPlugin::<NoUserData>::default()
+                .with_custom_initialization(gravity_free)
+                .in_schedule(SimStep),
+        );
+        app.insert_resource(TimestepMode::Fixed {
+            dt: scene.dt_s(),
+            substeps: scene.physics.substeps as usize,
+        });
+        // bevy_rapier propagates transforms itself but leaves the dirty-tree marking to
+        // Bevy's PostUpdate; mark here so the UAV's offset on the AGV reaches rapier.
+        app.add_systems(
+            SimStep,
+            bevy::transform::systems::mark_dirty_trees
+                .in_set(PhysicsSet::SyncBackend)
+                .before(RapierTransformPropagateSet),
+        );
+        app.add_plugins((
+            arena::plugin,
+            coalition::plugin,
+            targets::plugin,
+            contacts::plugin,
+            episode::plugin,
+            sensors::plugin,
+        ));
+    }
+}
+
+fn resetting(command: Res<SimCommand>) -> bool {
+    matches!(*command, SimCommand::Reset { .. })
+}
+
+fn stepping(command: Res<SimCommand>) -> bool {
+    matches!(*command, SimCommand::Step)
+}

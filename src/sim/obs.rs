@@ -1,0 +1,120 @@
+//! The observation layout: the name and range of every entry, versioned. It is derived
+//! from the scene (ray counts, targets), written into every demo file and checkpoint, and
+//! compared on load so data from another layout is refused with a clear message.
+
+use super::arena::RayTag;
+use crate::scene::Scene;
+use serde::{Deserialize, Serialize};
+
+/// Version of the encoding below; bump when an entry changes meaning or order.
+pub const OBS_LAYOUT_VERSION: u32 = 1;
+
+/// One observation entry: its name and the closed range its value stays in.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObsEntry {
+    pub name: String,
+    pub low: f32,
+    pub high: f32,
+}
+
+/// The full layout, in order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObsLayout {
+    pub version: u32,
+    /// The scene it was derived from (its name).
+    pub scene: String,
+    pub entries: Vec<ObsEntry>,
+}
+
+/// Per-ray values, as ML-Agents' RayPerceptionSensor writes them: a one-hot over the
+/// detectable tags, a "missed" flag, and the hit distance over the ray length (1 on a miss).
+pub const RAY_FIELDS: usize = RayTag::ALL.len() + 2;
+
+impl ObsLayout {
+    /// The layout the simulation writes for `scene`:
+    /// 1. the AGV's rays (`agv/ray/<i>/<field>`), in azimuth order from +X towards +Z;
+    /// 2. the UAV's rays (`uav/ray/e<elevation>/<i>/<field>`), elevation by elevation;
+    /// 3. the coalition's state: AGV position and velocity, UAV lift, vertical speed and
+    ///    airborne flag;
+    /// 4. per target: offset from the AGV (X, Z) and from the UAV (Y), collected flag;
+    /// 5. the episode's progress towards its step limit.
+    pub fn for_scene(scene: &Scene) -> Self {
+        let mut entries = Vec::new();
+        let mut push =
+            |name: String, low: f32, high: f32| entries.push(ObsEntry { name, low, high });
+        let rays = |prefix: String, push: &mut dyn FnMut(String, f32, f32)| {
+            for tag in RayTag::ALL {
+                push(format!("{prefix}/{}", tag.name()), 0.0, 1.0);
+            }
+            push(format!("{prefix}/miss"), 0.0, 1.0);
+            push(format!("{prefix}/distance"), 0.0, 1.0);
+        };
+        for i in 0..scene.sensors.agv_rays {
+            rays(format!("agv/ray/{i:02}"), &mut push);
+        }
+        for elevation in &scene.sensors.uav_elevations_deg {
+            for i in 0..scene.sensors.uav_azimuths {
+                rays(format!("uav/ray/e{elevation:+.0}/{i:02}"), &mut push);
+            }
+        }
+        for name in ["agv/x", "agv/z", "agv/vx", "agv/vz"] {
+            push(name.into(), -1.0, 1.0);
+        }
+        push("uav/lift".into(), 0.0, 1.0);
+        push("uav/vy".into(), -1.0, 1.0);
+        push("uav/airborne".into(), 0.0, 1.0);
+        for target in &scene.targets {
+            for axis in ["dx", "dz", "dy"] {
+                push(format!("target/{}/{axis}", target.name), -1.0, 1.0);
+            }
+            push(format!("target/{}/collected", target.name), 0.0, 1.0);
+        }
+        push("episode/progress".into(), 0.0, 1.0);
+        ObsLayout {
+            version: OBS_LAYOUT_VERSION,
+            scene: scene.name.clone(),
+            entries,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Ok when `other` (from a file) is this layout; otherwise a sentence saying how they differ.
+    pub fn check_same(&self, other: &ObsLayout) -> Result<(), String> {
+        if self == other {
+            return Ok(());
+        }
+        let what = if self.version != other.version {
+            format!(
+                "layout version {} where this build writes version {}",
+                other.version, self.version
+            )
+        } else if self.len() != other.len() {
+            format!(
+                "{} entries where scene {:?} has {}",
+                other.len(),
+                self.scene,
+                self.len()
+            )
+        } else {
+            let i = (0..self.len())
+                .find(|&i| self.entries[i] != other.entries[i])
+                .unwrap_or(0);
+            format!(
+                "entry {i} is {:?} where scene {:?} has {:?}",
+                other.entries[i].name, self.scene, self.entries[i].name
+            )
+        };
+        Err(format!(
+            "observation layout mismatch: the file was made for scene {:?} with {what}; \
+             record or train again on this scene",
+            other.scene
+        ))
+    }
+}
