@@ -31,7 +31,7 @@ pub fn bench_env(scene: Arc<Scene>, envs: usize, seconds: f64) -> EnvBench {
     let start = Instant::now();
     while start.elapsed() < budget {
         for _ in 0..100 {
-            let t = env.step_in_place(actions.next());
+            let t = env.step_in_place(actions.action());
             if t.terminated || t.truncated {
                 episode += 1;
                 env.reset_in_place(episode);
@@ -44,16 +44,20 @@ pub fn bench_env(scene: Arc<Scene>, envs: usize, seconds: f64) -> EnvBench {
     let mut vec_env = VecEnv::new(scene.clone(), envs, 2);
     vec_env.reset();
     let mut batch = vec![[0.0f32; 3]; envs];
-    let mut vec_steps = 0u64;
-    let start = Instant::now();
-    while start.elapsed() < budget {
-        for _ in 0..20 {
-            batch.iter_mut().for_each(|a| *a = actions.next());
-            vec_env.step(&batch);
+    // The loop runs on a rayon worker, as a trainer's does: each step's fork-join then
+    // takes the pool's fast path instead of waking it from outside.
+    let vectorized = rayon::scope(|_| {
+        let mut vec_steps = 0u64;
+        let start = Instant::now();
+        while start.elapsed() < budget {
+            for _ in 0..20 {
+                batch.iter_mut().for_each(|a| *a = actions.action());
+                vec_env.step(&batch);
+            }
+            vec_steps += 20 * envs as u64;
         }
-        vec_steps += 20 * envs as u64;
-    }
-    let vectorized = vec_steps as f64 / start.elapsed().as_secs_f64();
+        vec_steps as f64 / start.elapsed().as_secs_f64()
+    });
     EnvBench {
         scene: scene.name.clone(),
         obs_len: env.layout().len(),

@@ -1,6 +1,8 @@
 //! agvuav: an AGV–UAV transport coalition in a smart warehouse (Guo & Li 2023), simulated
 //! with Bevy + rapier, driven headless through a gym-style API or in a window.
 
+#![allow(clippy::too_many_arguments, clippy::type_complexity)] // Bevy systems take many params.
+
 pub mod bench;
 pub mod cli;
 pub mod rng;

@@ -54,7 +54,7 @@ impl PolicyActions {
         }
     }
 
-    pub fn next(&mut self) -> [f32; 3] {
+    pub fn action(&mut self) -> [f32; 3] {
         match self.policy {
             Policy::Zero => [0.0; 3],
             Policy::Random => std::array::from_fn(|_| self.rng.range_f32(-1.0, 1.0)),
@@ -89,7 +89,7 @@ pub fn rollout(scene: Arc<Scene>, policy: Policy, steps: u64, seed: u64) -> Roll
             stats.episodes += 1;
             need_reset = false;
         }
-        let t = env.step_in_place(actions.next());
+        let t = env.step_in_place(actions.action());
         env.state().hash_into(&mut hasher);
         hasher.write_f32s(&[t.reward]);
         stats.total_return += f64::from(t.reward);

@@ -12,7 +12,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 fn scene(name: &str) -> Scene {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name);
     Scene::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -33,7 +35,11 @@ fn steer(env: &Env, goal: (f32, f32), lift: f32) -> [f32; 3] {
     let ax = 2.0 * (goal.0 - s.agv_position.x) - 2.0 * s.agv_velocity.x;
     let az = 2.0 * (goal.1 - s.agv_position.z) - 2.0 * s.agv_velocity.z;
     let ay = 2.0 * (lift - s.uav_lift_m) - 2.0 * s.uav_vertical_speed_mps;
-    [ax.clamp(-1.0, 1.0), az.clamp(-1.0, 1.0), ay.clamp(-1.0, 1.0)]
+    [
+        ax.clamp(-1.0, 1.0),
+        az.clamp(-1.0, 1.0),
+        ay.clamp(-1.0, 1.0),
+    ]
 }
 
 #[test]
@@ -45,7 +51,11 @@ fn driving_into_a_wall_costs_30_once_per_contact() {
     let run = |env: &mut Env, collision_steps: &mut Vec<u32>, action: [f32; 3], steps: usize| {
         for _ in 0..steps {
             let t = env.step(action);
-            assert_eq!(t.reward, t.info.agv_step + t.info.collision, "only step and collision terms");
+            assert_eq!(
+                t.reward,
+                t.info.agv_step + t.info.collision,
+                "only step and collision terms"
+            );
             if t.info.new_collisions > 0 {
                 assert_eq!(t.info.collision, -30.0);
                 collision_steps.push(t.episode.step);
@@ -54,19 +64,34 @@ fn driving_into_a_wall_costs_30_once_per_contact() {
     };
     // Push into the wall for 4 s: one contact, however long it lasts.
     run(&mut env, &mut collision_steps, [1.0, 0.0, 0.0], 200);
-    assert_eq!(collision_steps.len(), 1, "pressing on a wall is one collision");
+    assert_eq!(
+        collision_steps.len(),
+        1,
+        "pressing on a wall is one collision"
+    );
     let x = env.state().agv_position.x;
-    assert!(x > 7.3 && x <= 7.4 + 0.01, "the AGV rests against the wall, x = {x}");
+    assert!(
+        x > 7.3 && x <= 7.4 + 0.01,
+        "the AGV rests against the wall, x = {x}"
+    );
     // Sliding along it keeps the same contact.
     run(&mut env, &mut collision_steps, [1.0, 0.5, 0.0], 100);
-    assert_eq!(collision_steps.len(), 1, "sliding along the wall is the same contact");
+    assert_eq!(
+        collision_steps.len(),
+        1,
+        "sliding along the wall is the same contact"
+    );
     // Back off, then hit it again: a second contact.
     run(&mut env, &mut collision_steps, [-1.0, 0.0, 0.0], 60);
     run(&mut env, &mut collision_steps, [1.0, 0.0, 0.0], 150);
     assert_eq!(collision_steps.len(), 2);
     assert_eq!(env.episode().collisions, 2);
     let expected = -30.0 * 2.0 - 0.01 * 510.0;
-    assert!((env.episode().episode_return - expected).abs() < 1e-3, "return {}", env.episode().episode_return);
+    assert!(
+        (env.episode().episode_return - expected).abs() < 1e-3,
+        "return {}",
+        env.episode().episode_return
+    );
 }
 
 #[test]
@@ -112,7 +137,12 @@ fn an_airborne_uav_step_costs_0_06_more_than_a_docked_one() {
     }
     assert!(airborne.info.airborne);
     assert!((docked.reward - -0.01).abs() < 1e-7);
-    assert!((airborne.reward - docked.reward - -0.06).abs() < 1e-6, "{} vs {}", airborne.reward, docked.reward);
+    assert!(
+        (airborne.reward - docked.reward - -0.06).abs() < 1e-6,
+        "{} vs {}",
+        airborne.reward,
+        docked.reward
+    );
     // Back down: docked again, and the extra cost stops.
     let mut last = airborne;
     for _ in 0..300 {
@@ -131,7 +161,11 @@ fn the_uav_stays_exactly_above_the_agv_under_random_actions() {
         env.reset(seed);
         let mut rng = Rng::new(seed);
         for _ in 0..1500 {
-            let a = [rng.range_f32(-1.0, 1.0), rng.range_f32(-1.0, 1.0), rng.range_f32(-1.0, 1.0)];
+            let a = [
+                rng.range_f32(-1.0, 1.0),
+                rng.range_f32(-1.0, 1.0),
+                rng.range_f32(-1.0, 1.0),
+            ];
             env.step(a);
             let st = env.state();
             assert_eq!(st.uav_position.x, st.agv_position.x);
@@ -142,7 +176,12 @@ fn the_uav_stays_exactly_above_the_agv_under_random_actions() {
 }
 
 /// How deep an axis-aligned box sinks into another (0 when apart).
-fn penetration(center: [f32; 3], half: [f32; 3], other_center: [f32; 3], other_half: [f32; 3]) -> f32 {
+fn penetration(
+    center: [f32; 3],
+    half: [f32; 3],
+    other_center: [f32; 3],
+    other_half: [f32; 3],
+) -> f32 {
     (0..3)
         .map(|i| half[i] + other_half[i] - (center[i] - other_center[i]).abs())
         .fold(f32::INFINITY, f32::min)
@@ -172,11 +211,17 @@ fn full_throttle_random_driving_never_ends_inside_a_rack_or_outside_the_walls() 
             }
             env.step(action);
             let st = env.state();
-            for (c, h) in [(st.agv_position.to_array(), agv_half), (st.uav_position.to_array(), uav_half)] {
+            for (c, h) in [
+                (st.agv_position.to_array(), agv_half),
+                (st.uav_position.to_array(), uav_half),
+            ] {
                 for (rc, rh) in &racks {
                     worst = worst.max(penetration(c, h, *rc, *rh));
                 }
-                assert!(c[0].abs() <= hx - h[0] + tolerance && c[2].abs() <= hz - h[2] + tolerance, "outside the walls at {c:?}");
+                assert!(
+                    c[0].abs() <= hx - h[0] + tolerance && c[2].abs() <= hz - h[2] + tolerance,
+                    "outside the walls at {c:?}"
+                );
             }
         }
         collisions += env.episode().collisions;
@@ -193,18 +238,32 @@ fn spawns_are_seeded_and_clear_of_racks() {
     let b = (env.reset(5), env.state());
     let c = (env.reset(6), env.state());
     assert_eq!(a, b, "same seed, same start");
-    assert_ne!(a.1.agv_position, c.1.agv_position, "another seed, another start");
+    assert_ne!(
+        a.1.agv_position, c.1.agv_position,
+        "another seed, another start"
+    );
     for seed in 0..200 {
         let layout = agvuav::sim::spawn::sample_layout(&s, &mut Rng::new(seed)).unwrap();
         let agv_half = s.agv.half_extents_m;
         let agv_center = [layout.agv_xz[0], agv_half[1], layout.agv_xz[1]];
         for (rc, rh) in s.racks.iter().map(rack_box) {
-            assert_eq!(penetration(agv_center, agv_half, rc, rh), 0.0, "seed {seed}: AGV in a rack");
+            assert_eq!(
+                penetration(agv_center, agv_half, rc, rh),
+                0.0,
+                "seed {seed}: AGV in a rack"
+            );
             for (t, xz) in s.targets.iter().zip(&layout.targets_xz) {
                 let p = [xz[0], t.height_m, xz[1]];
-                assert!(box_distance_sq(p, rc, rh) >= t.radius_m.powi(2), "seed {seed}: target in a rack");
+                assert!(
+                    box_distance_sq(p, rc, rh) >= t.radius_m.powi(2),
+                    "seed {seed}: target in a rack"
+                );
                 let below = [xz[0], agv_half[1], xz[1]];
-                assert_eq!(penetration(below, agv_half, rc, rh), 0.0, "seed {seed}: no room below target");
+                assert_eq!(
+                    penetration(below, agv_half, rc, rh),
+                    0.0,
+                    "seed {seed}: no room below target"
+                );
             }
         }
     }
@@ -228,18 +287,25 @@ fn the_vectorized_env_steps_each_instance_as_a_lone_env_would() {
     let mut vec_env = VecEnv::new(s.clone(), n, 9);
     vec_env.reset();
     let mut lone: Vec<Env> = (0..n).map(|_| Env::new(s.clone())).collect();
-    let seeds: Vec<u64> = (0..n).map(|i| agvuav::rng::derive_seed(agvuav::rng::derive_seed(9, i as u64), 0)).collect();
+    let seeds: Vec<u64> = (0..n)
+        .map(|i| agvuav::rng::derive_seed(agvuav::rng::derive_seed(9, i as u64), 0))
+        .collect();
     for (env, seed) in lone.iter_mut().zip(&seeds) {
         env.reset(*seed);
     }
     let mut rng = Rng::new(1);
     for _ in 0..300 {
-        let actions: Vec<[f32; 3]> = (0..n).map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0))).collect();
+        let actions: Vec<[f32; 3]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
+            .collect();
         let transitions = vec_env.step(&actions).to_vec();
         for i in 0..n {
             let t = lone[i].step(actions[i]);
             assert_eq!(transitions[i].reward, t.reward);
-            assert_eq!(&vec_env.observations()[i * vec_env.obs_len()..(i + 1) * vec_env.obs_len()], &t.obs[..]);
+            assert_eq!(
+                &vec_env.observations()[i * vec_env.obs_len()..(i + 1) * vec_env.obs_len()],
+                &t.obs[..]
+            );
         }
     }
 }
@@ -250,7 +316,8 @@ fn the_observation_matches_its_documented_layout() {
         let s = scene(name);
         let layout = ObsLayout::for_scene(&s);
         assert_eq!(layout.version, OBS_LAYOUT_VERSION);
-        let rays = s.sensors.agv_rays as usize + s.sensors.uav_azimuths as usize * s.sensors.uav_elevations_deg.len();
+        let rays = s.sensors.agv_rays as usize
+            + s.sensors.uav_azimuths as usize * s.sensors.uav_elevations_deg.len();
         assert_eq!(layout.len(), rays * 5 + 7 + 4 * s.targets.len() + 1);
         let mut names: Vec<_> = layout.entries.iter().map(|e| e.name.clone()).collect();
         names.sort();
@@ -265,18 +332,29 @@ fn the_observation_matches_its_documented_layout() {
             for _ in 0..800 {
                 assert_eq!(obs.len(), layout.len());
                 for (v, e) in obs.iter().zip(&layout.entries) {
-                    assert!(v.is_finite() && *v >= e.low && *v <= e.high, "{} = {v} outside [{}, {}]", e.name, e.low, e.high);
+                    assert!(
+                        v.is_finite() && *v >= e.low && *v <= e.high,
+                        "{} = {v} outside [{}, {}]",
+                        e.name,
+                        e.low,
+                        e.high
+                    );
                 }
                 for (v, e) in obs.iter().zip(&layout.entries) {
                     for (k, tag) in ["/rack", "/wall", "/target"].iter().enumerate() {
                         seen_hit[k] |= e.name.ends_with(tag) && *v == 1.0;
                     }
                 }
-                obs = env.step(std::array::from_fn(|_| rng.range_f32(-1.0, 1.0))).obs;
+                obs = env
+                    .step(std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
+                    .obs;
             }
         }
         if name == "small.ron" {
-            assert_eq!(seen_hit, [true; 3], "{name}: the rays see racks, walls and targets");
+            assert_eq!(
+                seen_hit, [true; 3],
+                "{name}: the rays see racks, walls and targets"
+            );
         }
     }
 }
@@ -287,32 +365,56 @@ fn a_layout_from_another_scene_is_refused_with_a_reason() {
     let big = ObsLayout::for_scene(&scene("warehouse.ron"));
     assert!(small.check_same(&small.clone()).is_ok());
     let err = big.check_same(&small).unwrap_err();
-    assert!(err.contains("observation layout mismatch") && err.contains("\"small\""), "{err}");
+    assert!(
+        err.contains("observation layout mismatch") && err.contains("\"small\""),
+        "{err}"
+    );
     let mut old = big.clone();
     old.version = 0;
-    assert!(big.check_same(&old).unwrap_err().contains("layout version 0"));
+    assert!(
+        big.check_same(&old)
+            .unwrap_err()
+            .contains("layout version 0")
+    );
 }
 
 fn scene_error(edit: impl Fn(String) -> String) -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/small.ron");
     let text = edit(std::fs::read_to_string(&path).unwrap());
-    Scene::from_ron_str(&text, Path::new("edited.ron")).unwrap_err().to_string()
+    Scene::from_ron_str(&text, Path::new("edited.ron"))
+        .unwrap_err()
+        .to_string()
 }
 
 fn line_of(needle: &str) -> usize {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/small.ron")).unwrap();
-    text.lines().position(|l| l.contains(needle) && !l.trim_start().starts_with("//")).unwrap() + 1
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/small.ron"))
+            .unwrap();
+    text.lines()
+        .position(|l| l.contains(needle) && !l.trim_start().starts_with("//"))
+        .unwrap()
+        + 1
 }
 
 #[test]
 fn malformed_or_inconsistent_scenes_are_refused_with_file_line_and_reason() {
-    let unknown = scene_error(|t| t.replace("height_m: 6.0,", "height_m: 6.0,\n        colour: 3,"));
-    assert!(unknown.starts_with(&format!("edited.ron:{}:", line_of("height_m: 6.0") + 1)), "{unknown}");
+    let unknown =
+        scene_error(|t| t.replace("height_m: 6.0,", "height_m: 6.0,\n        colour: 3,"));
+    assert!(
+        unknown.starts_with(&format!("edited.ron:{}:", line_of("height_m: 6.0") + 1)),
+        "{unknown}"
+    );
     assert!(unknown.contains("colour"), "{unknown}");
 
     let negative = scene_error(|t| t.replace("size_x_m: 16.0", "size_x_m: -16.0"));
-    assert!(negative.starts_with(&format!("edited.ron:{}:", line_of("size_x_m"))), "{negative}");
-    assert!(negative.contains("size_x_m must be a positive number"), "{negative}");
+    assert!(
+        negative.starts_with(&format!("edited.ron:{}:", line_of("size_x_m"))),
+        "{negative}"
+    );
+    assert!(
+        negative.contains("size_x_m must be a positive number"),
+        "{negative}"
+    );
 
     let in_rack = scene_error(|t| {
         t.replace(
@@ -320,12 +422,23 @@ fn malformed_or_inconsistent_scenes_are_refused_with_file_line_and_reason() {
             "height_m: 0.5, radius_m: 0.4, placement: Fixed(-3.0, 0.0)",
         )
     });
-    assert!(in_rack.starts_with(&format!("edited.ron:{}:", line_of("name: \"green\""))), "{in_rack}");
+    assert!(
+        in_rack.starts_with(&format!("edited.ron:{}:", line_of("name: \"green\""))),
+        "{in_rack}"
+    );
     assert!(in_rack.contains("inside rack \"A\""), "{in_rack}");
 
-    let too_high = scene_error(|t| t.replace("height_m: 3.0, radius_m: 0.4", "height_m: 5.9, radius_m: 0.05"));
+    let too_high = scene_error(|t| {
+        t.replace(
+            "height_m: 3.0, radius_m: 0.4",
+            "height_m: 5.9, radius_m: 0.05",
+        )
+    });
     assert!(too_high.contains("out of reach"), "{too_high}");
-    assert!(too_high.starts_with(&format!("edited.ron:{}:", line_of("name: \"red\""))), "{too_high}");
+    assert!(
+        too_high.starts_with(&format!("edited.ron:{}:", line_of("name: \"red\""))),
+        "{too_high}"
+    );
 
     let none = scene_error(|t| {
         let start = t.find("    targets: [").unwrap();
@@ -337,8 +450,13 @@ fn malformed_or_inconsistent_scenes_are_refused_with_file_line_and_reason() {
     let syntax = scene_error(|t| t.replace("max_steps: 1000,", "max_steps: 1000,,"));
     assert!(syntax.starts_with("edited.ron:"), "{syntax}");
 
-    let missing = Scene::load(Path::new("no/such/scene.ron")).unwrap_err().to_string();
-    assert!(missing.starts_with("no/such/scene.ron: cannot read"), "{missing}");
+    let missing = Scene::load(Path::new("no/such/scene.ron"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        missing.starts_with("no/such/scene.ron: cannot read"),
+        "{missing}"
+    );
 }
 
 #[test]
@@ -346,24 +464,59 @@ fn cli_rollout_and_bench_print_the_documented_json() {
     let bin = env!("CARGO_BIN_EXE_agvuav");
     let run = |args: &[&str]| {
         let out = std::process::Command::new(bin).args(args).output().unwrap();
-        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
     };
-    let r = run(&["rollout", "--scene", "scenes/small.ron", "--policy", "zero", "--steps", "1500", "--seed", "2", "--json"]);
-    for key in ["steps", "episodes", "return", "collisions", "targets_collected", "trajectory_hash"] {
+    let r = run(&[
+        "rollout",
+        "--scene",
+        "scenes/small.ron",
+        "--policy",
+        "zero",
+        "--steps",
+        "1500",
+        "--seed",
+        "2",
+        "--json",
+    ]);
+    for key in [
+        "steps",
+        "episodes",
+        "return",
+        "collisions",
+        "targets_collected",
+        "trajectory_hash",
+    ] {
         assert!(r.get(key).is_some(), "rollout --json lacks {key}: {r}");
     }
     assert_eq!(r["steps"], 1500);
     assert_eq!(r["episodes"], 2);
     // Standing still for 1,500 steps: only the AGV's step penalty.
     assert!((r["return"].as_f64().unwrap() + 15.0).abs() < 1e-3, "{r}");
-    let b = run(&["bench", "env", "--scene", "scenes/small.ron", "--envs", "2", "--seconds", "0.2", "--json"]);
+    let b = run(&[
+        "bench",
+        "env",
+        "--scene",
+        "scenes/small.ron",
+        "--envs",
+        "2",
+        "--seconds",
+        "0.2",
+        "--json",
+    ]);
     for key in ["single_env_steps_per_s", "vectorized_steps_per_s", "envs"] {
         assert!(b.get(key).is_some(), "bench env --json lacks {key}: {b}");
     }
     assert!(b["vectorized_steps_per_s"].as_f64().unwrap() > 0.0);
 
-    let bad = std::process::Command::new(bin).args(["rollout", "--scene", "no/such.ron"]).output().unwrap();
+    let bad = std::process::Command::new(bin)
+        .args(["rollout", "--scene", "no/such.ron"])
+        .output()
+        .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no/such.ron"));
 }

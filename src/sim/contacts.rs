@@ -49,12 +49,20 @@ fn track_contacts(
     obstacles: Query<(), With<Obstacle>>,
     mut contacts: ResMut<Contacts>,
 ) {
-    let (Ok(context), Ok(agv), Ok(uav)) = (rapier.single(), agv.get(coalition.agv), uav.get(coalition.uav)) else {
+    let (Ok(context), Ok(agv), Ok(uav)) = (
+        rapier.single(),
+        agv.get(coalition.agv),
+        uav.get(coalition.uav),
+    ) else {
         return;
     };
     let bodies = [
         (coalition.agv, agv.translation, &probes.agv),
-        (coalition.uav, uav_center(&scene, agv.translation, uav), &probes.uav),
+        (
+            coalition.uav,
+            uav_center(&scene, agv.translation, uav),
+            &probes.uav,
+        ),
     ];
     let mut touching = Vec::new();
     for (body, position, probe) in bodies {
@@ -68,7 +76,10 @@ fn track_contacts(
     }
     touching.sort();
     contacts.new = match *command {
-        SimCommand::Step => touching.iter().filter(|p| !contacts.touching.contains(p)).count() as u32,
+        SimCommand::Step => touching
+            .iter()
+            .filter(|p| !contacts.touching.contains(p))
+            .count() as u32,
         SimCommand::Reset { .. } => 0,
     };
     contacts.touching = touching;
