@@ -24,6 +24,20 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Opens the window on a scene and drives the coalition with keyboard or gamepad.
+    Play {
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        /// Seed of the first episode.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Render a few frames, save a PNG here and exit.
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// The camera to start with (`C` cycles in the window).
+        #[arg(long, value_enum, default_value = "follow")]
+        camera: Camera,
+    },
     /// Runs episodes back to back under a fixed policy and prints their statistics.
     Rollout {
         #[arg(long, default_value = DEFAULT_SCENE)]
@@ -62,6 +76,14 @@ pub enum BenchCommand {
     },
 }
 
+/// The window's starting camera.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Camera {
+    Follow,
+    Orbit,
+    TopDown,
+}
+
 /// Finds a scene path given relative to the working directory, or else to the repository.
 pub fn resolve_scene_path(path: &Path) -> PathBuf {
     if path.exists() || path.is_absolute() {
@@ -84,7 +106,8 @@ pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
 
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
-        None => open_window(),
+        None => open_window(Path::new(DEFAULT_SCENE), 0, None, Camera::Follow),
+        Some(Command::Play { scene, seed, screenshot, camera }) => open_window(&scene, seed, screenshot, camera),
         Some(Command::Rollout { scene, policy, steps, seed, json }) => {
             load_scene(&scene).map(|scene| {
                 let stats = rollout(scene, policy, steps, seed);
@@ -132,9 +155,38 @@ pub fn run(cli: Cli) -> ExitCode {
     }
 }
 
-fn open_window() -> Result<(), String> {
+#[cfg(feature = "window")]
+fn open_window(
+    scene_path: &Path,
+    seed: u64,
+    screenshot: Option<PathBuf>,
+    camera: Camera,
+) -> Result<(), String> {
+    use crate::window::camera::CameraChoice;
+    let scene = load_scene(scene_path)?;
+    crate::window::run(crate::window::WindowOptions {
+        scene,
+        scene_path: scene_path.to_path_buf(),
+        seed,
+        screenshot,
+        camera: match camera {
+            Camera::Follow => CameraChoice::Follow,
+            Camera::Orbit => CameraChoice::Orbit,
+            Camera::TopDown => CameraChoice::TopDown,
+        },
+    })
+}
+
+#[cfg(not(feature = "window"))]
+fn open_window(
+    _scene_path: &Path,
+    _seed: u64,
+    _screenshot: Option<PathBuf>,
+    _camera: Camera,
+) -> Result<(), String> {
     Err(
-        "the window is not built yet: run `agvuav rollout` or `agvuav bench env` (see README.md)"
+        "this agvuav was built without the window (`--no-default-features`): rebuild with the \
+         default features to open it, or use `agvuav rollout` / `agvuav bench env`"
             .into(),
     )
 }

@@ -9,3 +9,5 @@ pub mod rng;
 pub mod rollout;
 pub mod scene;
 pub mod sim;
+#[cfg(feature = "window")]
+pub mod window;

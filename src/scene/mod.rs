@@ -171,7 +171,7 @@ pub struct Rack {
 #[serde(deny_unknown_fields)]
 pub struct Target {
     pub name: String,
-    /// Display colour, linear RGB in [0, 1].
+    /// Display colour, sRGB in [0, 1].
     pub color_rgb: [f32; 3],
     /// Height of the sphere's centre above the floor, metres.
     pub height_m: f32,

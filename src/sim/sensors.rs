@@ -28,6 +28,21 @@ pub struct Observation(pub Vec<f32>);
 #[derive(Resource, Clone, Debug, Deref)]
 pub struct ObservationLayout(pub ObsLayout);
 
+/// Every ray of the last step, for whoever draws them; filled only when this resource
+/// exists (the window inserts it, the trainer does not).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct RayReadings(pub Vec<RayReading>);
+
+/// One ray: where it starts, where it points, how far it went and what it hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayReading {
+    pub origin: Vec3,
+    pub direction: Vec3,
+    /// Distance to the hit, metres; `None` on a miss.
+    pub hit_m: Option<f32>,
+    pub tag: Option<RayTag>,
+}
+
 /// Unit directions of every ray, in layout order.
 #[derive(Resource, Clone, Debug)]
 pub struct RayFans {
@@ -67,6 +82,7 @@ fn sense(
     targets: Query<(Entity, &Cargo, &Transform), Without<Agv>>,
     tags: Query<&RayTag>,
     mut observation: ResMut<Observation>,
+    mut readings: Option<ResMut<RayReadings>>,
 ) {
     let (Ok(context), Ok((agv_transform, velocity)), Ok(uav)) = (
         rapier.single(),
@@ -86,6 +102,9 @@ fn sense(
     let length = scene.sensors.ray_length_m;
     let obs = &mut observation.0;
     obs.clear();
+    if let Some(readings) = readings.as_mut() {
+        readings.0.clear();
+    }
 
     // Rays see only the fixed world (never the coalition itself) and uncollected targets.
     let filter = QueryFilter::only_fixed().predicate(&visible);
@@ -97,10 +116,20 @@ fn sense(
             .chain(fans.uav.iter().map(|d| (uav_pos, *d)));
         for (origin, dir) in rays {
             let mut fields = [0.0; RAY_FIELDS];
-            match pipeline.cast_ray(origin, dir, length, true) {
-                Some((entity, toi)) => {
-                    if let Ok(tag) = tags.get(entity) {
-                        fields[RayTag::ALL.iter().position(|t| t == tag).unwrap_or(0)] = 1.0;
+            let hit = pipeline.cast_ray(origin, dir, length, true);
+            let tag = hit.and_then(|(entity, _)| tags.get(entity).ok().copied());
+            if let Some(readings) = readings.as_mut() {
+                readings.0.push(RayReading {
+                    origin,
+                    direction: dir,
+                    hit_m: hit.map(|h| h.1),
+                    tag,
+                });
+            }
+            match hit {
+                Some((_, toi)) => {
+                    if let Some(tag) = tag {
+                        fields[RayTag::ALL.iter().position(|t| *t == tag).unwrap_or(0)] = 1.0;
                     }
                     fields[RAY_FIELDS - 1] = (toi / length).clamp(0.0, 1.0);
                 }

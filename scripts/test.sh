@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The whole test suite, as CI runs it: system packages, formatting, then the headless build
+# (`--no-default-features`) and the windowed build (default features), each with its tests.
+# The window tests open a real window under Xvfb with Mesa's software Vulkan.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/deps.sh
+# One target folder outside the clone, so CI can cache it between runs.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/agvuav/target}"
+export VK_ICD_FILENAMES="${VK_ICD_FILENAMES:-/usr/share/vulkan/icd.d/lvp_icd.x86_64.json}"
+start=$(date +%s)
+cargo fmt --check
+echo "== headless build and tests (--no-default-features)"
+cargo test --locked --no-default-features
+echo "== windowed build and tests (default features)"
+cargo test --locked
+echo "== all tests passed in $(( $(date +%s) - start )) s"

@@ -1,0 +1,94 @@
+//! The HUD (egui): step, episode return and the last step's reward terms, collisions,
+//! targets left, the mode, the action, and the controls.
+
+use super::camera::CameraMode;
+use super::driver::Session;
+use super::input::PilotInput;
+use crate::sim::SimScene;
+use crate::sim::episode::{EpisodeState, StepInfo};
+use bevy::prelude::*;
+use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
+
+pub(super) fn plugin(app: &mut App) {
+    app.add_systems(EguiPrimaryContextPass, draw_hud);
+}
+
+const CONTROLS: &[(&str, &str)] = &[
+    ("W A S D / arrows", "drive the AGV"),
+    ("R / Space, F / L-Shift", "UAV up, down"),
+    ("gamepad", "left stick drives, right stick or triggers lift"),
+    ("C", "cycle camera (follow, orbit, top-down)"),
+    ("mouse drag, wheel", "orbit, zoom"),
+    ("G", "show rays"),
+    ("P", "pause"),
+    ("Backspace", "reset the episode"),
+];
+
+fn draw_hud(
+    mut contexts: EguiContexts,
+    scene: Res<SimScene>,
+    session: Res<Session>,
+    episode: Res<EpisodeState>,
+    info: Res<StepInfo>,
+    pilot: Res<PilotInput>,
+    camera: Res<CameraMode>,
+) -> Result {
+    let ctx = contexts.ctx_mut()?;
+    egui::Window::new("agvuav")
+        .default_pos([8.0, 8.0])
+        .resizable(false)
+        .show(ctx, |ui| {
+            let paused = if session.paused { " (paused)" } else { "" };
+            ui.label(format!(
+                "mode: {}{paused}   camera: {}",
+                session.mode.label(),
+                camera.label()
+            ));
+            ui.label(format!(
+                "episode {}   step {} / {}",
+                session.episodes, episode.step, scene.episode.max_steps
+            ));
+            ui.label(format!("return {:.2}", episode.episode_return));
+            ui.label(format!(
+                "collisions {}   targets left {} / {}",
+                episode.collisions,
+                scene.targets.len() as u32 - episode.targets_collected,
+                scene.targets.len()
+            ));
+            egui::CollapsingHeader::new("last step")
+                .default_open(true)
+                .show(ui, |ui| {
+                    egui::Grid::new("terms").show(ui, |ui| {
+                        for (name, value) in [
+                            ("AGV step", info.agv_step),
+                            ("UAV airborne", info.uav_airborne),
+                            ("collision", info.collision),
+                            ("target", info.target),
+                            ("all targets", info.all_targets),
+                            ("reward", info.reward),
+                        ] {
+                            ui.label(name);
+                            ui.label(format!("{value:+.2}"));
+                            ui.end_row();
+                        }
+                    });
+                    let a = session.last_action;
+                    ui.label(format!(
+                        "action a_x {:+.2}  a_y {:+.2}  a_z {:+.2}  ({:?})",
+                        a[0], a[1], a[2], pilot.source
+                    ));
+                });
+            egui::CollapsingHeader::new("controls")
+                .default_open(false)
+                .show(ui, |ui| {
+                    egui::Grid::new("controls").show(ui, |ui| {
+                        for (key, what) in CONTROLS {
+                            ui.label(*key);
+                            ui.label(*what);
+                            ui.end_row();
+                        }
+                    });
+                });
+        });
+    Ok(())
+}

@@ -1,0 +1,81 @@
+//! The window (feature `window`): the warehouse in 3D, driven with keyboard or gamepad,
+//! with a HUD. It adds plugins on top of the same [`SimPlugin`] the headless env runs,
+//! stepping [`SimStep`](crate::sim::SimStep) from `FixedUpdate` at the scene's rate.
+
+pub mod camera;
+mod driver;
+mod hud;
+pub mod input;
+mod rays;
+mod render;
+mod screenshot;
+
+use crate::scene::Scene;
+use crate::sim::SimPlugin;
+use bevy::prelude::*;
+use bevy::window::WindowResolution;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub use driver::{Mode, Session};
+
+/// What the window is opened for.
+#[derive(Clone, Debug)]
+pub struct WindowOptions {
+    pub scene: Arc<Scene>,
+    /// Path the scene came from, shown in the title.
+    pub scene_path: PathBuf,
+    /// Seed of the first episode; later episodes derive theirs from it.
+    pub seed: u64,
+    /// Render a few frames, save a PNG here and exit.
+    pub screenshot: Option<PathBuf>,
+    /// The camera to start with.
+    pub camera: camera::CameraChoice,
+}
+
+/// Opens the window and runs until it is closed.
+pub fn run(options: WindowOptions) -> Result<(), String> {
+    let mut app = App::new();
+    let title = format!("agvuav — {}", options.scene_path.display());
+    app.add_plugins(
+        DefaultPlugins
+            .set(WindowPlugin {
+                primary_window: Some(Window {
+                    title,
+                    resolution: WindowResolution::new(1280, 720),
+                    ..default()
+                }),
+                ..default()
+            })
+            .set(bevy::log::LogPlugin {
+                filter: "wgpu=error,naga=warn,bevy_render=warn".into(),
+                ..default()
+            }),
+    );
+    app.add_plugins(bevy_egui::EguiPlugin::default());
+    app.add_plugins(SimPlugin {
+        scene: options.scene.clone(),
+    });
+    app.insert_resource(Time::<Fixed>::from_hz(f64::from(
+        options.scene.physics.step_hz,
+    )));
+    app.insert_resource(Session::new(options.seed));
+    let size = options.scene.room.size_x_m.max(options.scene.room.size_z_m);
+    app.insert_resource(options.camera.mode(size));
+    if let Some(path) = options.screenshot.clone() {
+        app.insert_resource(screenshot::ScreenshotRequest::new(path));
+    }
+    app.add_plugins((
+        render::plugin,
+        camera::plugin,
+        input::plugin,
+        driver::plugin,
+        rays::plugin,
+        hud::plugin,
+        screenshot::plugin,
+    ));
+    match app.run() {
+        AppExit::Success => Ok(()),
+        AppExit::Error(code) => Err(format!("the window exited with code {code}")),
+    }
+}

@@ -1,0 +1,225 @@
+//! The window for real: a screenshot under Xvfb with Mesa's software Vulkan must show the
+//! AGV, the UAV and every target in their colours; synthetic keyboard and gamepad input
+//! through Bevy's input resources and messages must give the documented actions.
+#![cfg(feature = "window")]
+
+use agvuav::scene::Scene;
+use agvuav::window::input::{InputSource, PilotInput};
+use bevy::input::gamepad::{
+    GamepadConnection, GamepadConnectionEvent, RawGamepadAxisChangedEvent, RawGamepadEvent,
+};
+use bevy::input::keyboard::{Key, KeyboardInput};
+use bevy::input::{ButtonState, InputPlugin};
+use bevy::prelude::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn repo(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+/// Runs `agvuav ARGS` under `xvfb-run` with software Vulkan.
+fn under_xvfb(args: &[&str]) {
+    let found = Command::new("sh")
+        .args(["-c", "command -v xvfb-run"])
+        .output()
+        .map(|o| o.status.success());
+    assert!(
+        found.unwrap_or(false),
+        "xvfb-run is missing: run scripts/deps.sh (installs xvfb mesa-vulkan-drivers libvulkan1)"
+    );
+    let out = Command::new("xvfb-run")
+        .args([
+            "-a",
+            "-s",
+            "-screen 0 1280x720x24",
+            env!("CARGO_BIN_EXE_agvuav"),
+        ])
+        .args(args)
+        .env(
+            "VK_ICD_FILENAMES",
+            "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json",
+        )
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "agvuav {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// RGB pixels of a PNG.
+fn read_png(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    let pixels = buf[..info.buffer_size()]
+        .chunks(channels)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    (info.width, info.height, pixels)
+}
+
+/// Hue in degrees, saturation and value of an sRGB colour.
+fn hsv(rgb: [f32; 3]) -> (f32, f32, f32) {
+    let max = rgb.iter().cloned().fold(0.0, f32::max);
+    let min = rgb.iter().cloned().fold(1.0, f32::min);
+    let d = max - min;
+    let hue = if d == 0.0 {
+        0.0
+    } else if max == rgb[0] {
+        60.0 * ((rgb[1] - rgb[2]) / d).rem_euclid(6.0)
+    } else if max == rgb[1] {
+        60.0 * ((rgb[2] - rgb[0]) / d + 2.0)
+    } else {
+        60.0 * ((rgb[0] - rgb[1]) / d + 4.0)
+    };
+    (hue, if max == 0.0 { 0.0 } else { d / max }, max)
+}
+
+/// Pixels whose hue is within 12° of `color`'s and that are clearly coloured.
+fn pixels_like(pixels: &[[u8; 3]], color: [f32; 3]) -> usize {
+    let (want, _, _) = hsv(color);
+    pixels
+        .iter()
+        .filter(|p| {
+            let (h, s, v) = hsv(p.map(|c| f32::from(c) / 255.0));
+            let dh = (h - want).abs().min(360.0 - (h - want).abs());
+            dh < 12.0 && s > 0.45 && v > 0.25
+        })
+        .count()
+}
+
+#[test]
+fn play_screenshot_shows_the_coalition_and_every_target() {
+    let out = std::env::temp_dir().join(format!("agvuav-play-{}.png", std::process::id()));
+    under_xvfb(&[
+        "play",
+        "--scene",
+        "scenes/warehouse.ron",
+        "--camera",
+        "top-down",
+        "--screenshot",
+        out.to_str().unwrap(),
+    ]);
+    let (w, h, pixels) = read_png(&out);
+    assert_eq!((w, h), (1280, 720));
+    let scene = Scene::load(&repo("scenes/warehouse.ron")).unwrap();
+    let mut wanted = vec![("AGV", [0.0, 0.65, 0.95]), ("UAV", [1.0, 0.85, 0.0])];
+    wanted.extend(scene.targets.iter().map(|t| (t.name.as_str(), t.color_rgb)));
+    for (name, color) in wanted {
+        let n = pixels_like(&pixels, color);
+        assert!(
+            n >= 15,
+            "{name}: only {n} pixels of its colour in {}",
+            out.display()
+        );
+    }
+    // The floor and racks are grey: most of the picture is not any of those colours.
+    assert!(pixels_like(&pixels, [0.0, 0.65, 0.95]) < pixels.len() / 20);
+}
+
+/// A bare app with Bevy's input and ours.
+fn input_app() -> App {
+    let mut app = App::new();
+    app.add_plugins((InputPlugin, agvuav::window::input::plugin));
+    app.update();
+    app
+}
+
+fn press(app: &mut App, key: KeyCode, state: ButtonState) {
+    let window = Entity::PLACEHOLDER;
+    app.world_mut().write_message(KeyboardInput {
+        key_code: key,
+        logical_key: Key::Unidentified(bevy::input::keyboard::NativeKey::Unidentified),
+        state,
+        text: None,
+        repeat: false,
+        window,
+    });
+}
+
+#[test]
+fn keys_map_to_the_documented_actions() {
+    let mut app = input_app();
+    assert_eq!(
+        app.world().resource::<PilotInput>().source,
+        InputSource::None
+    );
+    press(&mut app, KeyCode::KeyW, ButtonState::Pressed);
+    press(&mut app, KeyCode::KeyD, ButtonState::Pressed);
+    press(&mut app, KeyCode::Space, ButtonState::Pressed);
+    app.update();
+    let pilot = *app.world().resource::<PilotInput>();
+    assert_eq!(pilot.action, [1.0, -1.0, 1.0]);
+    assert_eq!(pilot.source, InputSource::Keyboard);
+    press(&mut app, KeyCode::KeyW, ButtonState::Released);
+    press(&mut app, KeyCode::Space, ButtonState::Released);
+    press(&mut app, KeyCode::KeyF, ButtonState::Pressed);
+    press(&mut app, KeyCode::ArrowDown, ButtonState::Pressed);
+    app.update();
+    assert_eq!(
+        app.world().resource::<PilotInput>().action,
+        [1.0, 1.0, -1.0]
+    );
+}
+
+/// Plugs or unplugs a pad, writing the messages bevy_gilrs writes.
+fn plug(app: &mut App, pad: Entity, connection: GamepadConnection) {
+    let event = GamepadConnectionEvent::new(pad, connection);
+    app.world_mut()
+        .write_message(RawGamepadEvent::Connection(event.clone()));
+    app.world_mut().write_message(event);
+    app.update();
+}
+
+fn axis(app: &mut App, pad: Entity, axis: GamepadAxis, value: f32) {
+    let event = RawGamepadAxisChangedEvent::new(pad, axis, value);
+    app.world_mut().write_message(RawGamepadEvent::Axis(event));
+    app.world_mut().write_message(event);
+}
+
+#[test]
+fn gamepad_sticks_pass_analog_values_through_and_unplugging_is_seen() {
+    let mut app = input_app();
+    let pad = app.world_mut().spawn_empty().id();
+    plug(
+        &mut app,
+        pad,
+        GamepadConnection::Connected {
+            name: "test pad".into(),
+            vendor_id: None,
+            product_id: None,
+        },
+    );
+    app.update();
+    axis(&mut app, pad, GamepadAxis::LeftStickX, 0.5);
+    axis(&mut app, pad, GamepadAxis::LeftStickY, 0.25);
+    axis(&mut app, pad, GamepadAxis::RightStickY, -0.75);
+    app.update();
+    let pilot = *app.world().resource::<PilotInput>();
+    assert_eq!(pilot.source, InputSource::Gamepad);
+    assert_eq!(pilot.pads, 1);
+    let want = [0.5, -0.25, -0.75];
+    for (got, want) in pilot.action.iter().zip(want) {
+        assert!((got - want).abs() < 1e-3, "{:?} vs {want:?}", pilot.action);
+    }
+    // The keyboard wins while a key is held.
+    press(&mut app, KeyCode::KeyA, ButtonState::Pressed);
+    app.update();
+    assert_eq!(
+        app.world().resource::<PilotInput>().action,
+        [-1.0, 0.0, 0.0]
+    );
+    press(&mut app, KeyCode::KeyA, ButtonState::Released);
+    plug(&mut app, pad, GamepadConnection::Disconnected);
+    app.update();
+    let pilot = *app.world().resource::<PilotInput>();
+    assert_eq!(pilot.unplugs, 1);
+    assert_eq!(pilot.pads, 0);
+    assert_eq!(pilot.source, InputSource::None);
+}
