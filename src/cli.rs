@@ -52,10 +52,39 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Drives with the scripted planner (A* + lift) headless; writes a demo file.
+    Expert {
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        #[arg(long, default_value_t = 10_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The demo file to write (omit to only print the statistics).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Demonstration files.
+    Demo {
+        #[command(subcommand)]
+        what: DemoCommand,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
         what: BenchCommand,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+pub enum DemoCommand {
+    /// Prints a demo's header, steps, episodes and mean return.
+    Info {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -127,6 +156,57 @@ pub fn run(cli: Cli) -> ExitCode {
                         stats.collisions,
                         stats.targets_collected,
                         stats.trajectory_hash
+                    );
+                }
+            })
+        }
+        Some(Command::Expert { scene, steps, seed, out, json }) => load_scene(&scene).and_then(|scene| {
+            let stats = crate::expert::run_expert(scene, steps, seed, out.as_deref())
+                .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
+            if json {
+                println!("{}", serde_json::to_string(&stats).expect("stats serialise"));
+            } else {
+                println!(
+                    "planner on {}: {} steps, {} episodes ({} finished, {} completed), {} collisions, \
+                     mean finished-episode return {:.2} over {:.0} steps{}",
+                    stats.scene,
+                    stats.steps,
+                    stats.episodes,
+                    stats.finished_episodes,
+                    stats.completed_episodes,
+                    stats.collisions,
+                    stats.mean_episode_return,
+                    stats.mean_episode_steps,
+                    out.map(|p| format!("; wrote {}", p.display())).unwrap_or_default()
+                );
+            }
+            Ok(())
+        }),
+        Some(Command::Demo { what: DemoCommand::Info { file, json } }) => {
+            crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).map(|demo| {
+                let info = demo.info(&file);
+                if json {
+                    println!("{}", serde_json::to_string(&info).expect("info serialises"));
+                } else {
+                    println!(
+                        "{}: scene {} (hash {}), layout v{} ({} entries), seed {}, recorded {} by {}\n\
+                         {} steps, {} episodes ({} finished, {} completed), mean return {:.2}, \
+                         mean finished-episode length {:.0} steps{}",
+                        info.file,
+                        info.scene,
+                        info.scene_hash,
+                        info.layout_version,
+                        info.obs_len,
+                        info.seed,
+                        info.date,
+                        info.source,
+                        info.steps,
+                        info.episodes,
+                        info.finished_episodes,
+                        info.completed_episodes,
+                        info.mean_return,
+                        info.mean_steps_per_finished_episode,
+                        if info.truncated { "; the file is cut after its last complete step" } else { "" }
                     );
                 }
             })

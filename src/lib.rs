@@ -5,6 +5,8 @@
 
 pub mod bench;
 pub mod cli;
+pub mod demo;
+pub mod expert;
 pub mod rng;
 pub mod rollout;
 pub mod scene;

@@ -520,3 +520,207 @@ fn cli_rollout_and_bench_print_the_documented_json() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no/such.ron"));
 }
+
+// ---- demonstration files and the scripted expert ----
+
+use agvuav::demo::{Demo, DemoHeader, DemoStep, DemoWriter};
+use agvuav::expert::{Expert, run_expert};
+use agvuav::sim::episode::StepInfo;
+
+fn temp(name: &str) -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("agvuav-{}-{name}", std::process::id()))
+}
+
+fn demo_step(episode: u64, step: u32, obs_len: usize, k: f32) -> DemoStep {
+    DemoStep {
+        episode,
+        step,
+        obs: (0..obs_len)
+            .map(|i| ((i as f32 * 0.37 + k).sin()).clamp(-1.0, 1.0))
+            .collect(),
+        action: [k.cos(), -0.5, 1.0],
+        reward: -0.01,
+        terms: StepInfo {
+            reward: -0.01,
+            agv_step: -0.01,
+            ..Default::default()
+        },
+        terminated: false,
+        truncated: step == 2,
+    }
+}
+
+#[test]
+fn a_demo_round_trips_and_discarded_episodes_are_dropped() {
+    let s = scene("small.ron");
+    let n = ObsLayout::for_scene(&s).len();
+    let path = temp("roundtrip.ron");
+    let mut w = DemoWriter::create(&path, &DemoHeader::new(&s, 7, "test")).unwrap();
+    let mut kept = Vec::new();
+    for episode in 0..3u64 {
+        w.begin_episode(episode, 100 + episode).unwrap();
+        for step in 0..3 {
+            let st = demo_step(episode, step, n, episode as f32 + step as f32);
+            w.step(&st).unwrap();
+            if episode != 1 {
+                kept.push(st);
+            }
+        }
+        if episode == 1 {
+            w.discard_episode().unwrap();
+        }
+    }
+    assert_eq!(w.kept_steps(), 6);
+    drop(w);
+    let demo = Demo::load(&path).unwrap();
+    assert!(!demo.truncated);
+    assert_eq!(demo.header.seed, 7);
+    assert_eq!(demo.episodes, vec![(0, 100), (2, 102)]);
+    assert_eq!(demo.steps.len(), kept.len());
+    for (got, want) in demo.steps.iter().zip(&kept) {
+        assert_eq!(
+            (got.episode, got.step, got.action, got.truncated),
+            (want.episode, want.step, want.action, want.truncated)
+        );
+        assert_eq!(got.terms, want.terms);
+        for (a, b) in got.obs.iter().zip(&want.obs) {
+            assert!((a - b).abs() <= 5e-5);
+        }
+    }
+    let info = demo.info(&path);
+    assert_eq!(
+        (info.steps, info.episodes, info.finished_episodes),
+        (6, 2, 2)
+    );
+    assert!((info.mean_return - -0.03).abs() < 1e-6);
+    assert!(demo.check_layout(&ObsLayout::for_scene(&s)).is_ok());
+    assert!(
+        demo.check_layout(&ObsLayout::for_scene(&scene("warehouse.ron")))
+            .is_err()
+    );
+}
+
+#[test]
+fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
+    let s = Arc::new(scene("small.ron"));
+    let path = temp("cut-source.ron");
+    run_expert(s, 120, 3, Some(&path)).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let header_end = bytes
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b == b'\n')
+        .nth(1)
+        .unwrap()
+        .0
+        + 1;
+    let mut rng = Rng::new(11);
+    for _ in 0..12 {
+        let cut =
+            header_end + 1 + (rng.unit_f32() * (bytes.len() - header_end - 2) as f32) as usize;
+        let cut_path = temp("cut.ron");
+        std::fs::write(&cut_path, &bytes[..cut]).unwrap();
+        let demo = Demo::load(&cut_path).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
+        let complete_steps = bytes[..cut]
+            .split(|b| *b == b'\n')
+            .filter(|l| l.starts_with(b"Step("))
+            .count()
+            - usize::from(
+                bytes[cut - 1] != b'\n'
+                    && bytes[..cut]
+                        .rsplit(|b| *b == b'\n')
+                        .next()
+                        .unwrap()
+                        .starts_with(b"Step("),
+            );
+        assert_eq!(demo.steps.len(), complete_steps, "cut at byte {cut}");
+        assert_eq!(demo.truncated, bytes[cut - 1] != b'\n', "cut at byte {cut}");
+    }
+    let whole = Demo::load(&path).unwrap();
+    assert_eq!(whole.steps.len(), 120);
+    assert!(!whole.truncated);
+}
+
+#[test]
+fn a_demo_of_another_layout_version_is_refused_saying_so() {
+    let s = scene("small.ron");
+    let path = temp("version.ron");
+    let mut header = DemoHeader::new(&s, 0, "test");
+    header.layout.version = OBS_LAYOUT_VERSION + 1;
+    DemoWriter::create(&path, &header).unwrap();
+    let err = Demo::load(&path).unwrap_err().to_string();
+    assert!(
+        err.contains("observation layout version") && err.contains(":2:"),
+        "{err}"
+    );
+    std::fs::write(&path, "hello\n").unwrap();
+    assert!(
+        Demo::load(&path)
+            .unwrap_err()
+            .to_string()
+            .contains("not an agvuav demo file")
+    );
+}
+
+#[test]
+fn the_planner_completes_every_paper_episode_without_a_collision() {
+    let s = Arc::new(scene("warehouse.ron"));
+    let mut env = Env::new(s.clone());
+    let mut expert = Expert::new(s.clone());
+    let mut lengths = Vec::new();
+    for seed in 0..20 {
+        env.reset(seed);
+        expert.begin_episode(&mut env);
+        loop {
+            let action = expert.act(&mut env);
+            let t = env.step(action);
+            assert_eq!(
+                t.info.new_collisions, 0,
+                "seed {seed}: the planner collided at step {}",
+                t.episode.step
+            );
+            if t.terminated || t.truncated {
+                assert!(
+                    t.terminated,
+                    "seed {seed}: the planner did not finish in {} steps",
+                    t.episode.step
+                );
+                lengths.push(t.episode.step);
+                break;
+            }
+        }
+    }
+    let mean = lengths.iter().sum::<u32>() as f32 / lengths.len() as f32;
+    assert!(
+        mean < 4000.0,
+        "the planner is slow: {mean} steps per episode"
+    );
+}
+
+#[test]
+fn the_shipped_planner_demos_load_and_match_their_scenes() {
+    for (file, scene_name, steps) in [
+        ("planner-warehouse.ron", "warehouse.ron", 10_000),
+        ("planner-small.ron", "small.ron", 3_000),
+    ] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("demos")
+            .join(file);
+        let demo = Demo::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(demo.steps.len(), steps, "{file}");
+        assert!(!demo.truncated);
+        let s = scene(scene_name);
+        demo.check_layout(&ObsLayout::for_scene(&s)).unwrap();
+        assert_eq!(
+            demo.header.scene_hash,
+            s.content_hash(),
+            "{file} was made on another version of {scene_name}"
+        );
+        let info = demo.info(&path);
+        assert!(
+            info.completed_episodes >= 1 && info.completed_episodes == info.finished_episodes,
+            "{info:?}"
+        );
+        assert!(demo.steps.iter().all(|st| st.terms.new_collisions == 0));
+    }
+}

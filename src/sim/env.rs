@@ -6,6 +6,7 @@ use super::coalition::{Coalition, Uav, uav_center};
 use super::episode::{EpisodeState, StepInfo};
 use super::obs::ObsLayout;
 use super::sensors::Observation;
+use super::targets::Cargo;
 use super::{Control, SimCommand, SimPlugin, SimStep};
 use crate::rng::Hasher;
 use crate::scene::Scene;
@@ -59,6 +60,14 @@ impl CoalitionState {
         hasher.write_f32s(&self.uav_position.to_array());
         hasher.write_f32s(&[self.uav_lift_m, self.uav_vertical_speed_mps]);
     }
+}
+
+/// A target as a planner sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TargetView {
+    pub center: Vec3,
+    pub radius_m: f32,
+    pub collected: bool,
 }
 
 /// One environment instance: a Bevy world holding the simulation plugins.
@@ -190,6 +199,26 @@ impl Env {
             uav_lift_m: uav.lift_m,
             uav_vertical_speed_mps: uav.vertical_speed_mps,
         }
+    }
+
+    /// Every target: its centre, radius and whether it is collected, in scene order.
+    pub fn targets(&mut self) -> Vec<TargetView> {
+        let mut views: Vec<TargetView> = self
+            .scene
+            .targets
+            .iter()
+            .map(|t| TargetView {
+                center: Vec3::ZERO,
+                radius_m: t.radius_m,
+                collected: false,
+            })
+            .collect();
+        let mut query = self.world.query::<(&Cargo, &Transform)>();
+        for (cargo, transform) in query.iter(&self.world) {
+            views[cargo.index].center = transform.translation;
+            views[cargo.index].collected = cargo.collected;
+        }
+        views
     }
 
     /// The world, for tests and tools that inspect entities.

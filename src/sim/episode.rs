@@ -9,7 +9,7 @@ use super::targets::Pickups;
 use super::{SimCommand, SimScene, SimSet, SimStep};
 use crate::rng::Rng;
 use bevy::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub(super) fn plugin(app: &mut App) {
     app.init_resource::<EpisodeState>()
@@ -55,7 +55,7 @@ impl EpisodeState {
 }
 
 /// The last step's reward, term by term, and what happened in it.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepInfo {
     /// Sum of the terms below.
     pub reward: f32,
@@ -121,8 +121,16 @@ fn score_step(
         } else {
             0.0
         },
-        collision: contacts.new as f32 * rewards.collision,
-        target: pickups.new as f32 * rewards.target,
+        collision: if contacts.new > 0 {
+            contacts.new as f32 * rewards.collision
+        } else {
+            0.0
+        },
+        target: if pickups.new > 0 {
+            pickups.new as f32 * rewards.target
+        } else {
+            0.0
+        },
         all_targets: if all_collected && pickups.new > 0 {
             rewards.all_targets
         } else {

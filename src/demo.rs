@@ -1,0 +1,476 @@
+//! Demonstration files (`demos/*.ron`): a header, then one RON value per line — an
+//! `Episode` marker when an episode starts, a `Step` per step, a `Discard` when the user
+//! throws the current episode away. Written as it goes and flushed at least every
+//! [`FLUSH_EVERY_STEPS`] steps, so a killed recorder loses at most the last second, and the
+//! reader loads every complete line of a cut file and says it was cut.
+
+use crate::scene::Scene;
+use crate::sim::episode::StepInfo;
+use crate::sim::obs::{OBS_LAYOUT_VERSION, ObsLayout};
+use crate::sim::{ACTION_LEN, ACTION_NAMES};
+use serde::{Deserialize, Serialize};
+use std::fmt::{self, Write as _};
+use std::fs::File;
+use std::io::{BufRead, BufReader, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Version of the demo file format.
+pub const DEMO_FORMAT_VERSION: u32 = 1;
+/// The first line of every demo file.
+pub const DEMO_MAGIC: &str = "// agvuav demonstration";
+/// Steps between flushes: one second at the paper's 50 Hz.
+pub const FLUSH_EVERY_STEPS: u64 = 50;
+
+/// What a demo was recorded on and with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DemoHeader {
+    pub format_version: u32,
+    /// Scene name and the hash of its content ([`Scene::content_hash`]).
+    pub scene: String,
+    pub scene_hash: u64,
+    /// The observation layout every step's `obs` follows.
+    pub layout: ObsLayout,
+    /// Names and bounds of the action entries.
+    pub action_names: Vec<String>,
+    pub action_low: Vec<f32>,
+    pub action_high: Vec<f32>,
+    /// Seed of the recording run.
+    pub seed: u64,
+    /// When recording started, UTC, ISO 8601.
+    pub date: String,
+    /// Who drove: "keyboard", "gamepad", "planner", …
+    pub source: String,
+}
+
+impl DemoHeader {
+    pub fn new(scene: &Scene, seed: u64, source: &str) -> Self {
+        DemoHeader {
+            format_version: DEMO_FORMAT_VERSION,
+            scene: scene.name.clone(),
+            scene_hash: scene.content_hash(),
+            layout: ObsLayout::for_scene(scene),
+            action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
+            action_low: vec![-1.0; ACTION_LEN],
+            action_high: vec![1.0; ACTION_LEN],
+            seed,
+            date: utc_now_iso8601(),
+            source: source.to_string(),
+        }
+    }
+}
+
+/// One line after the header.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum DemoLine {
+    /// An episode starts, from this seed (replay resets with it).
+    Episode {
+        index: u64,
+        seed: u64,
+    },
+    Step(DemoStep),
+    /// The user threw this episode away; its steps do not count.
+    Discard {
+        index: u64,
+    },
+}
+
+/// One recorded step: what was seen, what was done, what it paid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DemoStep {
+    pub episode: u64,
+    /// Step number within the episode, from 0.
+    pub step: u32,
+    /// The observation the action was chosen on.
+    pub obs: Vec<f32>,
+    pub action: [f32; ACTION_LEN],
+    pub reward: f32,
+    pub terms: StepInfo,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// A demo file as loaded: discarded episodes are already removed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Demo {
+    pub header: DemoHeader,
+    /// Episode seeds, by episode index.
+    pub episodes: Vec<(u64, u64)>,
+    pub steps: Vec<DemoStep>,
+    /// The file ended inside a line (the recorder was stopped mid-write).
+    pub truncated: bool,
+}
+
+/// A demo file that cannot be used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemoError {
+    pub file: PathBuf,
+    pub line: usize,
+    pub message: String,
+}
+
+impl fmt::Display for DemoError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.line == 0 {
+            write!(f, "{}: {}", self.file.display(), self.message)
+        } else {
+            write!(f, "{}:{}: {}", self.file.display(), self.line, self.message)
+        }
+    }
+}
+
+impl std::error::Error for DemoError {}
+
+/// Summary for `demo info`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DemoInfo {
+    pub file: String,
+    pub scene: String,
+    pub scene_hash: String,
+    pub layout_version: u32,
+    pub obs_len: usize,
+    pub seed: u64,
+    pub date: String,
+    pub source: String,
+    pub steps: usize,
+    /// Episodes with at least one kept step.
+    pub episodes: usize,
+    /// Episodes that ended (terminated or truncated) within the file.
+    pub finished_episodes: usize,
+    pub completed_episodes: usize,
+    /// Mean return of the finished episodes, or of all episodes when none finished.
+    pub mean_return: f64,
+    pub mean_steps_per_finished_episode: f64,
+    pub truncated: bool,
+}
+
+impl Demo {
+    /// Loads a demo file. The header must be complete and of this build's formats; every
+    /// complete line after it is kept; an incomplete last line sets `truncated`.
+    pub fn load(path: &Path) -> Result<Demo, DemoError> {
+        let err = |line: usize, message: String| DemoError {
+            file: path.to_path_buf(),
+            line,
+            message,
+        };
+        let file =
+            File::open(path).map_err(|e| err(0, format!("cannot open the demo file: {e}")))?;
+        let mut reader = BufReader::new(file);
+        let mut raw = Vec::new();
+        let mut lines: Vec<(String, bool)> = Vec::new();
+        loop {
+            raw.clear();
+            let n = reader
+                .read_until(b'\n', &mut raw)
+                .map_err(|e| err(lines.len() + 1, e.to_string()))?;
+            if n == 0 {
+                break;
+            }
+            let complete = raw.last() == Some(&b'\n');
+            lines.push((
+                String::from_utf8_lossy(&raw).trim_end().to_string(),
+                complete,
+            ));
+        }
+        if lines.first().map(|l| l.0.as_str()) != Some(DEMO_MAGIC) {
+            return Err(err(
+                1,
+                format!("not an agvuav demo file (the first line is not {DEMO_MAGIC:?})"),
+            ));
+        }
+        let header_line = lines
+            .get(1)
+            .filter(|l| l.1)
+            .ok_or_else(|| err(2, "the header is missing or cut".into()))?;
+        let header: DemoHeader = ron::from_str(&header_line.0)
+            .map_err(|e| err(2, format!("unreadable header: {}", e.code)))?;
+        if header.format_version != DEMO_FORMAT_VERSION {
+            return Err(err(
+                2,
+                format!(
+                    "demo format version {} where this build reads {DEMO_FORMAT_VERSION}",
+                    header.format_version
+                ),
+            ));
+        }
+        if header.layout.version != OBS_LAYOUT_VERSION {
+            return Err(err(
+                2,
+                format!(
+                    "the demo was recorded with observation layout version {} but this build uses \
+                     version {OBS_LAYOUT_VERSION}; record it again",
+                    header.layout.version
+                ),
+            ));
+        }
+        let mut demo = Demo {
+            header,
+            episodes: Vec::new(),
+            steps: Vec::new(),
+            truncated: false,
+        };
+        let last = lines.len() - 1;
+        for (i, (text, complete)) in lines.iter().enumerate().skip(2) {
+            if text.is_empty() && *complete {
+                continue;
+            }
+            let parsed: Result<DemoLine, _> = ron::from_str(text);
+            match parsed {
+                Ok(_) | Err(_) if i == last && !complete => {
+                    demo.truncated = true;
+                    break;
+                }
+                Ok(DemoLine::Episode { index, seed }) => demo.episodes.push((index, seed)),
+                Ok(DemoLine::Step(step)) => {
+                    if step.obs.len() != demo.header.layout.len() {
+                        return Err(err(
+                            i + 1,
+                            format!(
+                                "a step has {} observation entries, the header's layout {}",
+                                step.obs.len(),
+                                demo.header.layout.len()
+                            ),
+                        ));
+                    }
+                    demo.steps.push(step);
+                }
+                Ok(DemoLine::Discard { index }) => {
+                    demo.steps.retain(|s| s.episode != index);
+                    demo.episodes.retain(|e| e.0 != index);
+                }
+                Err(e) => return Err(err(i + 1, format!("unreadable line: {}", e.code))),
+            }
+        }
+        Ok(demo)
+    }
+
+    /// Ok when the demo's layout is `layout` (the scene it will be used on).
+    pub fn check_layout(&self, layout: &ObsLayout) -> Result<(), String> {
+        layout.check_same(&self.header.layout)
+    }
+
+    pub fn info(&self, file: &Path) -> DemoInfo {
+        let mut returns: Vec<(u64, f64, u32, bool, bool)> = Vec::new(); // episode, return, steps, finished, completed
+        for s in &self.steps {
+            if returns.last().map(|r| r.0) != Some(s.episode) {
+                returns.push((s.episode, 0.0, 0, false, false));
+            }
+            let r = returns.last_mut().expect("pushed above");
+            r.1 += f64::from(s.reward);
+            r.2 += 1;
+            r.3 |= s.terminated || s.truncated;
+            r.4 |= s.terminated;
+        }
+        let finished: Vec<_> = returns.iter().filter(|r| r.3).collect();
+        let pool: Vec<_> = if finished.is_empty() {
+            returns.iter().collect()
+        } else {
+            finished.clone()
+        };
+        let mean = |v: Vec<f64>| {
+            if v.is_empty() {
+                0.0
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        DemoInfo {
+            file: file.display().to_string(),
+            scene: self.header.scene.clone(),
+            scene_hash: format!("{:016x}", self.header.scene_hash),
+            layout_version: self.header.layout.version,
+            obs_len: self.header.layout.len(),
+            seed: self.header.seed,
+            date: self.header.date.clone(),
+            source: self.header.source.clone(),
+            steps: self.steps.len(),
+            episodes: returns.len(),
+            finished_episodes: finished.len(),
+            completed_episodes: returns.iter().filter(|r| r.4).count(),
+            mean_return: mean(pool.iter().map(|r| r.1).collect()),
+            mean_steps_per_finished_episode: mean(
+                finished.iter().map(|r| f64::from(r.2)).collect(),
+            ),
+            truncated: self.truncated,
+        }
+    }
+}
+
+/// Appends a demo file line by line, flushing at least every [`FLUSH_EVERY_STEPS`] steps.
+pub struct DemoWriter {
+    out: BufWriter<File>,
+    path: PathBuf,
+    steps_since_flush: u64,
+    /// Steps written and not discarded.
+    kept_steps: u64,
+    current_episode: Option<(u64, u64)>,
+    current_episode_steps: u64,
+}
+
+impl DemoWriter {
+    /// Creates (or replaces) `path` and writes the header.
+    pub fn create(path: &Path, header: &DemoHeader) -> std::io::Result<DemoWriter> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let mut out = BufWriter::new(File::create(path)?);
+        let header = ron::to_string(header).map_err(std::io::Error::other)?;
+        writeln!(out, "{DEMO_MAGIC}")?;
+        writeln!(out, "{header}")?;
+        out.flush()?;
+        Ok(DemoWriter {
+            out,
+            path: path.to_path_buf(),
+            steps_since_flush: 0,
+            kept_steps: 0,
+            current_episode: None,
+            current_episode_steps: 0,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Steps kept so far (discarded episodes excluded).
+    pub fn kept_steps(&self) -> u64 {
+        self.kept_steps
+    }
+
+    /// Marks the start of episode `index`, drawn from `seed`.
+    pub fn begin_episode(&mut self, index: u64, seed: u64) -> std::io::Result<()> {
+        self.current_episode = Some((index, seed));
+        self.current_episode_steps = 0;
+        self.write_line(&DemoLine::Episode { index, seed })
+    }
+
+    pub fn step(&mut self, step: &DemoStep) -> std::io::Result<()> {
+        let mut line = String::with_capacity(16 + 8 * step.obs.len());
+        line.push_str("Step((episode:");
+        write!(line, "{},step:{},obs:[", step.episode, step.step).ok();
+        for (i, v) in step.obs.iter().enumerate() {
+            if i > 0 {
+                line.push(',');
+            }
+            push_compact(&mut line, *v);
+        }
+        line.push_str("],action:(");
+        for (i, v) in step.action.iter().enumerate() {
+            if i > 0 {
+                line.push(',');
+            }
+            write!(line, "{v}").ok();
+        }
+        let terms = ron::to_string(&step.terms).map_err(std::io::Error::other)?;
+        write!(
+            line,
+            "),reward:{},terms:{terms},terminated:{},truncated:{}))",
+            step.reward, step.terminated, step.truncated
+        )
+        .ok();
+        writeln!(self.out, "{line}")?;
+        self.kept_steps += 1;
+        self.current_episode_steps += 1;
+        self.steps_since_flush += 1;
+        if self.steps_since_flush >= FLUSH_EVERY_STEPS {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Throws the current episode's steps away (in the file: a `Discard` marker).
+    pub fn discard_episode(&mut self) -> std::io::Result<()> {
+        if let Some((index, _)) = self.current_episode {
+            self.kept_steps -= self.current_episode_steps;
+            self.current_episode_steps = 0;
+            self.write_line(&DemoLine::Discard { index })?;
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.steps_since_flush = 0;
+        self.out.flush()
+    }
+
+    fn write_line(&mut self, line: &DemoLine) -> std::io::Result<()> {
+        let text = ron::to_string(line).map_err(std::io::Error::other)?;
+        writeln!(self.out, "{text}")
+    }
+}
+
+impl Drop for DemoWriter {
+    fn drop(&mut self) {
+        let _ = self.out.flush();
+    }
+}
+
+/// Writes `v` with 4 decimals and no trailing zeros ("1", "0.5", "-0.1234"): observations
+/// lie in [−1, 1], so this keeps them to 5e-5 while most one-hot entries take one byte.
+fn push_compact(line: &mut String, v: f32) {
+    let start = line.len();
+    write!(line, "{v:.4}").ok();
+    if line[start..].contains('.') {
+        while line.ends_with('0') {
+            line.pop();
+        }
+        if line.ends_with('.') {
+            line.pop();
+        }
+    }
+    if &line[start..] == "-0" {
+        line.truncate(start);
+        line.push('0');
+    }
+}
+
+/// The current UTC time as `YYYY-MM-DDTHH:MM:SSZ`.
+pub fn utc_now_iso8601() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn compact_floats_round_trip_to_5e_5() {
+        for v in [
+            0.0f32, 1.0, -1.0, 0.5, -0.123_456, 0.999_99, -0.000_01, 0.25,
+        ] {
+            let mut s = String::new();
+            push_compact(&mut s, v);
+            let back: f32 = s.parse().unwrap();
+            assert!((back - v).abs() <= 5e-5, "{v} -> {s}");
+        }
+        let mut s = String::new();
+        push_compact(&mut s, 1.0);
+        assert_eq!(s, "1");
+    }
+
+    #[test]
+    fn the_date_is_iso_8601() {
+        let d = utc_now_iso8601();
+        assert_eq!(d.len(), 20, "{d}");
+        assert!(d.starts_with("20") && d.ends_with('Z'));
+    }
+}

@@ -1,0 +1,515 @@
+//! The scripted expert: A* on a floor grid around the racks to below each target, in the
+//! cheapest order, then the UAV lifts to the target and comes back down while the AGV drives
+//! on. It makes demonstrations headlessly (`agvuav expert`) and gives the reference cost a
+//! learned policy is compared with. It reads the true target positions (privileged).
+
+use crate::demo::{DemoHeader, DemoStep, DemoWriter};
+use crate::rng::derive_seed;
+use crate::scene::Scene;
+use crate::sim::env::Env;
+use bevy::math::{Vec2, Vec3};
+use serde::Serialize;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+use std::path::Path;
+use std::sync::Arc;
+
+/// Grid cell size, metres.
+const CELL_M: f32 = 0.25;
+/// Cells whose AGV footprint comes closer than this to a rack or wall are blocked, metres.
+const HARD_CLEARANCE_M: f32 = 0.2;
+/// Below this clearance a cell costs extra, so paths keep their distance when they can.
+const SOFT_CLEARANCE_M: f32 = 1.2;
+/// How strongly the planner avoids low clearance (extra cost at zero clearance, × length).
+const CLEARANCE_WEIGHT: f32 = 4.0;
+/// Pure-pursuit look-ahead along the path, metres.
+const LOOKAHEAD_M: f32 = 1.0;
+/// Cruise speed as a share of the AGV's limit.
+const CRUISE_SHARE: f32 = 0.85;
+/// Speed through sharp turns, m/s.
+const TURN_SPEED_MPS: f32 = 1.2;
+/// Braking used to plan the approach, as a share of the AGV's acceleration.
+const BRAKE_SHARE: f32 = 0.5;
+/// Velocity-tracking gain, 1/s.
+const VELOCITY_GAIN: f32 = 4.0;
+/// Below a target: close enough to lift, metres and m/s.
+const SETTLE_M: f32 = 0.15;
+const SETTLE_MPS: f32 = 0.15;
+
+/// The floor as free cells with their clearance.
+#[derive(Clone, Debug)]
+pub struct FloorGrid {
+    nx: usize,
+    nz: usize,
+    origin: Vec2,
+    /// Distance from the AGV's footprint centred on the cell to the nearest rack or wall.
+    clearance: Vec<f32>,
+}
+
+impl FloorGrid {
+    pub fn new(scene: &Scene) -> Self {
+        let (sx, sz) = (scene.room.size_x_m, scene.room.size_z_m);
+        let (nx, nz) = (
+            (sx / CELL_M).floor() as usize,
+            (sz / CELL_M).floor() as usize,
+        );
+        let origin = Vec2::new(-sx / 2.0, -sz / 2.0);
+        let half = Vec2::new(scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]);
+        let mut clearance = vec![0.0; nx * nz];
+        for j in 0..nz {
+            for i in 0..nx {
+                let c = origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M);
+                let to_walls = (sx / 2.0 - c.x.abs() - half.x).min(sz / 2.0 - c.y.abs() - half.y);
+                let to_racks = scene
+                    .racks
+                    .iter()
+                    .map(|r| {
+                        let rc = Vec2::new(r.center_m.0, r.center_m.1);
+                        let rh = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0;
+                        let d = ((c - rc).abs() - rh - half).max(Vec2::ZERO);
+                        let inside = (c - rc).abs().cmplt(rh + half).all();
+                        if inside { -1.0 } else { d.length() }
+                    })
+                    .fold(f32::INFINITY, f32::min);
+                clearance[j * nx + i] = to_walls.min(to_racks);
+            }
+        }
+        FloorGrid {
+            nx,
+            nz,
+            origin,
+            clearance,
+        }
+    }
+
+    fn cell_of(&self, p: Vec2) -> (usize, usize) {
+        let q = (p - self.origin) / CELL_M;
+        (
+            (q.x.max(0.0) as usize).min(self.nx - 1),
+            (q.y.max(0.0) as usize).min(self.nz - 1),
+        )
+    }
+
+    fn center(&self, (i, j): (usize, usize)) -> Vec2 {
+        self.origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M)
+    }
+
+    fn clearance(&self, (i, j): (usize, usize)) -> f32 {
+        self.clearance[j * self.nx + i]
+    }
+
+    fn free(&self, c: (usize, usize)) -> bool {
+        self.clearance(c) >= HARD_CLEARANCE_M
+    }
+
+    fn cost(&self, c: (usize, usize)) -> f32 {
+        1.0 + CLEARANCE_WEIGHT
+            * ((SOFT_CLEARANCE_M - self.clearance(c)) / SOFT_CLEARANCE_M).max(0.0)
+    }
+
+    /// The cheapest 8-connected path from `from` to `to` (no corner cutting), as floor
+    /// points from start to goal, with its cost in metres; `None` when unreachable.
+    pub fn plan(&self, from: Vec2, to: Vec2) -> Option<(Vec<Vec2>, f32)> {
+        let (start, goal) = (self.cell_of(from), self.cell_of(to));
+        let index = |c: (usize, usize)| c.1 * self.nx + c.0;
+        let mut best = vec![f32::INFINITY; self.nx * self.nz];
+        let mut came_from = vec![usize::MAX; self.nx * self.nz];
+        let mut open = BinaryHeap::new();
+        let h = |c: (usize, usize)| {
+            let (dx, dz) = (
+                (c.0 as f32 - goal.0 as f32).abs(),
+                (c.1 as f32 - goal.1 as f32).abs(),
+            );
+            CELL_M * (dx.max(dz) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dz))
+        };
+        best[index(start)] = 0.0;
+        open.push(Open {
+            f: h(start),
+            cell: start,
+        });
+        while let Some(Open { cell, .. }) = open.pop() {
+            if cell == goal {
+                let mut path = vec![to];
+                let mut k = index(goal);
+                while k != index(start) {
+                    k = came_from[k];
+                    path.push(self.center((k % self.nx, k / self.nx)));
+                }
+                path.push(from);
+                path.reverse();
+                return Some((path, best[index(goal)]));
+            }
+            let g = best[index(cell)];
+            for (di, dj) in [
+                (-1, 0),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (-1, 1),
+                (1, -1),
+                (1, 1),
+            ] {
+                let (ni, nj) = (cell.0 as i64 + di, cell.1 as i64 + dj);
+                if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
+                    continue;
+                }
+                let next = (ni as usize, nj as usize);
+                let diagonal = di != 0 && dj != 0;
+                let cuts_corner =
+                    diagonal && !(self.free((next.0, cell.1)) && self.free((cell.0, next.1)));
+                // The start and goal cells may sit in the soft margin; never in a rack.
+                if !(self.free(next) || next == goal) || cuts_corner {
+                    continue;
+                }
+                let step = if diagonal {
+                    std::f32::consts::SQRT_2
+                } else {
+                    1.0
+                } * CELL_M;
+                let cost = g + step * self.cost(next);
+                if cost < best[index(next)] {
+                    best[index(next)] = cost;
+                    came_from[index(next)] = index(cell);
+                    open.push(Open {
+                        f: cost + h(next),
+                        cell: next,
+                    });
+                }
+            }
+        }
+        None
+    }
+}
+
+#[derive(PartialEq)]
+struct Open {
+    f: f32,
+    cell: (usize, usize),
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .f
+            .total_cmp(&self.f)
+            .then_with(|| other.cell.cmp(&self.cell))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// The expert's controller for one env.
+pub struct Expert {
+    scene: Arc<Scene>,
+    grid: FloorGrid,
+    /// Targets left to visit, in order (scene indices).
+    order: Vec<usize>,
+    path: Vec<Vec2>,
+    path_target: Option<usize>,
+}
+
+impl Expert {
+    pub fn new(scene: Arc<Scene>) -> Self {
+        let grid = FloorGrid::new(&scene);
+        Expert {
+            scene,
+            grid,
+            order: Vec::new(),
+            path: Vec::new(),
+            path_target: None,
+        }
+    }
+
+    /// Plans the visiting order for the episode that `env` just started: the permutation
+    /// of targets with the cheapest sum of A* path costs.
+    pub fn begin_episode(&mut self, env: &mut Env) {
+        let targets = env.targets();
+        let start = xz(env.state().agv_position);
+        let points: Vec<Vec2> = targets.iter().map(|t| xz(t.center)).collect();
+        let n = points.len();
+        let cost = |a: Vec2, b: Vec2| self.grid.plan(a, b).map_or(f32::INFINITY, |p| p.1);
+        let from_start: Vec<f32> = points.iter().map(|p| cost(start, *p)).collect();
+        let between: Vec<Vec<f32>> = (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| {
+                        if i < j {
+                            cost(points[i], points[j])
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let pair = |i: usize, j: usize| if i < j { between[i][j] } else { between[j][i] };
+        let mut best = (f32::INFINITY, (0..n).collect::<Vec<_>>());
+        for order in permutations(n) {
+            let mut total = from_start[order[0]];
+            for w in order.windows(2) {
+                total += pair(w[0], w[1]);
+            }
+            if total < best.0 {
+                best = (total, order);
+            }
+        }
+        self.order = best.1;
+        self.path.clear();
+        self.path_target = None;
+    }
+
+    /// The action for `env`'s current state.
+    pub fn act(&mut self, env: &mut Env) -> [f32; 3] {
+        let targets = env.targets();
+        self.order.retain(|&i| !targets[i].collected);
+        let state = env.state();
+        let (pos, vel) = (xz(state.agv_position), xz(state.agv_velocity));
+        let Some(&next) = self.order.first() else {
+            return brake(
+                &self.scene,
+                vel,
+                state.uav_lift_m,
+                state.uav_vertical_speed_mps,
+                0.0,
+            );
+        };
+        let target = targets[next];
+        let goal = xz(target.center);
+        if self.path_target != Some(next) {
+            self.path = self
+                .grid
+                .plan(pos, goal)
+                .map_or_else(|| vec![pos, goal], |p| p.0);
+            self.path_target = Some(next);
+        }
+        let needs_uav = target.center.y - target.radius_m >= self.scene.agv_top_m();
+        let settled = pos.distance(goal) < SETTLE_M && vel.length() < SETTLE_MPS;
+        if needs_uav && settled {
+            // Below the target: hold the AGV, lift the UAV's centre to the target's height.
+            let lift_goal = target.center.y - self.scene.uav_docked_center_m();
+            return brake(
+                &self.scene,
+                vel - (goal - pos),
+                state.uav_lift_m,
+                state.uav_vertical_speed_mps,
+                lift_goal,
+            );
+        }
+        let [ax, az] = self.follow(pos, vel, goal);
+        let [_, _, ay] = brake(
+            &self.scene,
+            Vec2::ZERO,
+            state.uav_lift_m,
+            state.uav_vertical_speed_mps,
+            0.0,
+        );
+        [ax, az, ay]
+    }
+
+    /// Pure pursuit along the path with a speed profile: cruise, slow for sharp turns,
+    /// brake to stop at the goal.
+    fn follow(&self, pos: Vec2, vel: Vec2, goal: Vec2) -> [f32; 2] {
+        let agv = &self.scene.agv;
+        // Closest path point, then the point LOOKAHEAD_M further along.
+        let closest = (0..self.path.len())
+            .min_by(|&a, &b| {
+                self.path[a]
+                    .distance(pos)
+                    .total_cmp(&self.path[b].distance(pos))
+            })
+            .unwrap_or(0);
+        let rest = &self.path[closest..];
+        let mut ahead = goal;
+        let mut along = 0.0;
+        for w in rest.windows(2) {
+            along += w[0].distance(w[1]);
+            if along >= LOOKAHEAD_M {
+                ahead = w[1];
+                break;
+            }
+        }
+        // The sharpest turn within the next 3 m.
+        let mut turn = 0.0f32;
+        let mut along = 0.0;
+        for w in rest.windows(3) {
+            let (a, b) = (w[1] - w[0], w[2] - w[1]);
+            along += a.length();
+            if along > 3.0 {
+                break;
+            }
+            if a.length() > 0.0 && b.length() > 0.0 {
+                turn = turn.max(a.angle_to(b).abs());
+            }
+        }
+        let remaining: f32 = pos.distance(self.path[closest])
+            + self.path[closest..]
+                .windows(2)
+                .map(|w| w[0].distance(w[1]))
+                .sum::<f32>();
+        let brake_speed = (2.0 * BRAKE_SHARE * agv.max_accel_mps2 * remaining).sqrt();
+        let turn_speed = if turn > 0.6 {
+            TURN_SPEED_MPS
+        } else {
+            f32::INFINITY
+        };
+        let speed = (CRUISE_SHARE * agv.max_speed_mps)
+            .min(brake_speed)
+            .min(turn_speed);
+        let to = ahead - pos;
+        let desired = if to.length() > 1e-3 {
+            to.normalize() * speed.min(to.length() * VELOCITY_GAIN)
+        } else {
+            Vec2::ZERO
+        };
+        // Track the desired velocity and cancel the drag.
+        let accel = (desired - vel) * VELOCITY_GAIN + vel * agv.drag_per_s;
+        let a = accel / agv.max_accel_mps2;
+        [a.x.clamp(-1.0, 1.0), a.y.clamp(-1.0, 1.0)]
+    }
+}
+
+/// Stops the AGV (the velocity error `vel` → 0) and drives the UAV's lift to `lift_goal`.
+fn brake(scene: &Scene, vel: Vec2, lift: f32, lift_speed: f32, lift_goal: f32) -> [f32; 3] {
+    let a = (-vel * VELOCITY_GAIN + vel * scene.agv.drag_per_s) / scene.agv.max_accel_mps2;
+    let uav = &scene.uav;
+    let error = lift_goal - lift;
+    let stop_speed = (2.0 * 0.8 * uav.max_accel_mps2 * error.abs())
+        .sqrt()
+        .min(uav.max_speed_mps);
+    let desired = error.signum() * stop_speed.min(error.abs() * 4.0);
+    let az = (desired - lift_speed) * VELOCITY_GAIN / uav.max_accel_mps2;
+    [
+        a.x.clamp(-1.0, 1.0),
+        a.y.clamp(-1.0, 1.0),
+        az.clamp(-1.0, 1.0),
+    ]
+}
+
+fn xz(v: Vec3) -> Vec2 {
+    Vec2::new(v.x, v.z)
+}
+
+fn permutations(n: usize) -> Vec<Vec<usize>> {
+    if n == 0 {
+        return vec![Vec::new()];
+    }
+    let mut out = Vec::new();
+    for rest in permutations(n - 1) {
+        for i in 0..=rest.len() {
+            let mut p = rest.clone();
+            p.insert(i, n - 1);
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// What an expert run did; `expert` prints it.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ExpertStats {
+    pub scene: String,
+    pub seed: u64,
+    pub steps: u64,
+    pub episodes: u64,
+    pub finished_episodes: u64,
+    pub completed_episodes: u64,
+    pub collisions: u64,
+    /// Mean return and length of the finished episodes: the reference cost.
+    pub mean_episode_return: f64,
+    pub mean_episode_steps: f64,
+}
+
+/// Runs the expert for `steps` steps (episodes back to back, episode `e` seeded
+/// `derive_seed(seed, e)`), writing every step to `out` when given.
+pub fn run_expert(
+    scene: Arc<Scene>,
+    steps: u64,
+    seed: u64,
+    out: Option<&Path>,
+) -> std::io::Result<ExpertStats> {
+    let mut env = Env::new(scene.clone());
+    let mut expert = Expert::new(scene.clone());
+    let mut writer = match out {
+        Some(path) => Some(DemoWriter::create(
+            path,
+            &DemoHeader::new(&scene, seed, "planner"),
+        )?),
+        None => None,
+    };
+    let mut stats = ExpertStats {
+        scene: scene.name.clone(),
+        seed,
+        ..Default::default()
+    };
+    let (mut returns, mut lengths) = (0.0, 0.0);
+    let mut need_reset = true;
+    let mut obs = Vec::new();
+    for _ in 0..steps {
+        if need_reset {
+            let episode_seed = derive_seed(seed, stats.episodes);
+            env.reset_in_place(episode_seed);
+            expert.begin_episode(&mut env);
+            if let Some(w) = writer.as_mut() {
+                w.begin_episode(stats.episodes, episode_seed)?;
+            }
+            stats.episodes += 1;
+            need_reset = false;
+        }
+        obs.clear();
+        obs.extend_from_slice(env.observation());
+        let step_in_episode = env.episode().step;
+        let action = expert.act(&mut env);
+        let t = env.step_in_place(action);
+        if let Some(w) = writer.as_mut() {
+            w.step(&DemoStep {
+                episode: stats.episodes - 1,
+                step: step_in_episode,
+                obs: obs.clone(),
+                action,
+                reward: t.reward,
+                terms: t.info,
+                terminated: t.terminated,
+                truncated: t.truncated,
+            })?;
+        }
+        stats.steps += 1;
+        stats.collisions += u64::from(t.info.new_collisions);
+        if t.terminated || t.truncated {
+            stats.finished_episodes += 1;
+            stats.completed_episodes += u64::from(t.terminated);
+            returns += t.episode.episode_return;
+            lengths += f64::from(t.episode.step);
+            need_reset = true;
+        }
+    }
+    if let Some(mut w) = writer {
+        w.flush()?;
+    }
+    if stats.finished_episodes > 0 {
+        stats.mean_episode_return = returns / stats.finished_episodes as f64;
+        stats.mean_episode_steps = lengths / stats.finished_episodes as f64;
+    }
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn there_are_n_factorial_permutations() {
+        let p = permutations(3);
+        assert_eq!(p.len(), 6);
+        let mut sorted = p.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), 6);
+    }
+}
