@@ -38,6 +38,37 @@ pub enum Command {
         #[arg(long, value_enum, default_value = "follow")]
         camera: Camera,
     },
+    /// Opens the window in record mode: every step you drive goes to a demo file.
+    Record {
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        /// The demo file (default: demos/human-<scene>-<time>.ron).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop after this many recorded steps (paper §4.2.1: 10,000).
+        #[arg(long, default_value_t = 10_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "follow")]
+        camera: Camera,
+    },
+    /// Plays a demo file back in the window.
+    Replay {
+        file: PathBuf,
+        /// The scene (default: scenes/<the demo's scene name>.ron).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Steps per tick (1 = real time; + and - change it in the window).
+        #[arg(long, default_value_t = 1)]
+        speed: usize,
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "follow")]
+        camera: Camera,
+    },
     /// Runs episodes back to back under a fixed policy and prints their statistics.
     Rollout {
         #[arg(long, default_value = DEFAULT_SCENE)]
@@ -135,8 +166,26 @@ pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
 
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
-        None => open_window(Path::new(DEFAULT_SCENE), 0, None, Camera::Follow),
-        Some(Command::Play { scene, seed, screenshot, camera }) => open_window(&scene, seed, screenshot, camera),
+        None => open_window(WindowArgs::drive(Path::new(DEFAULT_SCENE), 0, None, Camera::Follow)),
+        Some(Command::Play { scene, seed, screenshot, camera }) => {
+            open_window(WindowArgs::drive(&scene, seed, screenshot, camera))
+        }
+        Some(Command::Record { scene, out, steps, seed, screenshot, camera }) => {
+            let name = scene.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
+            let stamp = crate::demo::utc_now_iso8601().replace([':', '-'], "");
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("demos/human-{name}-{stamp}.ron")));
+            let mut args = WindowArgs::drive(&scene, seed, screenshot, camera);
+            args.record = Some((out, steps));
+            open_window(args)
+        }
+        Some(Command::Replay { file, scene, speed, screenshot, camera }) => {
+            crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).and_then(|demo| {
+                let scene = scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", demo.header.scene)));
+                let mut args = WindowArgs::drive(&scene, demo.header.seed, screenshot, camera);
+                args.replay = Some((demo, speed));
+                open_window(args)
+            })
+        }
         Some(Command::Rollout { scene, policy, steps, seed, json }) => {
             load_scene(&scene).map(|scene| {
                 let stats = rollout(scene, policy, steps, seed);
@@ -235,35 +284,59 @@ pub fn run(cli: Cli) -> ExitCode {
     }
 }
 
+/// What the window is opened with, from the command line.
+pub struct WindowArgs {
+    pub scene: PathBuf,
+    pub seed: u64,
+    pub screenshot: Option<PathBuf>,
+    pub camera: Camera,
+    pub record: Option<(PathBuf, u64)>,
+    pub replay: Option<(crate::demo::Demo, usize)>,
+}
+
+impl WindowArgs {
+    fn drive(scene: &Path, seed: u64, screenshot: Option<PathBuf>, camera: Camera) -> Self {
+        WindowArgs {
+            scene: scene.to_path_buf(),
+            seed,
+            screenshot,
+            camera,
+            record: None,
+            replay: None,
+        }
+    }
+}
+
 #[cfg(feature = "window")]
-fn open_window(
-    scene_path: &Path,
-    seed: u64,
-    screenshot: Option<PathBuf>,
-    camera: Camera,
-) -> Result<(), String> {
+fn open_window(args: WindowArgs) -> Result<(), String> {
     use crate::window::camera::CameraChoice;
-    let scene = load_scene(scene_path)?;
-    crate::window::run(crate::window::WindowOptions {
+    use crate::window::{ModeOptions, WindowOptions};
+    let scene = load_scene(&args.scene)?;
+    let mode = match (args.record, args.replay) {
+        (Some((out, steps)), _) => ModeOptions::Record { out, steps },
+        (None, Some((demo, speed))) => ModeOptions::Replay {
+            demo: Box::new(demo),
+            speed,
+        },
+        (None, None) => ModeOptions::Drive,
+    };
+    crate::window::run(WindowOptions {
         scene,
-        scene_path: scene_path.to_path_buf(),
-        seed,
-        screenshot,
-        camera: match camera {
+        scene_path: args.scene,
+        seed: args.seed,
+        screenshot: args.screenshot,
+        camera: match args.camera {
             Camera::Follow => CameraChoice::Follow,
             Camera::Orbit => CameraChoice::Orbit,
             Camera::TopDown => CameraChoice::TopDown,
         },
+        mode,
     })
+    .map_err(|e| format!("error: {e}"))
 }
 
 #[cfg(not(feature = "window"))]
-fn open_window(
-    _scene_path: &Path,
-    _seed: u64,
-    _screenshot: Option<PathBuf>,
-    _camera: Camera,
-) -> Result<(), String> {
+fn open_window(_args: WindowArgs) -> Result<(), String> {
     Err(
         "this agvuav was built without the window (`--no-default-features`): rebuild with the \
          default features to open it, or use `agvuav rollout` / `agvuav bench env`"

@@ -223,3 +223,127 @@ fn gamepad_sticks_pass_analog_values_through_and_unplugging_is_seen() {
     assert_eq!(pilot.pads, 0);
     assert_eq!(pilot.source, InputSource::None);
 }
+
+#[test]
+fn replay_screenshot_shows_the_coalition_and_every_target() {
+    let out = std::env::temp_dir().join(format!("agvuav-replay-{}.png", std::process::id()));
+    under_xvfb(&[
+        "replay",
+        "demos/planner-small.ron",
+        "--camera",
+        "top-down",
+        "--screenshot",
+        out.to_str().unwrap(),
+    ]);
+    let (_, _, pixels) = read_png(&out);
+    let scene = Scene::load(&repo("scenes/small.ron")).unwrap();
+    let mut wanted = vec![("AGV", [0.0, 0.65, 0.95]), ("UAV", [1.0, 0.85, 0.0])];
+    wanted.extend(scene.targets.iter().map(|t| (t.name.as_str(), t.color_rgb)));
+    for (name, color) in wanted {
+        let n = pixels_like(&pixels, color);
+        assert!(
+            n >= 15,
+            "{name}: only {n} pixels of its colour in {}",
+            out.display()
+        );
+    }
+}
+
+#[test]
+fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
+    use agvuav::demo::{Demo, DemoHeader, DemoWriter};
+    use agvuav::sim::SimPlugin;
+    use agvuav::window::driver::{Mode, Session};
+    use agvuav::window::recorder::Recorder;
+    use bevy::time::TimeUpdateStrategy;
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    let scene = Arc::new(Scene::load(&repo("scenes/small.ron")).unwrap());
+    let out = std::env::temp_dir().join(format!("agvuav-unplug-{}.ron", std::process::id()));
+    let writer = DemoWriter::create(&out, &DemoHeader::new(&scene, 0, "test")).unwrap();
+    // The window's session without the renderer: one fixed step per update.
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        InputPlugin,
+        TransformPlugin,
+        SimPlugin {
+            scene: scene.clone(),
+        },
+    ));
+    app.insert_resource(Time::<Fixed>::from_hz(50.0));
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+        20,
+    )));
+    app.insert_resource(Session::new(Mode::Record, 0));
+    app.insert_resource(Recorder::new(writer, 10_000));
+    app.add_plugins((
+        agvuav::window::input::plugin,
+        agvuav::window::driver::plugin,
+        agvuav::window::recorder::plugin,
+    ));
+    app.update();
+    let pad = app.world_mut().spawn_empty().id();
+    plug(
+        &mut app,
+        pad,
+        GamepadConnection::Connected {
+            name: "test pad".into(),
+            vendor_id: None,
+            product_id: None,
+        },
+    );
+    axis(&mut app, pad, GamepadAxis::LeftStickX, 0.8);
+    for _ in 0..60 {
+        app.update();
+    }
+    let recorded = app.world().resource::<Recorder>().recorded();
+    assert!(recorded >= 50, "recording runs: {recorded} steps");
+    assert!(
+        app.world()
+            .resource::<agvuav::sim::episode::EpisodeState>()
+            .step
+            > 0
+    );
+
+    plug(&mut app, pad, GamepadConnection::Disconnected);
+    let at_unplug = app.world().resource::<Recorder>().recorded();
+    for _ in 0..30 {
+        app.update();
+    }
+    let session = app.world().resource::<Session>();
+    assert!(session.paused, "unplugging pauses the recording");
+    assert!(
+        session
+            .notice
+            .as_deref()
+            .unwrap_or("")
+            .contains("unplugged")
+    );
+    let kept = app.world().resource::<Recorder>().recorded();
+    assert!(
+        kept <= at_unplug + 1,
+        "nothing is recorded while paused ({at_unplug} → {kept})"
+    );
+    // Every recorded step is on disk already, complete.
+    let demo = Demo::load(&out).unwrap();
+    assert_eq!(demo.steps.len() as u64, kept);
+    assert!(!demo.truncated);
+    assert!(
+        demo.steps[5..45]
+            .iter()
+            .all(|s| (s.action[0] - 0.8).abs() < 1e-3),
+        "the stick was recorded"
+    );
+
+    // P resumes with the keyboard.
+    press(&mut app, KeyCode::KeyP, ButtonState::Pressed);
+    app.update();
+    press(&mut app, KeyCode::KeyP, ButtonState::Released);
+    for _ in 0..20 {
+        app.update();
+    }
+    assert!(!app.world().resource::<Session>().paused);
+    assert!(app.world().resource::<Recorder>().recorded() > kept + 10);
+}

@@ -1,13 +1,18 @@
-//! Steps the simulation from `FixedUpdate` at the scene's rate with the pilot's action,
-//! starts the next episode when one ends, and handles pause (`P`) and reset (`Backspace`).
+//! Steps the simulation from `FixedUpdate` at the scene's rate: with the pilot's action
+//! (drive and record modes) or the demo's (replay mode). It starts the next episode when
+//! one ends and handles pause (`P`), reset (`Backspace`) and single steps (`N`, paused).
 
 use super::input::PilotInput;
+use super::recorder::Recorder;
+use super::replay::Replayer;
 use crate::rng::derive_seed;
 use crate::sim::episode::EpisodeState;
+use crate::sim::sensors::Observation;
 use crate::sim::{Control, SimCommand, SimStep};
 use bevy::prelude::*;
 
-pub(super) fn plugin(app: &mut App) {
+/// Runs the session: needs [`Session`], Bevy's input, and the sim plugin.
+pub fn plugin(app: &mut App) {
     app.add_systems(PostStartup, start_first_episode);
     app.add_systems(Update, session_keys);
     app.add_systems(FixedUpdate, step_simulation);
@@ -18,12 +23,18 @@ pub(super) fn plugin(app: &mut App) {
 pub enum Mode {
     /// The pilot drives with keyboard or gamepad.
     Drive,
+    /// The pilot drives and every step goes to a demo file.
+    Record,
+    /// A demo file's actions drive, step by step or at speed.
+    Replay,
 }
 
 impl Mode {
     pub fn label(&self) -> &'static str {
         match self {
             Mode::Drive => "drive",
+            Mode::Record => "record",
+            Mode::Replay => "replay",
         }
     }
 }
@@ -38,33 +49,48 @@ pub struct Session {
     /// Episodes started so far.
     pub episodes: u64,
     pub reset_requested: bool,
+    /// One step is due while paused (`N`).
+    pub single_step: bool,
     /// The action applied at the last step.
     pub last_action: [f32; 3],
+    /// Why the session paused itself, shown in the HUD.
+    pub notice: Option<String>,
 }
 
 impl Session {
-    pub fn new(seed: u64) -> Self {
+    pub fn new(mode: Mode, seed: u64) -> Self {
         Session {
-            mode: Mode::Drive,
+            mode,
             paused: false,
             seed,
             episodes: 0,
             reset_requested: false,
+            single_step: false,
             last_action: [0.0; 3],
+            notice: None,
         }
     }
 }
 
 fn begin_episode(world: &mut World) {
-    let seed = {
+    let (index, seed, restart) = {
         let mut session = world.resource_mut::<Session>();
-        let seed = derive_seed(session.seed, session.episodes);
+        let index = session.episodes;
         session.episodes += 1;
-        session.reset_requested = false;
-        seed
+        let restart = std::mem::take(&mut session.reset_requested);
+        (index, derive_seed(session.seed, index), restart)
+    };
+    // A replay starts each of the demo's episodes from the seed it was recorded with.
+    let seed = match world.get_resource_mut::<Replayer>() {
+        Some(mut replay) => replay.enter_episode(restart).unwrap_or(seed),
+        None => seed,
     };
     *world.resource_mut::<SimCommand>() = SimCommand::Reset { seed };
     world.run_schedule(SimStep);
+    world.clear_trackers();
+    if let Some(mut recorder) = world.get_resource_mut::<Recorder>() {
+        recorder.begin_episode(index, seed);
+    }
 }
 
 fn start_first_episode(world: &mut World) {
@@ -74,24 +100,70 @@ fn start_first_episode(world: &mut World) {
 fn session_keys(keys: Res<ButtonInput<KeyCode>>, mut session: ResMut<Session>) {
     if keys.just_pressed(KeyCode::KeyP) {
         session.paused = !session.paused;
+        session.notice = None;
     }
     if keys.just_pressed(KeyCode::Backspace) {
         session.reset_requested = true;
     }
+    if keys.just_pressed(KeyCode::KeyN) && session.paused {
+        session.single_step = true;
+    }
 }
 
 fn step_simulation(world: &mut World) {
-    let session = world.resource::<Session>();
-    if session.reset_requested || world.resource::<EpisodeState>().done() {
-        begin_episode(world);
-        return;
+    let pilot = *world.resource::<PilotInput>();
+    if let Some(mut recorder) = world.get_resource_mut::<Recorder>() {
+        if let Some(notice) = recorder.check_pads(&pilot) {
+            let mut session = world.resource_mut::<Session>();
+            session.paused = true;
+            session.notice = Some(notice);
+        }
     }
-    if session.paused {
-        return;
+    let steps = world
+        .get_resource::<Replayer>()
+        .map_or(1, |r| r.steps_per_tick());
+    for _ in 0..steps {
+        let session = world.resource::<Session>();
+        let replay_moves_on = world
+            .get_resource::<Replayer>()
+            .is_some_and(|r| r.starts_new_episode());
+        if session.reset_requested || world.resource::<EpisodeState>().done() || replay_moves_on {
+            begin_episode(world);
+            return;
+        }
+        let session = world.resource::<Session>();
+        if session.paused && !session.single_step {
+            return;
+        }
+        world.resource_mut::<Session>().single_step = false;
+        let obs_now = world.resource::<Observation>().0.clone();
+        let action = match world.get_resource_mut::<Replayer>() {
+            Some(mut replay) => match replay.next_action(&obs_now) {
+                Some(action) => action,
+                None => {
+                    let mut session = world.resource_mut::<Session>();
+                    session.paused = true;
+                    session.notice = Some("the demo has ended".into());
+                    return;
+                }
+            },
+            None => pilot.action,
+        };
+        let obs_before = world.get_resource::<Recorder>().map(|_| obs_now);
+        let step_before = world.resource::<EpisodeState>().step;
+        world.resource_mut::<Session>().last_action = action;
+        world.resource_mut::<Control>().action = action;
+        *world.resource_mut::<SimCommand>() = SimCommand::Step;
+        world.run_schedule(SimStep);
+        if let Some(obs) = obs_before {
+            let info = *world.resource::<crate::sim::episode::StepInfo>();
+            let episode = *world.resource::<EpisodeState>();
+            let mut recorder = world.resource_mut::<Recorder>();
+            recorder.record(obs, step_before, action, info, episode);
+            if recorder.finished() {
+                world.write_message(AppExit::Success);
+                return;
+            }
+        }
     }
-    let action = world.resource::<PilotInput>().action;
-    world.resource_mut::<Session>().last_action = action;
-    world.resource_mut::<Control>().action = action;
-    *world.resource_mut::<SimCommand>() = SimCommand::Step;
-    world.run_schedule(SimStep);
 }

@@ -4,6 +4,8 @@
 use super::camera::CameraMode;
 use super::driver::Session;
 use super::input::PilotInput;
+use super::recorder::Recorder;
+use super::replay::Replayer;
 use crate::sim::SimScene;
 use crate::sim::episode::{EpisodeState, StepInfo};
 use bevy::prelude::*;
@@ -20,7 +22,9 @@ const CONTROLS: &[(&str, &str)] = &[
     ("C", "cycle camera (follow, orbit, top-down)"),
     ("mouse drag, wheel", "orbit, zoom"),
     ("G", "show rays"),
-    ("P", "pause"),
+    ("P", "pause (N: one step while paused)"),
+    ("Delete", "discard the episode (record)"),
+    ("+ / -", "replay faster, slower"),
     ("Backspace", "reset the episode"),
 ];
 
@@ -32,6 +36,8 @@ fn draw_hud(
     info: Res<StepInfo>,
     pilot: Res<PilotInput>,
     camera: Res<CameraMode>,
+    recorder: Option<Res<Recorder>>,
+    replay: Option<Res<Replayer>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     egui::Window::new("agvuav")
@@ -44,6 +50,28 @@ fn draw_hud(
                 session.mode.label(),
                 camera.label()
             ));
+            if let Some(notice) = &session.notice {
+                ui.colored_label(egui::Color32::YELLOW, notice);
+            }
+            if let Some(r) = &recorder {
+                ui.label(format!("recorded {} / {}", r.recorded(), r.target_steps));
+                ui.add(egui::ProgressBar::new(
+                    r.recorded() as f32 / r.target_steps.max(1) as f32,
+                ));
+                ui.label(format!("to {}", r.path().display()));
+            }
+            if let Some(r) = &replay {
+                ui.label(format!(
+                    "replay step {} / {}   speed ×{}",
+                    r.cursor,
+                    r.demo.steps.len(),
+                    r.speed
+                ));
+                ui.label(format!(
+                    "largest difference from the recording {:.1e}",
+                    r.max_divergence
+                ));
+            }
             ui.label(format!(
                 "episode {}   step {} / {}",
                 session.episodes, episode.step, scene.episode.max_steps

@@ -3,13 +3,16 @@
 //! stepping [`SimStep`](crate::sim::SimStep) from `FixedUpdate` at the scene's rate.
 
 pub mod camera;
-mod driver;
+pub mod driver;
 mod hud;
 pub mod input;
 mod rays;
+pub mod recorder;
 mod render;
+pub mod replay;
 mod screenshot;
 
+use crate::demo::{Demo, DemoHeader, DemoWriter};
 use crate::scene::Scene;
 use crate::sim::SimPlugin;
 use bevy::prelude::*;
@@ -31,6 +34,29 @@ pub struct WindowOptions {
     pub screenshot: Option<PathBuf>,
     /// The camera to start with.
     pub camera: camera::CameraChoice,
+    pub mode: ModeOptions,
+}
+
+/// Drive, record to a file, or replay a file.
+#[derive(Clone, Debug)]
+pub enum ModeOptions {
+    Drive,
+    Record { out: PathBuf, steps: u64 },
+    Replay { demo: Box<Demo>, speed: usize },
+}
+
+/// A demo replays only on a scene with its observation layout.
+fn check_replay_scene(scene: &Scene, demo: &Demo) -> Result<(), String> {
+    {
+        demo.check_layout(&crate::sim::obs::ObsLayout::for_scene(scene))?;
+        if demo.header.scene_hash != scene.content_hash() {
+            warn!(
+                "the demo was recorded on another version of scene {:?}: the replay may drift",
+                demo.header.scene
+            );
+        }
+        Ok(())
+    }
 }
 
 /// Opens the window and runs until it is closed.
@@ -59,7 +85,23 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
     app.insert_resource(Time::<Fixed>::from_hz(f64::from(
         options.scene.physics.step_hz,
     )));
-    app.insert_resource(Session::new(options.seed));
+    match options.mode {
+        ModeOptions::Drive => {
+            app.insert_resource(Session::new(Mode::Drive, options.seed));
+        }
+        ModeOptions::Record { out, steps } => {
+            let header = DemoHeader::new(&options.scene, options.seed, "human");
+            let writer = DemoWriter::create(&out, &header)
+                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            app.insert_resource(Session::new(Mode::Record, options.seed));
+            app.insert_resource(recorder::Recorder::new(writer, steps));
+        }
+        ModeOptions::Replay { demo, speed } => {
+            check_replay_scene(&options.scene, &demo)?;
+            app.insert_resource(Session::new(Mode::Replay, demo.header.seed));
+            app.insert_resource(replay::Replayer::new(*demo, speed));
+        }
+    }
     let size = options.scene.room.size_x_m.max(options.scene.room.size_z_m);
     app.insert_resource(options.camera.mode(size));
     if let Some(path) = options.screenshot.clone() {
@@ -70,11 +112,27 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         camera::plugin,
         input::plugin,
         driver::plugin,
+        recorder::plugin,
+        replay::plugin,
         rays::plugin,
         hud::plugin,
         screenshot::plugin,
     ));
-    match app.run() {
+    let exit = app.run();
+    if let Some(recorder) = app.world().get_resource::<recorder::Recorder>() {
+        println!(
+            "recorded {} steps to {}",
+            recorder.recorded(),
+            recorder.path().display()
+        );
+        if let Some(e) = &recorder.error {
+            return Err(format!(
+                "recording stopped: cannot write {}: {e}",
+                recorder.path().display()
+            ));
+        }
+    }
+    match exit {
         AppExit::Success => Ok(()),
         AppExit::Error(code) => Err(format!("the window exited with code {code}")),
     }

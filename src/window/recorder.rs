@@ -1,0 +1,120 @@
+//! Record mode: every step the pilot drives goes to a demo file as it happens, with
+//! progress `recorded / target` in the HUD. `Delete` throws the current episode away;
+//! unplugging a gamepad pauses the recording (nothing recorded is lost); the app exits
+//! when the target is reached.
+
+use super::driver::Session;
+use super::input::PilotInput;
+use crate::demo::{DemoStep, DemoWriter};
+use crate::sim::episode::{EpisodeState, StepInfo};
+use bevy::prelude::*;
+
+/// Adds the discard key; the driver does the recording.
+pub fn plugin(app: &mut App) {
+    app.add_systems(Update, discard_key.run_if(resource_exists::<Recorder>));
+}
+
+/// The open demo file and the recording's progress.
+#[derive(Resource)]
+pub struct Recorder {
+    writer: DemoWriter,
+    pub target_steps: u64,
+    episode: u64,
+    unplugs_seen: u64,
+    /// The last write error, if any (recording stops then).
+    pub error: Option<String>,
+}
+
+impl Recorder {
+    pub fn new(writer: DemoWriter, target_steps: u64) -> Self {
+        Recorder {
+            writer,
+            target_steps,
+            episode: 0,
+            unplugs_seen: 0,
+            error: None,
+        }
+    }
+
+    pub fn recorded(&self) -> u64 {
+        self.writer.kept_steps()
+    }
+
+    pub fn path(&self) -> &std::path::Path {
+        self.writer.path()
+    }
+
+    pub fn finished(&self) -> bool {
+        self.recorded() >= self.target_steps || self.error.is_some()
+    }
+
+    pub(super) fn begin_episode(&mut self, index: u64, seed: u64) {
+        self.episode = index;
+        let result = self.writer.begin_episode(index, seed);
+        self.keep(result);
+    }
+
+    pub(super) fn record(
+        &mut self,
+        obs: Vec<f32>,
+        step: u32,
+        action: [f32; 3],
+        info: StepInfo,
+        episode: EpisodeState,
+    ) {
+        if self.finished() {
+            return;
+        }
+        let line = DemoStep {
+            episode: self.episode,
+            step,
+            obs,
+            action,
+            reward: info.reward,
+            terms: info,
+            terminated: episode.terminated,
+            truncated: episode.truncated,
+        };
+        let result = self.writer.step(&line);
+        self.keep(result);
+        if self.finished() {
+            let result = self.writer.flush();
+            self.keep(result);
+        }
+    }
+
+    /// A pad unplugged since the last check pauses the recording: returns why.
+    pub(super) fn check_pads(&mut self, pilot: &PilotInput) -> Option<String> {
+        if pilot.unplugs == self.unplugs_seen {
+            return None;
+        }
+        self.unplugs_seen = pilot.unplugs;
+        let result = self.writer.flush();
+        self.keep(result);
+        Some(format!(
+            "gamepad unplugged: recording paused with {} steps safe in {}; plug it back (or use the keyboard) and press P",
+            self.recorded(),
+            self.path().display()
+        ))
+    }
+
+    fn keep(&mut self, result: std::io::Result<()>) {
+        if let Err(e) = result {
+            error!("cannot write {}: {e}", self.path().display());
+            self.error = Some(e.to_string());
+        }
+    }
+}
+
+fn discard_key(
+    keys: Res<ButtonInput<KeyCode>>,
+    mut recorder: ResMut<Recorder>,
+    mut session: ResMut<Session>,
+) {
+    if keys.just_pressed(KeyCode::Delete) {
+        let result = recorder.writer.discard_episode();
+        recorder.keep(result);
+        session.reset_requested = true;
+        session.notice = Some("episode discarded".into());
+    }
+}
