@@ -112,12 +112,13 @@ fn session_keys(keys: Res<ButtonInput<KeyCode>>, mut session: ResMut<Session>) {
 
 fn step_simulation(world: &mut World) {
     let pilot = *world.resource::<PilotInput>();
-    if let Some(mut recorder) = world.get_resource_mut::<Recorder>() {
-        if let Some(notice) = recorder.check_pads(&pilot) {
-            let mut session = world.resource_mut::<Session>();
-            session.paused = true;
-            session.notice = Some(notice);
-        }
+    let notice = world
+        .get_resource_mut::<Recorder>()
+        .and_then(|mut r| r.check_pads(&pilot));
+    if let Some(notice) = notice {
+        let mut session = world.resource_mut::<Session>();
+        session.paused = true;
+        session.notice = Some(notice);
     }
     let steps = world
         .get_resource::<Replayer>()
