@@ -37,6 +37,9 @@ pub enum Command {
         /// The camera to start with (`C` cycles in the window).
         #[arg(long, value_enum, default_value = "follow")]
         camera: Camera,
+        /// Start with the ray casts shown (`G` toggles them).
+        #[arg(long)]
+        rays: bool,
     },
     /// Opens the window in record mode: every step you drive goes to a demo file.
     Record {
@@ -167,8 +170,10 @@ pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         None => open_window(WindowArgs::drive(Path::new(DEFAULT_SCENE), 0, None, Camera::Follow)),
-        Some(Command::Play { scene, seed, screenshot, camera }) => {
-            open_window(WindowArgs::drive(&scene, seed, screenshot, camera))
+        Some(Command::Play { scene, seed, screenshot, camera, rays }) => {
+            let mut args = WindowArgs::drive(&scene, seed, screenshot, camera);
+            args.rays = rays;
+            open_window(args)
         }
         Some(Command::Record { scene, out, steps, seed, screenshot, camera }) => {
             let name = scene.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
@@ -292,6 +297,7 @@ pub struct WindowArgs {
     pub camera: Camera,
     pub record: Option<(PathBuf, u64)>,
     pub replay: Option<(crate::demo::Demo, usize)>,
+    pub rays: bool,
 }
 
 impl WindowArgs {
@@ -303,6 +309,7 @@ impl WindowArgs {
             camera,
             record: None,
             replay: None,
+            rays: false,
         }
     }
 }
@@ -331,6 +338,7 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
             Camera::TopDown => CameraChoice::TopDown,
         },
         mode,
+        show_rays: args.rays,
     })
     .map_err(|e| format!("error: {e}"))
 }

@@ -35,6 +35,8 @@ pub struct WindowOptions {
     /// The camera to start with.
     pub camera: camera::CameraChoice,
     pub mode: ModeOptions,
+    /// Start with the ray gizmos on.
+    pub show_rays: bool,
 }
 
 /// Drive, record to a file, or replay a file.
@@ -107,6 +109,7 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
     if let Some(path) = options.screenshot.clone() {
         app.insert_resource(screenshot::ScreenshotRequest::new(path));
     }
+    app.insert_resource(rays::ShowRays(options.show_rays));
     app.add_plugins((
         render::plugin,
         camera::plugin,
