@@ -105,6 +105,13 @@ pub enum Command {
         #[command(subcommand)]
         what: DemoCommand,
     },
+    /// The paper's Fig. 1 task: PPO-CMA, PPO and the unclipped surrogate on reward −‖a‖².
+    Toy {
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
@@ -264,6 +271,44 @@ pub fn run(cli: Cli) -> ExitCode {
                     );
                 }
             })
+        }
+        Some(Command::Toy { seed, json }) => {
+            use crate::learn::toy::{ToyConfig, ToyMethod, mean_norm, run_toy};
+            let config = ToyConfig::default();
+            let run = |m| run_toy(m, &config, seed);
+            let (cma, cma_last) = run(ToyMethod::PpoCma);
+            let (ppo, ppo_last) = run(ToyMethod::Ppo);
+            let (pg, pg_last) = run(ToyMethod::PolicyGradient);
+            let summary = serde_json::json!({
+                "iterations": config.iterations,
+                "initial_mean_norm": mean_norm(&cma[0]),
+                "ppo_cma_final_mean_norm": mean_norm(&cma_last),
+                "ppo_cma_final_std": cma_last.std,
+                "ppo_final_mean_norm": mean_norm(&ppo_last),
+                "ppo_final_std": ppo_last.std,
+                "pg_final_mean_norm": mean_norm(&pg_last),
+                "pg_final_std": pg_last.std,
+                "ppo_cma_mean_norm": cma.iter().map(mean_norm).collect::<Vec<_>>(),
+                "ppo_mean_norm": ppo.iter().map(mean_norm).collect::<Vec<_>>(),
+                "pg_mean_norm": pg.iter().map(mean_norm).collect::<Vec<_>>(),
+            });
+            if json {
+                println!("{summary}");
+            } else {
+                println!(
+                    "Fig. 1 task, {} iterations from ‖μ‖ = {:.3}: PPO-CMA ends at ‖μ‖ = {:.4} (σ {:.4}), \
+                     PPO {:.4} (σ {:.4}), unclipped surrogate {:.4} (σ {:.4})",
+                    config.iterations,
+                    mean_norm(&cma[0]),
+                    mean_norm(&cma_last),
+                    cma_last.std[0],
+                    mean_norm(&ppo_last),
+                    ppo_last.std[0],
+                    mean_norm(&pg_last),
+                    pg_last.std[0]
+                );
+            }
+            Ok(())
         }
         Some(Command::Bench { what: BenchCommand::Env { scene, envs, seconds, json } }) => {
             load_scene(&scene).map(|scene| {
