@@ -7,6 +7,7 @@ pub mod bench;
 pub mod cli;
 pub mod demo;
 pub mod expert;
+pub mod gym;
 pub mod learn;
 pub mod rng;
 pub mod rollout;

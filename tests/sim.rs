@@ -724,3 +724,65 @@ fn the_shipped_planner_demos_load_and_match_their_scenes() {
         assert!(demo.steps.iter().all(|st| st.terms.new_collisions == 0));
     }
 }
+
+// ---- gymnasium ports against golden trajectories ----
+
+fn fixture(name: &str) -> serde_json::Value {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name);
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn check_against<E: agvuav::gym::GymEnv>(name: &str, make: impl Fn(&[f64]) -> E) {
+    let data = fixture(name);
+    let mut terminated_seen = false;
+    for (e, ep) in data["episodes"].as_array().unwrap().iter().enumerate() {
+        let state: Vec<f64> = ep["initial_state"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let mut env = make(&state);
+        let f = |v: &serde_json::Value| v.as_f64().unwrap() as f32;
+        for (t, action) in ep["actions"].as_array().unwrap().iter().enumerate() {
+            let a: Vec<f32> = action.as_array().unwrap().iter().map(f).collect();
+            let (obs, reward, terminated) = env.step(&a);
+            let want: Vec<f32> = ep["obs"][t].as_array().unwrap().iter().map(f).collect();
+            for (got, want) in obs.iter().zip(&want) {
+                assert!(
+                    (got - want).abs() <= 1e-5,
+                    "{name} episode {e} step {t}: obs {obs:?} vs {want:?}"
+                );
+            }
+            assert!(
+                (reward - f(&ep["rewards"][t])).abs() <= 1e-5,
+                "{name} episode {e} step {t}: reward"
+            );
+            assert_eq!(
+                terminated,
+                ep["terminated"][t].as_bool().unwrap(),
+                "{name} episode {e} step {t}"
+            );
+            terminated_seen |= terminated;
+        }
+    }
+    if name.contains("mountain") {
+        assert!(terminated_seen, "the car fixture reaches the goal");
+    }
+}
+
+#[test]
+fn pendulum_matches_gymnasium_to_1e_5() {
+    check_against("gym-pendulum.json", |s| {
+        agvuav::gym::Pendulum::from_state(s[0], s[1])
+    });
+}
+
+#[test]
+fn mountain_car_continuous_matches_gymnasium_to_1e_5() {
+    check_against("gym-mountain-car-continuous.json", |s| {
+        agvuav::gym::MountainCarContinuous::from_state(s[0] as f32, s[1] as f32)
+    });
+}
