@@ -112,6 +112,25 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Trains PPO-CMA or PPO on a gym port (the paper's §4.1 check).
+    Gym {
+        #[arg(long, value_enum, default_value = "pendulum")]
+        env: GymTask,
+        #[arg(long, value_enum, default_value = "ppo-cma")]
+        algo: crate::learn::gym_train::Algo,
+        #[arg(long, default_value_t = 50)]
+        iterations: usize,
+        #[arg(long, default_value_t = 4000)]
+        samples: usize,
+        /// Policy learning rate (default: the algorithm's).
+        #[arg(long)]
+        lr: Option<f64>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print one JSON object (every iteration's report) at the end.
+        #[arg(long)]
+        json: bool,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
@@ -144,6 +163,13 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// The gym ports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GymTask {
+    Pendulum,
+    MountainCar,
 }
 
 /// The window's starting camera.
@@ -271,6 +297,32 @@ pub fn run(cli: Cli) -> ExitCode {
                     );
                 }
             })
+        }
+        Some(Command::Gym { env, algo, iterations, samples, lr, seed, json }) => {
+            use crate::learn::gym_train::{GymTrainConfig, train_gym};
+            let mut config = GymTrainConfig { iterations, samples_per_iteration: samples, ..Default::default() };
+            if let Some(lr) = lr {
+                config.policy_learning_rate = lr;
+            }
+            let mut task: Box<dyn crate::gym::GymEnv> = match env {
+                GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
+                GymTask::MountainCar => {
+                    config.reward_scale = 1.0;
+                    Box::new(crate::gym::MountainCarContinuous::default())
+                }
+            };
+            let reports = train_gym(task.as_mut(), algo, &config, seed, |r| {
+                if !json {
+                    println!(
+                        "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  value loss {:.4}",
+                        r.iteration, r.env_steps, r.episodes, r.mean_episode_return, r.policy_std, r.value_loss
+                    );
+                }
+            });
+            if json {
+                println!("{}", serde_json::to_string(&reports).expect("reports serialise"));
+            }
+            Ok(())
         }
         Some(Command::Toy { seed, json }) => {
             use crate::learn::toy::{ToyConfig, ToyMethod, mean_norm, run_toy};

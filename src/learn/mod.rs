@@ -3,6 +3,7 @@
 //! (the paper's Fig. 1 task in [`toy`]).
 
 pub mod gae;
+pub mod gym_train;
 pub mod nets;
 pub mod toy;
 pub mod updates;
