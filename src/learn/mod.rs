@@ -2,7 +2,9 @@
 //! GAE, and the policy updates of PPO and PPO-CMA(-m), proven on known-answer problems
 //! (the paper's Fig. 1 task in [`toy`]).
 
+pub mod bc;
 pub mod gae;
+pub mod gail;
 pub mod gym_train;
 pub mod nets;
 pub mod toy;

@@ -1,0 +1,235 @@
+//! GAIL's discriminator (Ho & Ermon 2016; paper Eq. 1): `D(o, a)` tells expert pairs
+//! (label 1) from policy pairs (label 0) by binary cross-entropy, and gives the policy the
+//! imitation reward `−log(1 − D)` (expert = 1, as the `imitation` library and ML-Agents).
+//! The augmented reward is `r_env + λ_gail · r_gail` ([`augmented_reward`]).
+
+use super::nets::{Mlp, tensor2, values};
+use crate::rng::Rng;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::tensor::activation::log_sigmoid;
+use serde::{Deserialize, Serialize};
+
+/// The discriminator's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GailConfig {
+    /// Hidden layers (paper: 2 × 128).
+    pub hidden: Vec<usize>,
+    /// Adam learning rate (ML-Agents: 3e-4).
+    pub learning_rate: f64,
+    /// Expert and policy pairs per minibatch, each.
+    pub minibatch: usize,
+    /// Discriminator updates per iteration.
+    pub updates_per_iteration: usize,
+    /// λ_gail, the weight of the imitation reward (ML-Agents advises ≈ 0.1 with imperfect demos).
+    pub strength: f32,
+}
+
+impl Default for GailConfig {
+    fn default() -> Self {
+        GailConfig {
+            hidden: vec![128, 128],
+            learning_rate: 3e-4,
+            minibatch: 256,
+            updates_per_iteration: 10,
+            strength: 0.1,
+        }
+    }
+}
+
+/// Pairs `(o, a)`, row-major.
+#[derive(Clone, Copy, Debug)]
+pub struct Pairs<'a> {
+    pub obs: &'a [f32],
+    pub actions: &'a [f32],
+}
+
+impl Pairs<'_> {
+    fn len(&self, act_dim: usize) -> usize {
+        self.actions.len() / act_dim.max(1)
+    }
+}
+
+/// What one discriminator update saw (on its last minibatch).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct DiscriminatorStats {
+    pub loss: f32,
+    /// Share of expert pairs with D > ½.
+    pub expert_accuracy: f32,
+    /// Share of policy pairs with D < ½.
+    pub policy_accuracy: f32,
+}
+
+/// `D(o, a) = σ(MLP([o, a]))`.
+pub struct Discriminator {
+    pub net: Mlp,
+    optim: ModuleOptimizer,
+    obs_dim: usize,
+    act_dim: usize,
+    pub config: GailConfig,
+    device: Device,
+}
+
+impl Discriminator {
+    pub fn new(obs_dim: usize, act_dim: usize, config: GailConfig, device: &Device) -> Self {
+        let net = Mlp::new(obs_dim + act_dim, &config.hidden, 1, device);
+        Discriminator {
+            net,
+            optim: AdamConfig::new().init(),
+            obs_dim,
+            act_dim,
+            config,
+            device: device.clone(),
+        }
+    }
+
+    fn inputs(&self, pairs: Pairs, rows: &[usize]) -> Tensor<2> {
+        let (d, k) = (self.obs_dim, self.act_dim);
+        let mut x = Vec::with_capacity(rows.len() * (d + k));
+        for &i in rows {
+            x.extend_from_slice(&pairs.obs[i * d..(i + 1) * d]);
+            x.extend_from_slice(&pairs.actions[i * k..(i + 1) * k]);
+        }
+        tensor2(&x, rows.len(), d + k, &self.device)
+    }
+
+    /// D for every pair.
+    pub fn prob_expert(&self, pairs: Pairs) -> Vec<f32> {
+        let rows: Vec<usize> = (0..pairs.len(self.act_dim)).collect();
+        let logits = values(self.net.valid().forward(self.inputs(pairs, &rows).inner()));
+        logits.iter().map(|l| 1.0 / (1.0 + (-l).exp())).collect()
+    }
+
+    /// `−log(1 − D)` for every pair: high where the pair looks like the expert's.
+    pub fn imitation_reward(&self, pairs: Pairs) -> Vec<f32> {
+        let rows: Vec<usize> = (0..pairs.len(self.act_dim)).collect();
+        let logits = values(self.net.valid().forward(self.inputs(pairs, &rows).inner()));
+        // −log(1 − σ(l)) = softplus(l), computed stably.
+        logits
+            .iter()
+            .map(|l| l.max(0.0) + (-l.abs()).exp().ln_1p())
+            .collect()
+    }
+
+    /// `updates_per_iteration` minibatch steps of binary cross-entropy.
+    pub fn update(&mut self, expert: Pairs, policy: Pairs, rng: &mut Rng) -> DiscriminatorStats {
+        let (ne, np) = (expert.len(self.act_dim), policy.len(self.act_dim));
+        let mut stats = DiscriminatorStats::default();
+        if ne == 0 || np == 0 {
+            return stats;
+        }
+        let m = self.config.minibatch;
+        for _ in 0..self.config.updates_per_iteration {
+            let pick = |n: usize, rng: &mut Rng| {
+                (0..m)
+                    .map(|_| (rng.next_u64() % n as u64) as usize)
+                    .collect::<Vec<_>>()
+            };
+            let (re, rp) = (pick(ne, rng), pick(np, rng));
+            let le = self.net.forward(self.inputs(expert, &re));
+            let lp = self.net.forward(self.inputs(policy, &rp));
+            let loss = -(log_sigmoid(le.clone()).mean() + log_sigmoid(-lp.clone()).mean());
+            stats.loss = loss.clone().into_scalar::<f32>();
+            stats.expert_accuracy =
+                values(le.detach()).iter().filter(|l| **l > 0.0).count() as f32 / m as f32;
+            stats.policy_accuracy =
+                values(lp.detach()).iter().filter(|l| **l < 0.0).count() as f32 / m as f32;
+            let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+            self.net = self
+                .optim
+                .step(self.config.learning_rate, self.net.clone(), grads);
+        }
+        stats
+    }
+}
+
+/// `r_au = r_env + λ_gail · r_gail` (paper §3; ML-Agents' reward signals).
+pub fn augmented_reward(env_reward: f32, imitation: f32, strength: f32) -> f32 {
+    env_reward + strength * imitation
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learn::updates::normal;
+
+    fn gaussian_pairs(center: f32, n: usize, rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
+        let obs = (0..2 * n).map(|_| center + 0.5 * normal(rng)).collect();
+        let actions = (0..n).map(|_| center + 0.5 * normal(rng)).collect();
+        (obs, actions)
+    }
+
+    #[test]
+    fn the_discriminator_separates_two_gaussians_and_rewards_the_expert_side() {
+        let device = crate::learn::device();
+        let config = GailConfig {
+            hidden: vec![32, 32],
+            learning_rate: 3e-3,
+            minibatch: 128,
+            updates_per_iteration: 150,
+            strength: 0.1,
+        };
+        let mut d = Discriminator::new(2, 1, config, &device);
+        let mut rng = Rng::new(4);
+        let (eo, ea) = gaussian_pairs(1.0, 1000, &mut rng);
+        let (po, pa) = gaussian_pairs(-1.0, 1000, &mut rng);
+        let expert = Pairs {
+            obs: &eo,
+            actions: &ea,
+        };
+        let policy = Pairs {
+            obs: &po,
+            actions: &pa,
+        };
+        let before = d.prob_expert(expert);
+        let stats = d.update(expert, policy, &mut rng);
+        assert!(
+            stats.expert_accuracy > 0.95 && stats.policy_accuracy > 0.95,
+            "{stats:?}"
+        );
+        // Held-out pairs: the Bayes classifier gets ≈ 99.8 % here.
+        let (to, ta) = gaussian_pairs(1.0, 500, &mut rng);
+        let (qo, qa) = gaussian_pairs(-1.0, 500, &mut rng);
+        let on_expert = d.prob_expert(Pairs {
+            obs: &to,
+            actions: &ta,
+        });
+        let on_policy = d.prob_expert(Pairs {
+            obs: &qo,
+            actions: &qa,
+        });
+        let accuracy = (on_expert.iter().filter(|p| **p > 0.5).count()
+            + on_policy.iter().filter(|p| **p < 0.5).count()) as f32
+            / 1000.0;
+        assert!(
+            accuracy > 0.97,
+            "held-out accuracy {accuracy} (before training D ≈ {:.2})",
+            before[0]
+        );
+        let r_expert = d.imitation_reward(Pairs {
+            obs: &to,
+            actions: &ta,
+        });
+        let r_policy = d.imitation_reward(Pairs {
+            obs: &qo,
+            actions: &qa,
+        });
+        let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+        assert!(
+            mean(&r_expert) > 1.0 && mean(&r_policy) < 0.1,
+            "{} vs {}",
+            mean(&r_expert),
+            mean(&r_policy)
+        );
+        assert!(
+            r_policy.iter().all(|r| *r >= 0.0),
+            "−log(1 − D) is never negative"
+        );
+    }
+
+    #[test]
+    fn the_augmented_reward_weighs_the_imitation_term() {
+        assert_eq!(augmented_reward(-0.01, 2.0, 0.1), -0.01 + 0.2);
+    }
+}
