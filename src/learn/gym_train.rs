@@ -75,7 +75,7 @@ pub struct IterationReport {
 }
 
 /// Running mean and variance of observations (Welford), used to normalise them.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunningNorm {
     pub count: f64,
     pub mean: Vec<f64>,

@@ -3,6 +3,7 @@
 //! (the paper's Fig. 1 task in [`toy`]).
 
 pub mod bc;
+pub mod checkpoint;
 pub mod gae;
 pub mod gail;
 pub mod gym_train;

@@ -173,6 +173,52 @@ impl CmaPolicy {
         }
     }
 
+    /// Writes both networks and both optimizers' states into `dir` (burnpack files).
+    pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
+        let e =
+            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
+        self.mean
+            .clone()
+            .save_file(dir.join("policy_mean"))
+            .map_err(|x| e("mean network", x))?;
+        self.log_var
+            .clone()
+            .save_file(dir.join("policy_log_var"))
+            .map_err(|x| e("variance network", x))?;
+        self.mean_optim
+            .save(dir.join("policy_mean_adam"))
+            .map_err(|x| e("mean optimizer", x))?;
+        self.var_optim
+            .save(dir.join("policy_log_var_adam"))
+            .map_err(|x| e("variance optimizer", x))?;
+        Ok(())
+    }
+
+    /// Loads what [`CmaPolicy::save`] wrote into networks of this policy's shapes; a file
+    /// of other shapes is an error naming the network.
+    pub fn load(mut self, dir: &std::path::Path) -> Result<Self, String> {
+        let e = |what: &str, err: burn::store::RecordError| {
+            format!("the checkpoint's {what} does not fit: {err}")
+        };
+        self.mean = self
+            .mean
+            .try_load_file(dir.join("policy_mean.bpk"))
+            .map_err(|x| e("mean network", x))?;
+        self.log_var = self
+            .log_var
+            .try_load_file(dir.join("policy_log_var.bpk"))
+            .map_err(|x| e("variance network", x))?;
+        self.mean_optim = self
+            .mean_optim
+            .load(dir.join("policy_mean_adam.bpk"))
+            .map_err(|x| e("mean optimizer", x))?;
+        self.var_optim = self
+            .var_optim
+            .load(dir.join("policy_log_var_adam.bpk"))
+            .map_err(|x| e("variance optimizer", x))?;
+        Ok(self)
+    }
+
     fn var_of(&self, log_var: Tensor<2>) -> Tensor<2> {
         let min_log_var = 2.0 * self.config.min_std.ln();
         log_var.clamp_min(min_log_var).exp()

@@ -1,0 +1,174 @@
+//! Checkpoints: a folder with the networks and optimizer states (burnpack `.bpk` files)
+//! and `meta.ron` — format version, algorithm, observation layout, network sizes, the
+//! config and the observation normalisation. Loading checks the layout and the sizes
+//! first, so a checkpoint from another scene or network size is a sentence, not a panic.
+
+use super::gym_train::{Algo, RunningNorm};
+use crate::sim::obs::ObsLayout;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Version of the checkpoint folder's format.
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+
+/// `meta.ron`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    pub format_version: u32,
+    pub algo: Algo,
+    /// The observations the networks were trained on.
+    pub layout: ObsLayout,
+    pub act_dim: usize,
+    /// Hidden layer sizes of the policy networks.
+    pub hidden: Vec<usize>,
+    /// The training config, as RON.
+    pub config: String,
+    pub norm: RunningNorm,
+    pub iteration: usize,
+    pub env_steps: u64,
+}
+
+impl CheckpointMeta {
+    pub fn save(&self, dir: &Path) -> Result<(), String> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let text = ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
+            .map_err(|e| e.to_string())?;
+        std::fs::write(dir.join("meta.ron"), text)
+            .map_err(|e| format!("cannot write {}/meta.ron: {e}", dir.display()))
+    }
+
+    pub fn load(dir: &Path) -> Result<CheckpointMeta, String> {
+        let path = dir.join("meta.ron");
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            format!(
+                "{}: not a checkpoint folder (cannot read meta.ron: {e})",
+                dir.display()
+            )
+        })?;
+        let meta: CheckpointMeta =
+            ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        if meta.format_version != CHECKPOINT_FORMAT_VERSION {
+            return Err(format!(
+                "{}: checkpoint format version {} where this build reads {CHECKPOINT_FORMAT_VERSION}",
+                path.display(),
+                meta.format_version
+            ));
+        }
+        Ok(meta)
+    }
+
+    /// Ok when the checkpoint fits `layout` and networks of `hidden` sizes.
+    pub fn check_fits(&self, layout: &ObsLayout, hidden: &[usize]) -> Result<(), String> {
+        layout.check_same(&self.layout)?;
+        if self.hidden != hidden {
+            return Err(format!(
+                "network size mismatch: the checkpoint's policy has hidden layers {:?}, the config asks for {:?}",
+                self.hidden, hidden
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The observation layout of a gym task: its entries' names and ranges.
+pub fn gym_layout(task: &str, names: &[(&str, f32, f32)]) -> ObsLayout {
+    ObsLayout {
+        version: crate::sim::obs::OBS_LAYOUT_VERSION,
+        scene: task.to_string(),
+        entries: names
+            .iter()
+            .map(|(n, lo, hi)| crate::sim::obs::ObsEntry {
+                name: n.to_string(),
+                low: *lo,
+                high: *hi,
+            })
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learn::nets::Mlp;
+    use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
+    use crate::rng::Rng;
+
+    fn policy(hidden: &[usize]) -> CmaPolicy {
+        let device = crate::learn::device();
+        let mean = Mlp::new(3, hidden, 1, &device);
+        let var = Mlp::new(3, hidden, 1, &device).with_output(&[0.0], &device);
+        let config = CmaConfig {
+            minibatch: 8,
+            updates_per_iteration: 5,
+            ..CmaConfig::default()
+        };
+        CmaPolicy::new(mean, var, config, &device)
+    }
+
+    fn layout() -> ObsLayout {
+        gym_layout(
+            "Pendulum-v1",
+            &[
+                ("cos", -1.0, 1.0),
+                ("sin", -1.0, 1.0),
+                ("theta_dot", -8.0, 8.0),
+            ],
+        )
+    }
+
+    #[test]
+    fn a_checkpoint_round_trips_and_refuses_other_layouts_and_sizes() {
+        let dir = std::env::temp_dir().join(format!("agvuav-ckpt-{}", std::process::id()));
+        let mut trained = policy(&[16]);
+        let mut rng = Rng::new(1);
+        let batch = Batch {
+            obs_dim: 3,
+            act_dim: 1,
+            obs: (0..48).map(|i| (i as f32 * 0.3).sin()).collect(),
+            actions: (0..16).map(|i| (i as f32 * 0.7).cos()).collect(),
+            advantages: (0..16)
+                .map(|i| if i % 2 == 0 { 1.0 } else { -0.5 })
+                .collect(),
+            old_mean: vec![0.0; 16],
+            old_var: vec![1.0; 16],
+        };
+        trained.update(&batch, &mut rng);
+        let meta = CheckpointMeta {
+            format_version: CHECKPOINT_FORMAT_VERSION,
+            algo: Algo::PpoCma,
+            layout: layout(),
+            act_dim: 1,
+            hidden: vec![16],
+            config: ron::to_string(&trained.config).unwrap(),
+            norm: RunningNorm::new(3),
+            iteration: 1,
+            env_steps: 16,
+        };
+        meta.save(&dir).unwrap();
+        trained.save(&dir).unwrap();
+
+        let loaded_meta = CheckpointMeta::load(&dir).unwrap();
+        assert_eq!(loaded_meta, meta);
+        loaded_meta.check_fits(&layout(), &[16]).unwrap();
+        let loaded = policy(&[16]).load(&dir).unwrap();
+        let probe = [0.1f32, -0.4, 2.0, 0.9, 0.2, -1.0];
+        assert_eq!(loaded.mean_var(&probe, 2), trained.mean_var(&probe, 2));
+
+        let other = gym_layout(
+            "MountainCarContinuous-v0",
+            &[("position", -1.2, 0.6), ("velocity", -0.07, 0.07)],
+        );
+        let err = loaded_meta.check_fits(&other, &[16]).unwrap_err();
+        assert!(err.contains("observation layout mismatch"), "{err}");
+        let err = loaded_meta.check_fits(&layout(), &[32]).unwrap_err();
+        assert!(err.contains("network size mismatch"), "{err}");
+        let err = policy(&[32])
+            .load(&dir)
+            .err()
+            .expect("another size must not load");
+        assert!(err.contains("does not fit"), "{err}");
+        let err = CheckpointMeta::load(&dir.join("nowhere")).unwrap_err();
+        assert!(err.contains("not a checkpoint folder"), "{err}");
+    }
+}
