@@ -304,14 +304,18 @@ pub fn run(cli: Cli) -> ExitCode {
             if let Some(lr) = lr {
                 config.policy_learning_rate = lr;
             }
-            let mut task: Box<dyn crate::gym::GymEnv> = match env {
-                GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
-                GymTask::MountainCar => {
-                    config.reward_scale = 1.0;
-                    Box::new(crate::gym::MountainCarContinuous::default())
-                }
-            };
-            let reports = train_gym(task.as_mut(), algo, &config, seed, |r| {
+            if env == GymTask::MountainCar {
+                config.reward_scale = 1.0;
+            }
+            let mut tasks: Vec<Box<dyn crate::gym::GymEnv>> = (0..config.envs)
+                .map(|_| -> Box<dyn crate::gym::GymEnv> {
+                    match env {
+                        GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
+                        GymTask::MountainCar => Box::new(crate::gym::MountainCarContinuous::default()),
+                    }
+                })
+                .collect();
+            let reports = train_gym(&mut tasks, algo, &config, seed, |r| {
                 if !json {
                     println!(
                         "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  value loss {:.4}",

@@ -23,8 +23,10 @@ pub enum Algo {
 #[serde(deny_unknown_fields, default)]
 pub struct GymTrainConfig {
     pub iterations: usize,
-    /// Env steps per iteration (ppocma: 4,000–8,000).
+    /// Env steps per iteration, over all envs (ppocma: 4,000–8,000).
     pub samples_per_iteration: usize,
+    /// Envs stepped side by side (one policy evaluation per step for all of them).
+    pub envs: usize,
     pub hidden: Vec<usize>,
     pub gamma: f32,
     pub gae_lambda: f32,
@@ -46,6 +48,7 @@ impl Default for GymTrainConfig {
         GymTrainConfig {
             iterations: 50,
             samples_per_iteration: 4000,
+            envs: 16,
             hidden: vec![64, 64],
             gamma: 0.99,
             gae_lambda: 0.95,
@@ -141,16 +144,17 @@ impl Policy {
     }
 }
 
-/// Trains `algo` on `env` and returns every iteration's report.
+/// Trains `algo` on `envs` (copies of one task) and returns every iteration's report.
 pub fn train_gym(
-    env: &mut dyn GymEnv,
+    envs: &mut [Box<dyn GymEnv>],
     algo: Algo,
     config: &GymTrainConfig,
     seed: u64,
     mut on_iteration: impl FnMut(&IterationReport),
 ) -> Vec<IterationReport> {
     let device = super::device();
-    let (d, k) = (env.obs_dim(), env.act_dim());
+    let (d, k) = (envs[0].obs_dim(), envs[0].act_dim());
+    let m_envs = envs.len();
     let mean_net = Mlp::new(d, &config.hidden, k, &device).with_output(&vec![0.0; k], &device);
     let mut policy = match algo {
         Algo::PpoCma => {
@@ -188,82 +192,104 @@ pub fn train_gym(
     let mut value_optim: ModuleOptimizer = AdamConfig::new().init();
     let mut norm = RunningNorm::new(d);
     let mut rng = Rng::new(seed);
-    let mut raw_obs = env.reset(&mut rng);
-    let mut episode_steps = 0u32;
-    let mut episode_return = 0.0f32;
+    let mut raw_obs: Vec<Vec<f32>> = envs.iter_mut().map(|e| e.reset(&mut rng)).collect();
+    let mut episode_steps = vec![0u32; m_envs];
+    let mut episode_return = vec![0.0f32; m_envs];
     let mut env_steps = 0u64;
     let mut reports = Vec::new();
-    let n = config.samples_per_iteration;
+    // Steps per env per iteration; sample i = t·M + e is env e's step t.
+    let horizon = config.samples_per_iteration.div_ceil(m_envs);
+    let n = horizon * m_envs;
     for iteration in 0..config.iterations {
-        // Collect n steps; normalisation statistics are frozen within the iteration.
         let mut obs = Vec::with_capacity(n * d);
         let mut actions = Vec::with_capacity(n * k);
         let mut rewards = Vec::with_capacity(n);
-        let mut ends = Vec::with_capacity(n); // (terminated, truncated, final normalised obs)
+        let mut ends: Vec<(bool, bool, Option<usize>)> = Vec::with_capacity(n); // final obs index
+        let mut final_obs: Vec<f32> = Vec::new();
         let mut finished = Vec::new();
         let mut means = Vec::with_capacity(n * k);
         let mut vars = Vec::with_capacity(n * k);
-        for _ in 0..n {
-            let o = norm.normalize(&raw_obs);
-            let (mean, var) = policy.mean_var(&o, 1);
-            let a: Vec<f32> = (0..k)
-                .map(|j| mean[j] + var[j].sqrt() * normal(&mut rng))
-                .collect();
-            let (next, reward, terminated) = env.step(&a);
-            env_steps += 1;
-            episode_steps += 1;
-            episode_return += reward;
-            let truncated = !terminated && episode_steps >= env.max_steps();
+        for _ in 0..horizon {
+            // One policy evaluation for all envs.
+            let o: Vec<f32> = raw_obs.iter().flat_map(|x| norm.normalize(x)).collect();
+            let (mean, var) = policy.mean_var(&o, m_envs);
+            for (e, env) in envs.iter_mut().enumerate() {
+                let a: Vec<f32> = (0..k)
+                    .map(|j| mean[e * k + j] + var[e * k + j].sqrt() * normal(&mut rng))
+                    .collect();
+                let (next, reward, terminated) = env.step(&a);
+                env_steps += 1;
+                episode_steps[e] += 1;
+                episode_return[e] += reward;
+                let truncated = !terminated && episode_steps[e] >= env.max_steps();
+                actions.extend_from_slice(&a);
+                rewards.push(reward * config.reward_scale);
+                norm.update(&raw_obs[e]);
+                if terminated || truncated {
+                    ends.push((terminated, truncated, Some(final_obs.len() / d)));
+                    final_obs.extend(norm.normalize(&next));
+                    finished.push(episode_return[e]);
+                    episode_return[e] = 0.0;
+                    episode_steps[e] = 0;
+                    raw_obs[e] = env.reset(&mut rng);
+                } else {
+                    ends.push((false, false, None));
+                    raw_obs[e] = next;
+                }
+            }
             obs.extend_from_slice(&o);
-            actions.extend_from_slice(&a);
             means.extend_from_slice(&mean);
             vars.extend_from_slice(&var);
-            rewards.push(reward * config.reward_scale);
-            norm.update(&raw_obs);
-            if terminated || truncated {
-                ends.push((terminated, truncated, Some(norm.normalize(&next))));
-                finished.push(episode_return);
-                episode_return = 0.0;
-                episode_steps = 0;
-                raw_obs = env.reset(&mut rng);
-            } else {
-                ends.push((false, false, None));
-                raw_obs = next;
-            }
         }
         // PPO-CMA's order (Algorithm 1): train the critic on this iteration's λ-returns
         // first, then compute the advantages with the updated critic. With a stale critic
         // the advantages are biased and PPO-CMA, which learns from the positive ones only,
         // sees almost none.
-        let gae_steps = |value: &Mlp| -> Vec<GaeStep> {
+        let after_last: Vec<f32> = raw_obs.iter().flat_map(|x| norm.normalize(x)).collect();
+        let gae_all = |value: &Mlp| -> (Vec<f32>, Vec<f32>) {
             let valid = value.valid();
-            let v = values(valid.forward(tensor2(&obs, n, d, &device).inner()));
-            let after_last = norm.normalize(&raw_obs);
-            let v_last = values(valid.forward(tensor2(&after_last, 1, d, &device).inner()))[0];
-            (0..n)
-                .map(|t| {
-                    let (terminated, truncated, ref final_obs) = ends[t];
-                    let next_value = match final_obs {
-                        Some(f) => values(valid.forward(tensor2(f, 1, d, &device).inner()))[0],
-                        None if t + 1 < n => v[t + 1],
-                        None => v_last,
-                    };
-                    GaeStep {
-                        reward: rewards[t],
-                        value: v[t],
-                        next_value,
-                        terminated,
-                        truncated,
-                    }
-                })
-                .collect()
+            let eval = |x: &[f32]| {
+                if x.is_empty() {
+                    Vec::new()
+                } else {
+                    values(valid.forward(tensor2(x, x.len() / d, d, &device).inner()))
+                }
+            };
+            let (v, v_last, v_final) = (eval(&obs), eval(&after_last), eval(&final_obs));
+            let (mut advantages, mut returns) = (vec![0.0; n], vec![0.0; n]);
+            for e in 0..m_envs {
+                let steps: Vec<GaeStep> = (0..horizon)
+                    .map(|t| {
+                        let i = t * m_envs + e;
+                        let (terminated, truncated, final_index) = ends[i];
+                        let next_value = match final_index {
+                            Some(f) => v_final[f],
+                            None if t + 1 < horizon => v[i + m_envs],
+                            None => v_last[e],
+                        };
+                        GaeStep {
+                            reward: rewards[i],
+                            value: v[i],
+                            next_value,
+                            terminated,
+                            truncated,
+                        }
+                    })
+                    .collect();
+                let (adv, ret) = gae(&steps, config.gamma, config.gae_lambda);
+                for t in 0..horizon {
+                    advantages[t * m_envs + e] = adv[t];
+                    returns[t * m_envs + e] = ret[t];
+                }
+            }
+            (advantages, returns)
         };
         // The λ-returns lean on the critic's own bootstrap, so a stale critic's bias would
         // survive one fit: refit on refreshed targets a few rounds.
         let mut value_loss = 0.0;
         let rounds = config.value_rounds.max(1);
         for _ in 0..rounds {
-            let (_, returns) = gae(&gae_steps(&value), config.gamma, config.gae_lambda);
+            let (_, returns) = gae_all(&value);
             for _ in 0..config.value_updates_per_iteration / rounds {
                 let m = config.minibatch.min(n);
                 let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m));
@@ -279,7 +305,7 @@ pub fn train_gym(
                 value = value_optim.step(config.value_learning_rate, value, grads);
             }
         }
-        let (mut advantages, _) = gae(&gae_steps(&value), config.gamma, config.gae_lambda);
+        let (mut advantages, _) = gae_all(&value);
         scale_by_std(&mut advantages, 1e-8);
         let policy_std: Vec<f32> = (0..k)
             .map(|j| (0..n).map(|t| vars[t * k + j].sqrt()).sum::<f32>() / n as f32)
