@@ -2,6 +2,7 @@
 # Installs the Debian/Ubuntu packages agvuav needs and a fresh machine lacks:
 #   build:        pkg-config libudev-dev (gilrs, for gamepads)
 #   window tests: xvfb xauth mesa-vulkan-drivers libvulkan1 (a real window on software Vulkan)
+#   rrd tests:    the Rerun CLI 0.36.3, from PyPI (rerun-sdk)
 # Uses sudo when not root. Does nothing when everything is there.
 set -euo pipefail
 packages=(pkg-config libudev-dev xvfb xauth mesa-vulkan-drivers libvulkan1)
@@ -16,6 +17,12 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo env DEBIAN_FRONTEND=noninteractive apt-get update -qq
   $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
+# The Rerun CLI matching the SDK (tests check the .rrd files we write with `rerun rrd verify`).
+if ! rerun --version 2>/dev/null | grep -q "rerun-cli 0.36.3"; then
+  echo "installing the Rerun CLI: pip install rerun-sdk==0.36.3"
+  python3 -m pip install --quiet --disable-pip-version-check rerun-sdk==0.36.3
+fi
+rerun analytics disable >/dev/null 2>&1 || true
 if ! command -v cargo >/dev/null; then
   echo "cargo not found: install Rust 1.95 with rustup (https://rustup.rs), then run this again" >&2
   exit 1

@@ -109,6 +109,9 @@ pub enum Command {
     Toy {
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Log the three panels (actions per iteration, coloured by advantage sign) to this .rrd.
+        #[arg(long)]
+        rrd: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -328,7 +331,7 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }
-        Some(Command::Toy { seed, json }) => {
+        Some(Command::Toy { seed, rrd, json }) => {
             use crate::learn::toy::{ToyConfig, ToyMethod, mean_norm, run_toy};
             let config = ToyConfig::default();
             let run = |m| run_toy(m, &config, seed);
@@ -348,6 +351,16 @@ pub fn run(cli: Cli) -> ExitCode {
                 "ppo_mean_norm": ppo.iter().map(mean_norm).collect::<Vec<_>>(),
                 "pg_mean_norm": pg.iter().map(mean_norm).collect::<Vec<_>>(),
             });
+            let logged = rrd.as_ref().map_or(Ok(()), |path| -> Result<(), String> {
+                let rec = crate::telemetry::to_file("agvuav-toy", path)?;
+                for (method, history) in [("ppo_cma", &cma), ("ppo", &ppo), ("pg", &pg)] {
+                    crate::telemetry::log_toy_panel(&rec, method, history)?;
+                }
+                rec.flush_blocking().map_err(|e| format!("cannot write {}: {e}", path.display()))
+            });
+            if let Err(e) = logged {
+                return finish(Err(format!("error: {e}")));
+            }
             if json {
                 println!("{summary}");
             } else {
@@ -381,6 +394,10 @@ pub fn run(cli: Cli) -> ExitCode {
             })
         }
     };
+    finish(result)
+}
+
+fn finish(result: Result<(), String>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {

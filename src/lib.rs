@@ -13,5 +13,6 @@ pub mod rng;
 pub mod rollout;
 pub mod scene;
 pub mod sim;
+pub mod telemetry;
 #[cfg(feature = "window")]
 pub mod window;
