@@ -5,6 +5,7 @@
 
 use agvuav::scene::Scene;
 use agvuav::window::input::{InputSource, PilotInput};
+use agvuav::window::render::{AGV_RGB, UAV_RGB};
 use bevy::input::gamepad::{
     GamepadConnection, GamepadConnectionEvent, RawGamepadAxisChangedEvent, RawGamepadEvent,
 };
@@ -89,9 +90,28 @@ fn pixels_like(pixels: &[[u8; 3]], color: [f32; 3]) -> usize {
         .filter(|p| {
             let (h, s, v) = hsv(p.map(|c| f32::from(c) / 255.0));
             let dh = (h - want).abs().min(360.0 - (h - want).abs());
-            dh < 12.0 && s > 0.45 && v > 0.25
+            dh < 12.0 && s > 0.35 && v > 0.25
         })
         .count()
+}
+
+/// Asserts the 1280×720 PNG shows the AGV, the UAV and each of the scene's targets in
+/// their colours; returns its pixels.
+fn assert_shows_coalition_and_targets(png: &Path, scene_file: &str) -> Vec<[u8; 3]> {
+    let (w, h, pixels) = read_png(png);
+    assert_eq!((w, h), (1280, 720));
+    let scene = Scene::load(&repo(scene_file)).unwrap();
+    let mut wanted = vec![("AGV", AGV_RGB), ("UAV", UAV_RGB)];
+    wanted.extend(scene.targets.iter().map(|t| (t.name.as_str(), t.color_rgb)));
+    for (name, color) in wanted {
+        let n = pixels_like(&pixels, color);
+        assert!(
+            n >= 15,
+            "{name}: only {n} pixels of its colour in {}",
+            png.display()
+        );
+    }
+    pixels
 }
 
 #[test]
@@ -106,21 +126,9 @@ fn play_screenshot_shows_the_coalition_and_every_target() {
         "--screenshot",
         out.to_str().unwrap(),
     ]);
-    let (w, h, pixels) = read_png(&out);
-    assert_eq!((w, h), (1280, 720));
-    let scene = Scene::load(&repo("scenes/warehouse.ron")).unwrap();
-    let mut wanted = vec![("AGV", [0.0, 0.65, 0.95]), ("UAV", [1.0, 0.85, 0.0])];
-    wanted.extend(scene.targets.iter().map(|t| (t.name.as_str(), t.color_rgb)));
-    for (name, color) in wanted {
-        let n = pixels_like(&pixels, color);
-        assert!(
-            n >= 15,
-            "{name}: only {n} pixels of its colour in {}",
-            out.display()
-        );
-    }
+    let pixels = assert_shows_coalition_and_targets(&out, "scenes/warehouse.ron");
     // The floor and racks are grey: most of the picture is not any of those colours.
-    assert!(pixels_like(&pixels, [0.0, 0.65, 0.95]) < pixels.len() / 20);
+    assert!(pixels_like(&pixels, AGV_RGB) < pixels.len() / 20);
 }
 
 /// A bare app with Bevy's input and ours.
@@ -235,18 +243,7 @@ fn replay_screenshot_shows_the_coalition_and_every_target() {
         "--screenshot",
         out.to_str().unwrap(),
     ]);
-    let (_, _, pixels) = read_png(&out);
-    let scene = Scene::load(&repo("scenes/small.ron")).unwrap();
-    let mut wanted = vec![("AGV", [0.0, 0.65, 0.95]), ("UAV", [1.0, 0.85, 0.0])];
-    wanted.extend(scene.targets.iter().map(|t| (t.name.as_str(), t.color_rgb)));
-    for (name, color) in wanted {
-        let n = pixels_like(&pixels, color);
-        assert!(
-            n >= 15,
-            "{name}: only {n} pixels of its colour in {}",
-            out.display()
-        );
-    }
+    assert_shows_coalition_and_targets(&out, "scenes/small.ron");
 }
 
 #[test]

@@ -8,7 +8,7 @@ mod hud;
 pub mod input;
 mod rays;
 pub mod recorder;
-mod render;
+pub mod render;
 pub mod replay;
 mod screenshot;
 

@@ -10,9 +10,11 @@ use bevy::light::GlobalAmbientLight;
 use bevy::prelude::*;
 
 /// The AGV's colour (cyan-blue, sRGB).
-pub const AGV_COLOR: Color = Color::srgb(0.0, 0.65, 0.95);
+pub const AGV_RGB: [f32; 3] = [0.0, 0.65, 0.95];
 /// The UAV's colour (yellow, sRGB).
-pub const UAV_COLOR: Color = Color::srgb(1.0, 0.85, 0.0);
+pub const UAV_RGB: [f32; 3] = [1.0, 0.85, 0.0];
+const AGV_COLOR: Color = Color::srgb(AGV_RGB[0], AGV_RGB[1], AGV_RGB[2]);
+const UAV_COLOR: Color = Color::srgb(UAV_RGB[0], UAV_RGB[1], UAV_RGB[2]);
 const RACK_COLOR: Color = Color::srgb(0.55, 0.55, 0.6);
 const WALL_COLOR: Color = Color::srgb(0.8, 0.8, 0.83);
 const FLOOR_COLOR: Color = Color::srgb(0.42, 0.42, 0.4);
