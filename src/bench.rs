@@ -68,3 +68,96 @@ pub fn bench_env(scene: Arc<Scene>, envs: usize, seconds: f64) -> EnvBench {
         vectorized_steps_per_s: vectorized,
     }
 }
+
+/// What one PPO-CMA iteration at the paper's sizes costs (`agvuav bench learn`).
+#[derive(Clone, Debug, Serialize)]
+pub struct LearnBench {
+    pub obs_dim: usize,
+    pub hidden: Vec<usize>,
+    pub samples: usize,
+    pub minibatch: usize,
+    pub updates_per_network: usize,
+    /// Seconds of the variance-then-mean policy update.
+    pub policy_update_s: f64,
+    /// Seconds of the critic's updates (same count and minibatch).
+    pub value_update_s: f64,
+    /// Seconds to evaluate the policy on all samples (the rollout's inference).
+    pub inference_s: f64,
+    /// `samples / (policy_update_s + value_update_s + inference_s)`.
+    pub samples_per_s: f64,
+}
+
+/// Times one PPO-CMA iteration at the paper's sizes (3 × 512 policy and value networks,
+/// N = 4,096 samples, minibatch 512, K = 100 updates per network) on random data shaped
+/// like the warehouse's (220 observations, 3 actions).
+pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBench {
+    use crate::learn::nets::{Mlp, tensor2};
+    use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
+    use crate::rng::Rng;
+    use burn::optim::{AdamConfig, GradientsParams};
+
+    let device = crate::learn::device();
+    let k = 3;
+    let config = CmaConfig::default();
+    let (minibatch, updates) = (config.minibatch, config.updates_per_iteration);
+    let mean = Mlp::new(obs_dim, hidden, k, &device);
+    let log_var = Mlp::new(obs_dim, hidden, k, &device).with_output(&[0.0; 3], &device);
+    let mut policy = CmaPolicy::new(mean, log_var, config, &device);
+    let mut rng = Rng::new(3);
+    let obs: Vec<f32> = (0..samples * obs_dim)
+        .map(|_| rng.range_f32(-1.0, 1.0))
+        .collect();
+
+    let start = Instant::now();
+    let (old_mean, old_var) = policy.mean_var(&obs, samples);
+    let inference_s = start.elapsed().as_secs_f64();
+    let batch = Batch {
+        obs_dim,
+        act_dim: k,
+        actions: old_mean
+            .iter()
+            .map(|m| m + rng.range_f32(-1.0, 1.0))
+            .collect(),
+        advantages: (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
+        obs: obs.clone(),
+        old_mean,
+        old_var,
+    };
+    let start = Instant::now();
+    policy.update(&batch, &mut rng);
+    let policy_update_s = start.elapsed().as_secs_f64();
+
+    let mut value = Mlp::new(obs_dim, hidden, 1, &device);
+    let mut optim = AdamConfig::new().init();
+    let returns: Vec<f32> = (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect();
+    let start = Instant::now();
+    for _ in 0..updates {
+        let (mut x, mut y) = (
+            Vec::with_capacity(minibatch * obs_dim),
+            Vec::with_capacity(minibatch),
+        );
+        for _ in 0..minibatch {
+            let i = (rng.next_u64() % samples as u64) as usize;
+            x.extend_from_slice(&obs[i * obs_dim..(i + 1) * obs_dim]);
+            y.push(returns[i]);
+        }
+        let pred = value.forward(tensor2(&x, minibatch, obs_dim, &device));
+        let loss = (pred - tensor2(&y, minibatch, 1, &device))
+            .powf_scalar(2.0)
+            .mean();
+        let grads = GradientsParams::from_grads(loss.backward(), &value);
+        value = optim.step(5e-4, value, grads);
+    }
+    let value_update_s = start.elapsed().as_secs_f64();
+    LearnBench {
+        obs_dim,
+        hidden: hidden.to_vec(),
+        samples,
+        minibatch,
+        updates_per_network: updates,
+        policy_update_s,
+        value_update_s,
+        inference_s,
+        samples_per_s: samples as f64 / (policy_update_s + value_update_s + inference_s),
+    }
+}

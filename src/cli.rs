@@ -153,6 +153,16 @@ pub enum DemoCommand {
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
+    /// Samples per second of one PPO-CMA iteration at the paper's sizes (burn, CPU).
+    Learn {
+        /// Hidden layers of the policy and value networks (paper: 512 512 512).
+        #[arg(long, num_args = 1.., default_values_t = [512usize, 512, 512])]
+        hidden: Vec<usize>,
+        #[arg(long, default_value_t = 4096)]
+        samples: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Environment steps per second (sensors on, random actions), one env and N in parallel.
     Env {
         #[arg(long, default_value = DEFAULT_SCENE)]
@@ -375,6 +385,26 @@ pub fn run(cli: Cli) -> ExitCode {
                     ppo_last.std[0],
                     mean_norm(&pg_last),
                     pg_last.std[0]
+                );
+            }
+            Ok(())
+        }
+        Some(Command::Bench { what: BenchCommand::Learn { hidden, samples, json } }) => {
+            let b = crate::bench::bench_learn(&hidden, samples, 220);
+            if json {
+                println!("{}", serde_json::to_string(&b).expect("bench serialises"));
+            } else {
+                println!(
+                    "PPO-CMA iteration, {} samples, nets {:?}, minibatch {}, K = {}: {:.0} samples/s \
+                     (policy update {:.2} s, value update {:.2} s, inference {:.2} s)",
+                    b.samples,
+                    b.hidden,
+                    b.minibatch,
+                    b.updates_per_network,
+                    b.samples_per_s,
+                    b.policy_update_s,
+                    b.value_update_s,
+                    b.inference_s
                 );
             }
             Ok(())
