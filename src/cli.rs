@@ -128,6 +128,9 @@ pub enum Command {
         /// Policy learning rate (default: the algorithm's).
         #[arg(long)]
         lr: Option<f64>,
+        /// Initial exploration std of the policy.
+        #[arg(long, default_value_t = 1.0)]
+        initial_std: f32,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Print one JSON object (every iteration's report) at the end.
@@ -311,9 +314,10 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Gym { env, algo, iterations, samples, lr, seed, json }) => {
+        Some(Command::Gym { env, algo, iterations, samples, lr, initial_std, seed, json }) => {
             use crate::learn::gym_train::{GymTrainConfig, train_gym};
-            let mut config = GymTrainConfig { iterations, samples_per_iteration: samples, ..Default::default() };
+            let mut config =
+                GymTrainConfig { iterations, samples_per_iteration: samples, initial_std, ..Default::default() };
             if let Some(lr) = lr {
                 config.policy_learning_rate = lr;
             }
