@@ -185,6 +185,18 @@ fn plug(app: &mut App, pad: Entity, connection: GamepadConnection) {
     app.update();
 }
 
+/// Spawns a gamepad entity and connects it, as bevy_gilrs does.
+fn connect_pad(app: &mut App) -> Entity {
+    let pad = app.world_mut().spawn_empty().id();
+    let connected = GamepadConnection::Connected {
+        name: "test pad".into(),
+        vendor_id: None,
+        product_id: None,
+    };
+    plug(app, pad, connected);
+    pad
+}
+
 fn axis(app: &mut App, pad: Entity, axis: GamepadAxis, value: f32) {
     let event = RawGamepadAxisChangedEvent::new(pad, axis, value);
     app.world_mut().write_message(RawGamepadEvent::Axis(event));
@@ -194,16 +206,7 @@ fn axis(app: &mut App, pad: Entity, axis: GamepadAxis, value: f32) {
 #[test]
 fn gamepad_sticks_pass_analog_values_through_and_unplugging_is_seen() {
     let mut app = input_app();
-    let pad = app.world_mut().spawn_empty().id();
-    plug(
-        &mut app,
-        pad,
-        GamepadConnection::Connected {
-            name: "test pad".into(),
-            vendor_id: None,
-            product_id: None,
-        },
-    );
+    let pad = connect_pad(&mut app);
     app.update();
     axis(&mut app, pad, GamepadAxis::LeftStickX, 0.5);
     axis(&mut app, pad, GamepadAxis::LeftStickY, 0.25);
@@ -281,16 +284,7 @@ fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
         agvuav::window::recorder::plugin,
     ));
     app.update();
-    let pad = app.world_mut().spawn_empty().id();
-    plug(
-        &mut app,
-        pad,
-        GamepadConnection::Connected {
-            name: "test pad".into(),
-            vendor_id: None,
-            product_id: None,
-        },
-    );
+    let pad = connect_pad(&mut app);
     axis(&mut app, pad, GamepadAxis::LeftStickX, 0.8);
     for _ in 0..60 {
         app.update();
