@@ -31,15 +31,8 @@ pub enum Command {
         /// Seed of the first episode.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Render a few frames, save a PNG here and exit.
-        #[arg(long)]
-        screenshot: Option<PathBuf>,
-        /// The camera to start with (`C` cycles in the window).
-        #[arg(long, value_enum, default_value = "follow")]
-        camera: Camera,
-        /// Start with the ray casts shown (`G` toggles them).
-        #[arg(long)]
-        rays: bool,
+        #[command(flatten)]
+        view: View,
     },
     /// Opens the window in record mode: every step you drive goes to a demo file.
     Record {
@@ -53,10 +46,8 @@ pub enum Command {
         steps: u64,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        #[arg(long)]
-        screenshot: Option<PathBuf>,
-        #[arg(long, value_enum, default_value = "follow")]
-        camera: Camera,
+        #[command(flatten)]
+        view: View,
     },
     /// Plays a demo file back in the window.
     Replay {
@@ -67,10 +58,8 @@ pub enum Command {
         /// Steps per tick (1 = real time; + and - change it in the window).
         #[arg(long, default_value_t = 1)]
         speed: usize,
-        #[arg(long)]
-        screenshot: Option<PathBuf>,
-        #[arg(long, value_enum, default_value = "follow")]
-        camera: Camera,
+        #[command(flatten)]
+        view: View,
     },
     /// Runs episodes back to back under a fixed policy and prints their statistics.
     Rollout {
@@ -188,6 +177,30 @@ pub enum GymTask {
     MountainCar,
 }
 
+/// How the window starts, for every window command.
+#[derive(clap::Args, Debug, Clone)]
+pub struct View {
+    /// Render a few frames, save a PNG here and exit.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// The camera to start with (`C` cycles in the window).
+    #[arg(long, value_enum, default_value = "follow")]
+    pub camera: Camera,
+    /// Start with the ray casts shown (`G` toggles them).
+    #[arg(long)]
+    pub rays: bool,
+}
+
+impl Default for View {
+    fn default() -> Self {
+        View {
+            screenshot: None,
+            camera: Camera::Follow,
+            rays: false,
+        }
+    }
+}
+
 /// The window's starting camera.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Camera {
@@ -218,24 +231,20 @@ pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
 
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
-        None => open_window(WindowArgs::drive(Path::new(DEFAULT_SCENE), 0, None, Camera::Follow)),
-        Some(Command::Play { scene, seed, screenshot, camera, rays }) => {
-            let mut args = WindowArgs::drive(&scene, seed, screenshot, camera);
-            args.rays = rays;
-            open_window(args)
-        }
-        Some(Command::Record { scene, out, steps, seed, screenshot, camera }) => {
+        None => open_window(WindowArgs::drive(Path::new(DEFAULT_SCENE), 0, View::default())),
+        Some(Command::Play { scene, seed, view }) => open_window(WindowArgs::drive(&scene, seed, view)),
+        Some(Command::Record { scene, out, steps, seed, view }) => {
             let name = scene.file_stem().map_or("scene".into(), |s| s.to_string_lossy().to_string());
             let stamp = crate::demo::utc_now_iso8601().replace([':', '-'], "");
             let out = out.unwrap_or_else(|| PathBuf::from(format!("demos/human-{name}-{stamp}.ron")));
-            let mut args = WindowArgs::drive(&scene, seed, screenshot, camera);
+            let mut args = WindowArgs::drive(&scene, seed, view);
             args.record = Some((out, steps));
             open_window(args)
         }
-        Some(Command::Replay { file, scene, speed, screenshot, camera }) => {
+        Some(Command::Replay { file, scene, speed, view }) => {
             crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).and_then(|demo| {
                 let scene = scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", demo.header.scene)));
-                let mut args = WindowArgs::drive(&scene, demo.header.seed, screenshot, camera);
+                let mut args = WindowArgs::drive(&scene, demo.header.seed, view);
                 args.replay = Some((demo, speed));
                 open_window(args)
             })
@@ -445,23 +454,19 @@ fn finish(result: Result<(), String>) -> ExitCode {
 pub struct WindowArgs {
     pub scene: PathBuf,
     pub seed: u64,
-    pub screenshot: Option<PathBuf>,
-    pub camera: Camera,
+    pub view: View,
     pub record: Option<(PathBuf, u64)>,
     pub replay: Option<(crate::demo::Demo, usize)>,
-    pub rays: bool,
 }
 
 impl WindowArgs {
-    fn drive(scene: &Path, seed: u64, screenshot: Option<PathBuf>, camera: Camera) -> Self {
+    fn drive(scene: &Path, seed: u64, view: View) -> Self {
         WindowArgs {
             scene: scene.to_path_buf(),
             seed,
-            screenshot,
-            camera,
+            view,
             record: None,
             replay: None,
-            rays: false,
         }
     }
 }
@@ -483,14 +488,14 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
         scene,
         scene_path: args.scene,
         seed: args.seed,
-        screenshot: args.screenshot,
-        camera: match args.camera {
+        screenshot: args.view.screenshot,
+        camera: match args.view.camera {
             Camera::Follow => CameraChoice::Follow,
             Camera::Orbit => CameraChoice::Orbit,
             Camera::TopDown => CameraChoice::TopDown,
         },
         mode,
-        show_rays: args.rays,
+        show_rays: args.view.rays,
     })
     .map_err(|e| format!("error: {e}"))
 }

@@ -4,7 +4,7 @@
 
 use super::gae::{GaeStep, gae, scale_by_std};
 use super::nets::{Mlp, tensor2, values};
-use super::updates::{Batch, CmaConfig, CmaPolicy, PpoConfig, PpoPolicy, normal};
+use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::gym::GymEnv;
 use crate::rng::Rng;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -116,31 +116,6 @@ impl RunningNorm {
                 ((f64::from(*v) - self.mean[i]) / var.sqrt().max(1e-4)).clamp(-5.0, 5.0) as f32
             })
             .collect()
-    }
-}
-
-enum Policy {
-    Cma(Box<CmaPolicy>),
-    Ppo(Box<PpoPolicy>),
-}
-
-impl Policy {
-    fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
-        match self {
-            Policy::Cma(p) => p.mean_var(obs, n),
-            Policy::Ppo(p) => p.mean_var(obs, n),
-        }
-    }
-
-    fn update(&mut self, batch: &Batch, rng: &mut Rng) {
-        match self {
-            Policy::Cma(p) => {
-                p.update(batch, rng);
-            }
-            Policy::Ppo(p) => {
-                p.update(batch, rng);
-            }
-        }
     }
 }
 

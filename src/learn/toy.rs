@@ -5,7 +5,7 @@
 
 use super::gae::scale_by_std;
 use super::nets::Mlp;
-use super::updates::{Batch, CmaConfig, CmaPolicy, PpoConfig, PpoPolicy, normal};
+use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -58,11 +58,6 @@ pub struct ToyIteration {
     pub advantages: Vec<f32>,
 }
 
-enum Learner {
-    Cma(Box<CmaPolicy>),
-    Ppo(Box<PpoPolicy>),
-}
-
 /// Runs `method` on the toy and returns every iteration, then the final policy.
 pub fn run_toy(
     method: ToyMethod,
@@ -81,7 +76,7 @@ pub fn run_toy(
                 updates_per_iteration: config.updates_per_iteration,
                 ..CmaConfig::default()
             };
-            Learner::Cma(Box::new(CmaPolicy::new(mean_net, var_net, cma, &device)))
+            Policy::Cma(Box::new(CmaPolicy::new(mean_net, var_net, cma, &device)))
         }
         ToyMethod::Ppo | ToyMethod::PolicyGradient => {
             let ppo = PpoConfig {
@@ -92,16 +87,13 @@ pub fn run_toy(
                 entropy: 0.0,
             };
             let std = [config.initial_std; 2];
-            Learner::Ppo(Box::new(PpoPolicy::new(mean_net, &std, ppo, &device)))
+            Policy::Ppo(Box::new(PpoPolicy::new(mean_net, &std, ppo, &device)))
         }
     };
     let mut rng = Rng::new(seed);
     let n = config.samples;
     let obs = vec![1.0f32; n];
-    let policy_now = |learner: &Learner| match learner {
-        Learner::Cma(p) => p.mean_var(&obs, n),
-        Learner::Ppo(p) => p.mean_var(&obs, n),
-    };
+    let policy_now = |learner: &Policy| learner.mean_var(&obs, n);
     let mut history = Vec::new();
     for _ in 0..config.iterations {
         let (mean, var) = policy_now(&learner);
@@ -131,14 +123,7 @@ pub fn run_toy(
             old_mean: mean,
             old_var: var,
         };
-        match &mut learner {
-            Learner::Cma(p) => {
-                p.update(&batch, &mut rng);
-            }
-            Learner::Ppo(p) => {
-                p.update(&batch, &mut rng);
-            }
-        }
+        learner.update(&batch, &mut rng);
     }
     let (mean, var) = policy_now(&learner);
     let last = ToyIteration {

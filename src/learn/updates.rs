@@ -444,6 +444,34 @@ impl PpoPolicy {
     }
 }
 
+/// Either policy, behind one interface for the training loops.
+pub enum Policy {
+    Cma(Box<CmaPolicy>),
+    Ppo(Box<PpoPolicy>),
+}
+
+impl Policy {
+    /// Mean and variance for `n` observations.
+    pub fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
+        match self {
+            Policy::Cma(p) => p.mean_var(obs, n),
+            Policy::Ppo(p) => p.mean_var(obs, n),
+        }
+    }
+
+    /// One iteration's policy update.
+    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) {
+        match self {
+            Policy::Cma(p) => {
+                p.update(batch, rng);
+            }
+            Policy::Ppo(p) => {
+                p.update(batch, rng);
+            }
+        }
+    }
+}
+
 /// log N(a; μ, diag c).
 pub fn gaussian_log_prob(a: &[f32], mean: &[f32], var: &[f32]) -> f32 {
     a.iter()
