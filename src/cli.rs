@@ -94,6 +94,69 @@ pub enum Command {
         #[command(subcommand)]
         what: DemoCommand,
     },
+    /// Trains one of the paper's models on a scene, headless (`--no-render`), with
+    /// checkpoints, resume and Rerun curves.
+    Train {
+        #[arg(long, value_enum)]
+        algo: crate::learn::trainer::Model,
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        /// Demonstrations for bc, gail, iadrl and ppo-cma-gail (default: the shipped
+        /// planner demo of the scene, demos/planner-<scene>.ron).
+        #[arg(long)]
+        demos: Option<PathBuf>,
+        /// A RON config (see configs/); default: the paper's setup for --algo.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Parallel env instances (overrides the config).
+        #[arg(long)]
+        envs: Option<usize>,
+        /// Env steps to train for in all (overrides the config's total_steps).
+        #[arg(long)]
+        steps: Option<u64>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Train without a window (the only mode so far).
+        #[arg(long)]
+        no_render: bool,
+        /// Write the Rerun log to this .rrd file.
+        #[arg(long, conflicts_with = "rerun")]
+        rrd: Option<PathBuf>,
+        /// Stream the Rerun log live: to URL, or to a local viewer (started if none runs).
+        #[arg(long, num_args = 0..=1, value_name = "URL")]
+        rerun: Option<Option<String>>,
+        /// Run folder: checkpoint/ and progress.jsonl (default: runs/<algo>-<scene>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue from <out>/checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Log one of env 0's trajectories in 3D every this many of its episodes.
+        #[arg(long, default_value_t = 5)]
+        trajectory_every: u64,
+        /// Print the summary as JSON at the end (and no progress line).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Evaluates a checkpoint (or a random policy) headless: completion, steps, collisions
+    /// and return, mean ± std over N episodes.
+    Eval {
+        /// A checkpoint folder, or a run folder holding checkpoint/.
+        #[arg(long, required_unless_present = "random")]
+        checkpoint: Option<PathBuf>,
+        /// Evaluate uniform random actions instead (the baseline).
+        #[arg(long, conflicts_with = "checkpoint")]
+        random: bool,
+        /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        #[arg(long, default_value_t = 1000)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// The paper's Fig. 1 task: PPO-CMA, PPO and the unclipped surrogate on reward −‖a‖².
     Toy {
         #[arg(long, default_value_t = 0)]
@@ -109,7 +172,7 @@ pub enum Command {
         #[arg(long, value_enum, default_value = "pendulum")]
         env: GymTask,
         #[arg(long, value_enum, default_value = "ppo-cma")]
-        algo: crate::learn::gym_train::Algo,
+        algo: crate::learn::trainer::Model,
         #[arg(long, default_value_t = 50)]
         iterations: usize,
         #[arg(long, default_value_t = 4000)]
@@ -324,36 +387,104 @@ pub fn run(cli: Cli) -> ExitCode {
             })
         }
         Some(Command::Gym { env, algo, iterations, samples, lr, initial_std, seed, json }) => {
-            use crate::learn::gym_train::{GymTrainConfig, train_gym};
-            let mut config =
-                GymTrainConfig { iterations, samples_per_iteration: samples, initial_std, ..Default::default() };
-            if let Some(lr) = lr {
-                config.policy_learning_rate = lr;
+            run_gym(env, algo, iterations, samples, lr, initial_std, seed, json)
+        }
+        Some(Command::Train {
+            algo,
+            scene,
+            demos,
+            config,
+            envs,
+            steps,
+            seed,
+            no_render,
+            rrd,
+            rerun,
+            out,
+            resume,
+            trajectory_every,
+            json,
+        }) => (|| {
+            if !no_render {
+                return Err("training with the window open is not built yet: pass --no-render, and watch the result with `agvuav watch`".to_string());
             }
-            if env == GymTask::MountainCar {
-                config.reward_scale = 1.0;
+            let scene_path = resolve_scene_path(&scene);
+            let scene = load_scene(&scene_path)?;
+            let mut config = match &config {
+                Some(path) => crate::learn::trainer::TrainConfig::load(&resolve_scene_path(path)).map_err(|e| format!("error: {e}"))?,
+                None => crate::learn::trainer::TrainConfig::for_model(algo),
+            };
+            if let Some(envs) = envs {
+                config.envs = envs;
             }
-            let mut tasks: Vec<Box<dyn crate::gym::GymEnv>> = (0..config.envs)
-                .map(|_| -> Box<dyn crate::gym::GymEnv> {
-                    match env {
-                        GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
-                        GymTask::MountainCar => Box::new(crate::gym::MountainCarContinuous::default()),
-                    }
-                })
-                .collect();
-            let reports = train_gym(&mut tasks, algo, &config, seed, |r| {
-                if !json {
-                    println!(
-                        "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  value loss {:.4}",
-                        r.iteration, r.env_steps, r.episodes, r.mean_episode_return, r.policy_std, r.value_loss
-                    );
-                }
+            if let Some(steps) = steps {
+                config.total_steps = steps;
+            }
+            let demos = demos.map(|d| resolve_scene_path(&d)).or_else(|| {
+                let default = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
+                (algo.needs_demos() && default.exists()).then_some(default)
             });
+            let options = crate::train::TrainOptions {
+                model: algo,
+                scene: scene.clone(),
+                demos,
+                config,
+                seed,
+                rrd,
+                rerun,
+                out: out.unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", algo.name(), scene.name))),
+                resume,
+                trajectory_every,
+                progress: !json,
+            };
+            let stop = crate::train::stop_on_ctrl_c();
+            let summary = rayon::scope(|_| crate::train::train(&options, stop)).map_err(|e| format!("error: {e}"))?;
             if json {
-                println!("{}", serde_json::to_string(&reports).expect("reports serialise"));
+                println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
+            } else {
+                println!(
+                    "{}: {} iterations, {} env steps, {} episodes in {:.1} s ({:.0} steps/s); checkpoint {}{}",
+                    summary.model,
+                    summary.iterations,
+                    summary.env_steps,
+                    summary.episodes,
+                    summary.seconds,
+                    summary.steps_per_s,
+                    summary.checkpoint,
+                    if summary.interrupted { " (interrupted)" } else { "" }
+                );
             }
             Ok(())
-        }
+        })(),
+        Some(Command::Eval { checkpoint, random, scene, episodes, seed, json }) => (|| {
+            let (scene, policy) = match checkpoint {
+                Some(dir) => {
+                    let dir = resolve_scene_path(&dir);
+                    let meta_dir = if dir.join("meta.ron").exists() { dir.clone() } else { dir.join("checkpoint") };
+                    let meta = crate::learn::checkpoint::CheckpointMeta::load(&meta_dir).map_err(|e| format!("error: {e}"))?;
+                    let scene = load_scene(&scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", meta.layout.scene))))?;
+                    let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+                    let policy = crate::train::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+                    (scene, Some(policy))
+                }
+                None => {
+                    let _ = random;
+                    (load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?, None)
+                }
+            };
+            let report = crate::train::evaluate(scene, policy.as_ref(), episodes, seed);
+            if json {
+                println!("{}", serde_json::to_string(&report).expect("report serialises"));
+            } else {
+                println!(
+                    "{} on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
+                    report.policy, report.scene, report.episodes, report.completion_rate, report.completion_std,
+                    100.0 * report.completed_episodes, report.mean_steps, report.std_steps,
+                    report.mean_collisions, report.std_collisions, report.mean_return, report.std_return
+                );
+            }
+            Ok(())
+        })(),
         Some(Command::Toy { seed, rrd, json }) => {
             use crate::learn::toy::{ToyConfig, ToyMethod, mean_norm, run_toy};
             let config = ToyConfig::default();
@@ -438,6 +569,65 @@ pub fn run(cli: Cli) -> ExitCode {
         }
     };
     finish(result)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_gym(
+    env: GymTask,
+    algo: crate::learn::trainer::Model,
+    iterations: usize,
+    samples: usize,
+    lr: Option<f64>,
+    initial_std: f32,
+    seed: u64,
+    json: bool,
+) -> Result<(), String> {
+    use crate::learn::gym_train::{gym_config, train_gym};
+    use crate::learn::trainer::Model;
+    if !matches!(algo, Model::Ppo | Model::PpoCma) {
+        return Err(format!(
+            "the gym tasks have no demonstrations: --algo ppo or ppo-cma, not {}",
+            algo.name()
+        ));
+    }
+    let mut config = gym_config(algo, iterations, samples, initial_std);
+    if let Some(lr) = lr {
+        config.cma.learning_rate = lr;
+        config.ppo.learning_rate = lr;
+    }
+    if env == GymTask::MountainCar {
+        config.reward_scale = 1.0;
+    }
+    let tasks: Vec<Box<dyn crate::gym::GymEnv>> = (0..config.envs)
+        .map(|_| -> Box<dyn crate::gym::GymEnv> {
+            match env {
+                GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
+                GymTask::MountainCar => Box::new(crate::gym::MountainCarContinuous::default()),
+            }
+        })
+        .collect();
+    let reports = rayon::scope(|_| {
+        train_gym(tasks, &config, seed, |r| {
+            if !json {
+                println!(
+                    "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  losses {:?}",
+                    r.iteration,
+                    r.env_steps,
+                    r.episodes.len(),
+                    r.mean_episode_return,
+                    r.policy_std,
+                    r.losses
+                );
+            }
+        })
+    })?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&reports).expect("reports serialise")
+        );
+    }
+    Ok(())
 }
 
 fn finish(result: Result<(), String>) -> ExitCode {

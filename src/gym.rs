@@ -6,7 +6,7 @@
 use crate::rng::Rng;
 
 /// A continuous-control task with a gymnasium-style API and its time limit.
-pub trait GymEnv {
+pub trait GymEnv: Send {
     fn obs_dim(&self) -> usize;
     fn act_dim(&self) -> usize;
     /// gymnasium's `max_episode_steps` (truncation).
@@ -15,6 +15,10 @@ pub trait GymEnv {
     fn reset(&mut self, rng: &mut Rng) -> Vec<f32>;
     /// One step: observation, reward, terminated (the time limit is the caller's).
     fn step(&mut self, action: &[f32]) -> (Vec<f32>, f32, bool);
+    /// The action bound: a policy's action in [−1, 1] is multiplied by it.
+    fn action_scale(&self) -> f32 {
+        1.0
+    }
 }
 
 /// Pendulum-v1: swing up and balance; θ = 0 is upright.
@@ -57,6 +61,9 @@ impl GymEnv for Pendulum {
     }
     fn max_steps(&self) -> u32 {
         200
+    }
+    fn action_scale(&self) -> f32 {
+        Self::MAX_TORQUE as f32
     }
 
     fn reset(&mut self, rng: &mut Rng) -> Vec<f32> {

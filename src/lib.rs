@@ -14,5 +14,6 @@ pub mod rollout;
 pub mod scene;
 pub mod sim;
 pub mod telemetry;
+pub mod train;
 #[cfg(feature = "window")]
 pub mod window;

@@ -61,3 +61,159 @@ pub fn log_toy_panel(
     }
     Ok(())
 }
+
+/// A training run's Rerun log. Series (timeline `step`, env steps; the `episode/*` ones
+/// also on timeline `episode`):
+/// - `episode/reward` (the environment's return), `episode/steps`, `episode/collisions`,
+///   `episode/completion` (share of targets collected);
+/// - `policy/std/<action>` (mean exploration std per action entry);
+/// - `loss/<network>`: `value`, `policy` (PPO) or `policy_mean` and `policy_variance`
+///   (PPO-CMA), `discriminator`, `bc`;
+/// - `discriminator/expert_accuracy`, `discriminator/policy_accuracy`,
+///   `gail/imitation_reward/policy`, `gail/imitation_reward/expert`;
+/// - `perf/sps` (env steps per second, end to end);
+/// - `world/racks`, `world/room` (static) and `world/trajectory/{agv,uav}` (one of env
+///   0's episodes every few, on timeline `episode`).
+pub struct TrainLog {
+    rec: Option<RecordingStream>,
+    trajectory_every: u64,
+    env0_episodes: u64,
+}
+
+impl TrainLog {
+    pub fn open(
+        options: &crate::train::TrainOptions,
+        _layout: &crate::sim::obs::ObsLayout,
+    ) -> Result<TrainLog, String> {
+        let builder = || RecordingStreamBuilder::new("agvuav-train");
+        let rec = match (&options.rrd, &options.rerun) {
+            (Some(path), _) => Some(to_file("agvuav-train", path)?),
+            (None, Some(Some(url))) => Some(
+                builder()
+                    .connect_grpc_opts(url.clone())
+                    .map_err(|e| format!("cannot connect to the Rerun viewer at {url}: {e}"))?,
+            ),
+            (None, Some(None)) => Some(builder().spawn().map_err(|e| {
+                format!("cannot start the Rerun viewer (pip install rerun-sdk==0.36.3): {e}")
+            })?),
+            (None, None) => None,
+        };
+        if let Some(rec) = &rec {
+            log_scene(rec, &options.scene).map_err(|e| e.to_string())?;
+        }
+        Ok(TrainLog {
+            rec,
+            trajectory_every: options.trajectory_every.max(1),
+            env0_episodes: 0,
+        })
+    }
+
+    /// Logs one iteration's series and its episodes.
+    pub fn iteration(
+        &mut self,
+        report: &crate::learn::trainer::IterationReport,
+    ) -> Result<(), String> {
+        let Some(rec) = &self.rec else {
+            return Ok(());
+        };
+        let err = |e: rerun::RecordingStreamError| e.to_string();
+        let scalar = |path: &str, v: f64| rec.log(path, &Scalars::new([v])).map_err(err);
+        for e in &report.episodes {
+            rec.set_time_sequence("step", e.at_step as i64);
+            rec.set_time_sequence("episode", e.index as i64);
+            scalar("episode/reward", e.env_return)?;
+            scalar("episode/steps", f64::from(e.steps))?;
+            scalar("episode/collisions", f64::from(e.collisions))?;
+            scalar("episode/completion", f64::from(e.completion))?;
+            if let Some(path) = &e.path {
+                if self.env0_episodes % self.trajectory_every == 0 && path.len() > 1 {
+                    for (i, who) in ["agv", "uav"].into_iter().enumerate() {
+                        let points: Vec<[f32; 3]> = path.iter().map(|p| p[i]).collect();
+                        let color = if i == 0 {
+                            Color::from_rgb(40, 140, 230)
+                        } else {
+                            Color::from_rgb(240, 200, 30)
+                        };
+                        rec.log(
+                            format!("world/trajectory/{who}"),
+                            &rerun::LineStrips3D::new([points]).with_colors([color]),
+                        )
+                        .map_err(err)?;
+                    }
+                }
+                self.env0_episodes += 1;
+            }
+        }
+        rec.reset_time();
+        rec.set_time_sequence("step", report.env_steps as i64);
+        for (j, std) in report.policy_std.iter().enumerate() {
+            let name = crate::sim::ACTION_NAMES.get(j).copied().unwrap_or("action");
+            scalar(&format!("policy/std/{name}"), f64::from(*std))?;
+        }
+        for (name, loss) in &report.losses {
+            if loss.is_finite() {
+                scalar(&format!("loss/{name}"), f64::from(*loss))?;
+            }
+        }
+        if let Some(d) = &report.discriminator {
+            scalar(
+                "discriminator/expert_accuracy",
+                f64::from(d.expert_accuracy),
+            )?;
+            scalar(
+                "discriminator/policy_accuracy",
+                f64::from(d.policy_accuracy),
+            )?;
+        }
+        if let Some((policy, expert)) = report.imitation_reward {
+            scalar("gail/imitation_reward/policy", f64::from(policy))?;
+            scalar("gail/imitation_reward/expert", f64::from(expert))?;
+        }
+        let seconds = report.rollout_seconds + report.update_seconds;
+        if seconds > 0.0 {
+            scalar("perf/sps", report.samples as f64 / seconds)?;
+        }
+        Ok(())
+    }
+
+    pub fn finish(&self) -> Result<(), String> {
+        if let Some(rec) = &self.rec {
+            rec.flush_blocking().map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+}
+
+/// The room's floor outline and the racks as boxes (static).
+fn log_scene(
+    rec: &RecordingStream,
+    scene: &crate::scene::Scene,
+) -> Result<(), rerun::RecordingStreamError> {
+    let centers: Vec<[f32; 3]> = scene
+        .racks
+        .iter()
+        .map(|r| [r.center_m.0, r.size_m[1] / 2.0, r.center_m.1])
+        .collect();
+    let halves: Vec<[f32; 3]> = scene
+        .racks
+        .iter()
+        .map(|r| [r.size_m[0] / 2.0, r.size_m[1] / 2.0, r.size_m[2] / 2.0])
+        .collect();
+    rec.log_static(
+        "world/racks",
+        &rerun::Boxes3D::from_centers_and_half_sizes(centers, halves)
+            .with_colors([Color::from_rgb(150, 110, 70)]),
+    )?;
+    let (x, z) = (scene.room.size_x_m / 2.0, scene.room.size_z_m / 2.0);
+    rec.log_static(
+        "world/room",
+        &rerun::LineStrips3D::new([[
+            [-x, 0.0, -z],
+            [x, 0.0, -z],
+            [x, 0.0, z],
+            [-x, 0.0, z],
+            [-x, 0.0, -z],
+        ]]),
+    )?;
+    Ok(())
+}

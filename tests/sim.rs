@@ -833,3 +833,34 @@ fn toy_rrd_is_a_file_the_real_rerun_cli_accepts_with_the_three_panels() {
         assert!(text.contains(panel), "the .rrd lacks {panel}");
     }
 }
+
+#[test]
+fn an_episode_replayed_in_a_fresh_env_from_its_seed_and_actions_ends_in_the_same_state() {
+    // Resuming training rebuilds each env's unfinished episode this way.
+    let s = Arc::new(scene("small.ron"));
+    let mut used = Env::new(s.clone());
+    let mut rng = Rng::new(5);
+    let mut random =
+        |rng: &mut Rng| -> [f32; 3] { std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)) };
+    used.reset(1);
+    for _ in 0..1500 {
+        let a = random(&mut rng);
+        if used.step(a).truncated {
+            used.reset(2);
+        }
+    }
+    used.reset(3);
+    let actions: Vec<[f32; 3]> = (0..400).map(|_| random(&mut rng)).collect();
+    let mut last = None;
+    for a in &actions {
+        last = Some(used.step(*a));
+    }
+    let mut fresh = Env::new(s);
+    fresh.reset(3);
+    let mut again = None;
+    for a in &actions {
+        again = Some(fresh.step(*a));
+    }
+    assert_eq!(last, again);
+    assert_eq!(used.state(), fresh.state());
+}

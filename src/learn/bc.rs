@@ -3,7 +3,7 @@
 
 use super::nets::{Mlp, tensor2};
 use crate::rng::Rng;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -11,10 +11,15 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BcConfig {
+    /// Adam learning rate (ML-Agents' behavioral cloning: 3e-4).
     pub learning_rate: f64,
+    /// Demonstration pairs per minibatch.
     pub minibatch: usize,
-    /// Minibatch steps in all.
+    /// Minibatch steps per training iteration.
     pub updates: usize,
+    /// Standard deviation of the actions the cloned policy samples while it is rolled out
+    /// (for the training curves; evaluation uses the mean).
+    pub rollout_std: f32,
 }
 
 impl Default for BcConfig {
@@ -22,14 +27,32 @@ impl Default for BcConfig {
         BcConfig {
             learning_rate: 1e-3,
             minibatch: 256,
-            updates: 2000,
+            updates: 200,
+            rollout_std: 0.1,
         }
     }
 }
 
-/// Fits `mean` to map `obs` (n × d) to `actions` (n × k); returns it and the last loss.
+/// Fits `mean` to map `obs` (n × d) to `actions` (n × k) with a fresh optimizer; returns
+/// it and the last loss.
 pub fn fit_bc(
+    mean: Mlp,
+    obs: &[f32],
+    actions: &[f32],
+    n: usize,
+    config: &BcConfig,
+    rng: &mut Rng,
+    device: &Device,
+) -> (Mlp, f32) {
+    let mut optim = AdamConfig::new().init();
+    bc_steps(mean, &mut optim, obs, actions, n, config, rng, device)
+}
+
+/// `config.updates` minibatch steps of mean squared error with `optim`.
+#[allow(clippy::too_many_arguments)]
+pub fn bc_steps(
     mut mean: Mlp,
+    optim: &mut ModuleOptimizer,
     obs: &[f32],
     actions: &[f32],
     n: usize,
@@ -38,7 +61,6 @@ pub fn fit_bc(
     device: &Device,
 ) -> (Mlp, f32) {
     let (d, k) = (obs.len() / n, actions.len() / n);
-    let mut optim = AdamConfig::new().init();
     let m = config.minibatch.min(n);
     let mut last = f32::NAN;
     for _ in 0..config.updates {
@@ -84,6 +106,7 @@ mod tests {
             learning_rate: 1e-2,
             minibatch: 128,
             updates: 600,
+            rollout_std: 0.1,
         };
         let (fitted, loss) = fit_bc(linear, &obs, &actions, n, &config, &mut rng, &device);
         assert!(loss < 1e-4, "loss {loss}");

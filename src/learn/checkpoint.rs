@@ -3,7 +3,7 @@
 //! config and the observation normalisation. Loading checks the layout and the sizes
 //! first, so a checkpoint from another scene or network size is a sentence, not a panic.
 
-use super::gym_train::{Algo, RunningNorm};
+use super::trainer::{Model, RunningNorm};
 use crate::sim::obs::ObsLayout;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -15,7 +15,7 @@ pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointMeta {
     pub format_version: u32,
-    pub algo: Algo,
+    pub algo: Model,
     /// The observations the networks were trained on.
     pub layout: ObsLayout,
     pub act_dim: usize,
@@ -136,7 +136,7 @@ mod tests {
         trained.update(&batch, &mut rng);
         let meta = CheckpointMeta {
             format_version: CHECKPOINT_FORMAT_VERSION,
-            algo: Algo::PpoCma,
+            algo: Model::PpoCma,
             layout: layout(),
             act_dim: 1,
             hidden: vec![16],

@@ -24,6 +24,13 @@ pub struct GailConfig {
     pub updates_per_iteration: usize,
     /// λ_gail, the weight of the imitation reward (ML-Agents advises ≈ 0.1 with imperfect demos).
     pub strength: f32,
+    /// Weight of the gradient penalty `(‖∇D(x̂)‖ − 1)²` on points between expert and policy
+    /// pairs (Gulrajani et al. 2017; ML-Agents uses 10); 0 turns it off.
+    pub gradient_penalty: f32,
+    /// Treat the end of a finished episode as an absorbing state that keeps paying the
+    /// expert's mean imitation reward (after DAC, Kostrikov et al. 2019), so finishing is
+    /// never worth less than lingering: the survival bias of `−log(1 − D) ≥ 0`.
+    pub absorbing_terminal: bool,
 }
 
 impl Default for GailConfig {
@@ -34,6 +41,8 @@ impl Default for GailConfig {
             minibatch: 256,
             updates_per_iteration: 10,
             strength: 0.1,
+            gradient_penalty: 10.0,
+            absorbing_terminal: true,
         }
     }
 }
@@ -127,9 +136,19 @@ impl Discriminator {
                     .collect::<Vec<_>>()
             };
             let (re, rp) = (pick(ne, rng), pick(np, rng));
-            let le = self.net.forward(self.inputs(expert, &re));
-            let lp = self.net.forward(self.inputs(policy, &rp));
-            let loss = -(log_sigmoid(le.clone()).mean() + log_sigmoid(-lp.clone()).mean());
+            let (xe, xp) = (self.inputs(expert, &re), self.inputs(policy, &rp));
+            let le = self.net.forward(xe.clone());
+            let lp = self.net.forward(xp.clone());
+            let mut loss = -(log_sigmoid(le.clone()).mean() + log_sigmoid(-lp.clone()).mean());
+            if self.config.gradient_penalty > 0.0 {
+                let eps: Vec<f32> = (0..m).map(|_| rng.unit_f32()).collect();
+                let eps = tensor2(&eps, m, 1, &self.device);
+                let mixed = xe * eps.clone() + xp * (eps.neg() + 1.0);
+                let (_, grad) = self.net.forward_with_input_gradient(mixed);
+                let norm = (grad.powf_scalar(2.0).sum_dim(1) + 1e-12).sqrt();
+                let penalty = (norm - 1.0).powf_scalar(2.0).mean();
+                loss = loss + penalty * self.config.gradient_penalty;
+            }
             stats.loss = loss.clone().into_scalar::<f32>();
             stats.expert_accuracy =
                 values(le.detach()).iter().filter(|l| **l > 0.0).count() as f32 / m as f32;
@@ -142,6 +161,42 @@ impl Discriminator {
         }
         stats
     }
+}
+
+impl Discriminator {
+    pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
+        let e =
+            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
+        self.net
+            .clone()
+            .save_file(dir.join("discriminator"))
+            .map_err(|x| e("discriminator", x))?;
+        self.optim
+            .save(dir.join("discriminator_adam"))
+            .map_err(|x| e("discriminator optimizer", x))
+    }
+
+    pub fn load(mut self, dir: &std::path::Path) -> Result<Self, String> {
+        let e = |what: &str, err: burn::store::RecordError| {
+            format!("the checkpoint's {what} does not fit: {err}")
+        };
+        self.net = self
+            .net
+            .try_load_file(dir.join("discriminator.bpk"))
+            .map_err(|x| e("discriminator", x))?;
+        self.optim = self
+            .optim
+            .load(dir.join("discriminator_adam.bpk"))
+            .map_err(|x| e("discriminator optimizer", x))?;
+        Ok(self)
+    }
+}
+
+/// The bonus a finished episode's last step gets when `absorbing_terminal` is on: the
+/// discounted sum of the expert's mean imitation reward over the absorbing state's
+/// endless steps after it, `γ · λ · r̄_E / (1 − γ)`.
+pub fn absorbing_bonus(expert_mean_reward: f32, strength: f32, gamma: f32) -> f32 {
+    gamma * strength * expert_mean_reward / (1.0 - gamma)
 }
 
 /// `r_au = r_env + λ_gail · r_gail` (paper §3; ML-Agents' reward signals).
@@ -169,6 +224,8 @@ mod tests {
             minibatch: 128,
             updates_per_iteration: 150,
             strength: 0.1,
+            gradient_penalty: 0.0,
+            absorbing_terminal: true,
         };
         let mut d = Discriminator::new(2, 1, config, &device);
         let mut rng = Rng::new(4);
@@ -225,6 +282,66 @@ mod tests {
         assert!(
             r_policy.iter().all(|r| *r >= 0.0),
             "−log(1 − D) is never negative"
+        );
+    }
+
+    #[test]
+    fn with_the_gradient_penalty_the_discriminator_still_separates_and_stays_smooth() {
+        let device = crate::learn::device();
+        let train = |gradient_penalty: f32| {
+            let config = GailConfig {
+                hidden: vec![32, 32],
+                learning_rate: 3e-3,
+                minibatch: 128,
+                updates_per_iteration: 150,
+                gradient_penalty,
+                ..GailConfig::default()
+            };
+            let mut d = Discriminator::new(2, 1, config, &device);
+            let mut rng = Rng::new(4);
+            let (eo, ea) = gaussian_pairs(1.0, 1000, &mut rng);
+            let (po, pa) = gaussian_pairs(-1.0, 1000, &mut rng);
+            let (e, p) = (
+                Pairs {
+                    obs: &eo,
+                    actions: &ea,
+                },
+                Pairs {
+                    obs: &po,
+                    actions: &pa,
+                },
+            );
+            let stats = d.update(e, p, &mut rng);
+            let (_, grad) =
+                d.net
+                    .forward_with_input_gradient(tensor2(&[0.0, 0.0, 0.0], 1, 3, &device));
+            let g = values(grad);
+            (stats, g.iter().map(|v| v * v).sum::<f32>().sqrt())
+        };
+        let (plain, slope_plain) = train(0.0);
+        let (penalised, slope_penalised) = train(10.0);
+        assert!(
+            penalised.expert_accuracy > 0.9 && penalised.policy_accuracy > 0.9,
+            "{penalised:?}"
+        );
+        // Between the two clouds the unpenalised logit is steep; the penalty holds it near 1.
+        assert!(
+            slope_penalised < slope_plain,
+            "{slope_penalised} vs {slope_plain} ({plain:?})"
+        );
+        assert!((slope_penalised - 1.0).abs() < 0.6, "{slope_penalised}");
+    }
+
+    #[test]
+    fn the_absorbing_bonus_makes_finishing_worth_as_much_as_lingering_like_the_expert() {
+        // An episode that lingers forever, earning the expert's mean imitation reward r̄ each
+        // step, against one that finishes now with the absorbing bonus: equal returns.
+        let (gamma, strength, r) = (0.99f32, 0.5, 0.7);
+        let lingering: f32 = (1..5000).map(|t| gamma.powi(t) * strength * r).sum();
+        let finishing = absorbing_bonus(r, strength, gamma);
+        assert!(
+            (lingering - finishing).abs() < 1e-2,
+            "{lingering} vs {finishing}"
         );
     }
 

@@ -8,7 +8,9 @@ pub mod gae;
 pub mod gail;
 pub mod gym_train;
 pub mod nets;
+pub mod store;
 pub mod toy;
+pub mod trainer;
 pub mod updates;
 
 use burn::prelude::Device;

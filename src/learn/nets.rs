@@ -51,6 +51,40 @@ impl Mlp {
     }
 }
 
+impl Mlp {
+    /// The network's output (one column) and its gradient with respect to the input, per
+    /// row, built from tensor operations so autodiff can differentiate it again (GAIL's
+    /// gradient penalty). For `h_i = tanh(h_{i−1} W_i + b_i)`, the backward pass is
+    /// `g ← (g ⊙ (1 − h_i²)) W_iᵀ`, starting from the output layer's weights.
+    pub fn forward_with_input_gradient(&self, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let rows = x.dims()[0];
+        let n = self.layers.len();
+        let mut hidden = Vec::with_capacity(n);
+        let mut h = x;
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = layer.forward(h);
+            if i + 1 < n {
+                h = tanh(h);
+                hidden.push(h.clone());
+            }
+        }
+        let out_weight = self.layers[n - 1].weight.val();
+        assert_eq!(
+            out_weight.dims()[1],
+            1,
+            "the input gradient needs a scalar output"
+        );
+        let device = out_weight.device();
+        let mut g = Tensor::<2>::ones([rows, 1], &device).matmul(out_weight.transpose());
+        for i in (0..n - 1).rev() {
+            let h = &hidden[i];
+            g = g * (h.clone().powf_scalar(2.0).neg() + 1.0);
+            g = g.matmul(self.layers[i].weight.val().transpose());
+        }
+        (h, g)
+    }
+}
+
 /// Rows of `data` (`rows × cols`, row-major) as a tensor.
 pub fn tensor2(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tensor<2> {
     Tensor::<2>::from_data(TensorData::new(data.to_vec(), [rows, cols]), device)
@@ -59,4 +93,31 @@ pub fn tensor2(data: &[f32], rows: usize, cols: usize, device: &Device) -> Tenso
 /// A tensor's values, row-major.
 pub fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().try_into_vec::<f32>().expect("float tensor")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_input_gradient_matches_finite_differences() {
+        let device = crate::learn::device();
+        let net = Mlp::new(3, &[5, 4], 1, &device);
+        let x = [0.3f32, -0.7, 1.1];
+        let (out, grad) = net.forward_with_input_gradient(tensor2(&x, 1, 3, &device));
+        let at = |x: &[f32]| values(net.forward(tensor2(x, 1, 3, &device)))[0];
+        assert!((values(out)[0] - at(&x)).abs() < 1e-6);
+        let grad = values(grad);
+        for j in 0..3 {
+            let (mut hi, mut lo) = (x, x);
+            hi[j] += 1e-3;
+            lo[j] -= 1e-3;
+            let numeric = (at(&hi) - at(&lo)) / 2e-3;
+            assert!(
+                (grad[j] - numeric).abs() < 1e-3,
+                "∂/∂x{j}: {} vs {numeric}",
+                grad[j]
+            );
+        }
+    }
 }

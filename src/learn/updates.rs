@@ -191,7 +191,12 @@ impl CmaPolicy {
         self.var_optim
             .save(dir.join("policy_log_var_adam"))
             .map_err(|x| e("variance optimizer", x))?;
-        Ok(())
+        let arrays: Vec<&[f32]> = self
+            .history
+            .iter()
+            .flat_map(|h| [&h.obs[..], &h.actions[..], &h.weights[..]])
+            .collect();
+        super::store::write_arrays(&dir.join("policy_cma_history.bin"), &arrays)
     }
 
     /// Loads what [`CmaPolicy::save`] wrote into networks of this policy's shapes; a file
@@ -216,6 +221,18 @@ impl CmaPolicy {
             .var_optim
             .load(dir.join("policy_log_var_adam.bpk"))
             .map_err(|x| e("variance optimizer", x))?;
+        let arrays = super::store::read_arrays(&dir.join("policy_cma_history.bin"))?;
+        if arrays.len() % 3 != 0 {
+            return Err("the checkpoint's PPO-CMA history is garbled".into());
+        }
+        self.history = arrays
+            .chunks_exact(3)
+            .map(|c| Weighted {
+                obs: c[0].clone(),
+                actions: c[1].clone(),
+                weights: c[2].clone(),
+            })
+            .collect();
         Ok(self)
     }
 
@@ -381,6 +398,35 @@ impl PpoPolicy {
         }
     }
 
+    /// Writes the policy and its optimizer's state into `dir`.
+    pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
+        let e =
+            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
+        self.policy
+            .clone()
+            .save_file(dir.join("policy"))
+            .map_err(|x| e("policy", x))?;
+        self.optim
+            .save(dir.join("policy_adam"))
+            .map_err(|x| e("policy optimizer", x))
+    }
+
+    /// Loads what [`PpoPolicy::save`] wrote; other shapes are an error.
+    pub fn load(mut self, dir: &std::path::Path) -> Result<Self, String> {
+        let e = |what: &str, err: burn::store::RecordError| {
+            format!("the checkpoint's {what} does not fit: {err}")
+        };
+        self.policy = self
+            .policy
+            .try_load_file(dir.join("policy.bpk"))
+            .map_err(|x| e("policy", x))?;
+        self.optim = self
+            .optim
+            .load(dir.join("policy_adam.bpk"))
+            .map_err(|x| e("policy optimizer", x))?;
+        Ok(self)
+    }
+
     pub fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
         let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
         let policy = self.policy.valid();
@@ -459,16 +505,32 @@ impl Policy {
         }
     }
 
-    /// One iteration's policy update.
-    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) {
+    /// One iteration's policy update; returns the last minibatch's loss of each network.
+    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> Vec<(&'static str, f32)> {
         match self {
             Policy::Cma(p) => {
-                p.update(batch, rng);
+                let stats = p.update(batch, rng);
+                vec![
+                    ("policy_variance", stats.variance_loss),
+                    ("policy_mean", stats.mean_loss),
+                ]
             }
-            Policy::Ppo(p) => {
-                p.update(batch, rng);
-            }
+            Policy::Ppo(p) => vec![("policy", p.update(batch, rng))],
         }
+    }
+
+    pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
+        match self {
+            Policy::Cma(p) => p.save(dir),
+            Policy::Ppo(p) => p.save(dir),
+        }
+    }
+
+    pub fn load(self, dir: &std::path::Path) -> Result<Self, String> {
+        Ok(match self {
+            Policy::Cma(p) => Policy::Cma(Box::new(p.load(dir)?)),
+            Policy::Ppo(p) => Policy::Ppo(Box::new(p.load(dir)?)),
+        })
     }
 }
 

@@ -1,6 +1,9 @@
 //! N environment instances stepped in parallel across all cores (rayon), with automatic
 //! reset: a finished episode's last observation is kept for bootstrapping and the env
-//! starts its next episode from its own seed stream, so runs are reproducible.
+//! starts its next episode from its own seed stream, so runs are reproducible. Each
+//! instance keeps its unfinished episode's actions: a [`VecEnvSnapshot`] of them rebuilds
+//! the same states in fresh worlds (the simulation is deterministic), which is how a
+//! resumed training run continues exactly.
 
 use super::env::{Env, Transition};
 use super::obs::ObsLayout;
@@ -23,6 +26,15 @@ struct Slot {
     episodes: u64,
     /// The observation that ended the last episode, when the last step ended one.
     final_obs: Option<Vec<f32>>,
+    /// The actions of the episode under way.
+    actions: Vec<[f32; 3]>,
+}
+
+/// Where every instance stands: episodes started and the unfinished episode's actions.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VecEnvSnapshot {
+    pub episodes_started: Vec<u64>,
+    pub actions: Vec<Vec<[f32; 3]>>,
 }
 
 impl Slot {
@@ -44,6 +56,7 @@ impl VecEnv {
                 seed: derive_seed(seed, i as u64),
                 episodes: 0,
                 final_obs: None,
+                actions: Vec::new(),
             })
             .collect();
         let obs_len = ObsLayout::for_scene(&scene).len();
@@ -82,8 +95,61 @@ impl VecEnv {
                 slot.env.reset_in_place(seed);
                 out.copy_from_slice(slot.env.observation());
                 slot.final_obs = None;
+                slot.actions.clear();
             });
         &self.obs
+    }
+
+    /// Every instance's place, for [`VecEnv::restore`].
+    pub fn snapshot(&self) -> VecEnvSnapshot {
+        VecEnvSnapshot {
+            episodes_started: self.envs.iter().map(|s| s.episodes).collect(),
+            actions: self.envs.iter().map(|s| s.actions.clone()).collect(),
+        }
+    }
+
+    /// Rebuilds a [`VecEnv::new`]`(scene, n, seed)` that was reset and stepped to `snapshot`:
+    /// each instance restarts its unfinished episode from that episode's seed and replays
+    /// its actions.
+    pub fn restore(
+        scene: impl Into<Arc<Scene>>,
+        seed: u64,
+        snapshot: &VecEnvSnapshot,
+    ) -> Result<Self, String> {
+        let n = snapshot.episodes_started.len();
+        if n == 0 || snapshot.actions.len() != n {
+            return Err("the environment snapshot is empty or garbled".into());
+        }
+        let mut vec_env = VecEnv::new(scene, n, seed);
+        let obs_len = vec_env.obs_len;
+        let results: Vec<Result<(), String>> = vec_env
+            .envs
+            .par_iter_mut()
+            .zip(vec_env.obs.par_chunks_mut(obs_len))
+            .enumerate()
+            .map(|(i, (slot, out))| {
+                let started = snapshot.episodes_started[i];
+                if started == 0 {
+                    return Err(format!("environment {i} never started an episode"));
+                }
+                slot.episodes = started - 1;
+                let seed = slot.next_episode_seed();
+                slot.env.reset_in_place(seed);
+                for action in &snapshot.actions[i] {
+                    let t = slot.env.step_in_place(*action);
+                    if t.terminated || t.truncated {
+                        return Err(format!(
+                            "environment {i}'s replayed episode ended early: the snapshot is from another scene or build"
+                        ));
+                    }
+                }
+                slot.actions = snapshot.actions[i].clone();
+                out.copy_from_slice(slot.env.observation());
+                Ok(())
+            })
+            .collect();
+        results.into_iter().collect::<Result<Vec<()>, String>>()?;
+        Ok(vec_env)
     }
 
     /// Steps instance `i` with `actions[i]`, in parallel. A finished instance is reset at
@@ -102,8 +168,10 @@ impl VecEnv {
                     slot.final_obs = Some(slot.env.observation().to_vec());
                     let seed = slot.next_episode_seed();
                     slot.env.reset_in_place(seed);
+                    slot.actions.clear();
                 } else {
                     slot.final_obs = None;
+                    slot.actions.push(*action);
                 }
                 out.copy_from_slice(slot.env.observation());
                 t

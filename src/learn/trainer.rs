@@ -1,0 +1,799 @@
+//! The shared training layer: rollouts over N envs, observation normalisation, a value
+//! network and GAE, under the policy update each model composes (paper Fig. 5):
+//!
+//! | model | generator | reward |
+//! | --- | --- | --- |
+//! | `ppo` | PPO | env |
+//! | `ppo-cma` | PPO-CMA | env |
+//! | `bc` | behaviour cloning of the demos | — |
+//! | `gail` | PPO | imitation only |
+//! | `iadrl` | PPO | env + λ · imitation |
+//! | `ppo-cma-gail` (proposed) | PPO-CMA | env + λ · imitation |
+//!
+//! The [`Trainer`] holds every piece of state an iteration changes (networks, optimizers,
+//! PPO-CMA's history, normalisation, RNG), saves it all and loads it back, so a resumed run
+//! continues exactly where the saved one stopped.
+
+use super::bc::{BcConfig, bc_steps};
+use super::gae::{GaeStep, gae, scale_by_std};
+use super::gail::{Discriminator, DiscriminatorStats, GailConfig, Pairs, absorbing_bonus};
+use super::nets::{Mlp, tensor2, values};
+use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
+use crate::rng::Rng;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The paper's five models, plus PPO-CMA alone (the gym check).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Model {
+    Ppo,
+    PpoCma,
+    Bc,
+    Gail,
+    Iadrl,
+    PpoCmaGail,
+}
+
+impl Model {
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Ppo => "ppo",
+            Model::PpoCma => "ppo-cma",
+            Model::Bc => "bc",
+            Model::Gail => "gail",
+            Model::Iadrl => "iadrl",
+            Model::PpoCmaGail => "ppo-cma-gail",
+        }
+    }
+
+    /// The generator is PPO-CMA (else PPO, or BC's regression).
+    pub fn uses_cma(self) -> bool {
+        matches!(self, Model::PpoCma | Model::PpoCmaGail)
+    }
+
+    /// It trains a discriminator and pays the imitation reward.
+    pub fn uses_gail(self) -> bool {
+        matches!(self, Model::Gail | Model::Iadrl | Model::PpoCmaGail)
+    }
+
+    /// It needs demonstrations.
+    pub fn needs_demos(self) -> bool {
+        self == Model::Bc || self.uses_gail()
+    }
+
+    /// Weight of the environment's reward in the training reward.
+    pub fn env_reward_weight(self) -> f32 {
+        if self == Model::Gail { 0.0 } else { 1.0 }
+    }
+}
+
+/// Every hyperparameter of a training run, loadable from RON (`configs/*.ron`); fields left
+/// out keep these defaults, the paper's sizes and the references' settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Which model this config is for (`--algo` must agree).
+    pub model: Model,
+    /// Env steps to train for, over all envs.
+    pub total_steps: u64,
+    /// Env steps per iteration, over all envs (ppocma: 4,000–8,000).
+    pub samples_per_iteration: usize,
+    /// Env instances stepped side by side.
+    pub envs: usize,
+    /// Hidden layers of the policy's networks (paper: 3 × 512).
+    pub policy_hidden: Vec<usize>,
+    /// Hidden layers of the value network (paper: 3 × 512).
+    pub value_hidden: Vec<usize>,
+    /// Discount γ.
+    pub gamma: f32,
+    /// GAE's λ.
+    pub gae_lambda: f32,
+    /// Rewards are multiplied by this before GAE (keeps value targets near 1).
+    pub reward_scale: f32,
+    /// The policy's initial standard deviation, per action entry.
+    pub initial_std: f32,
+    /// Adam learning rate of the value network.
+    pub value_learning_rate: f64,
+    /// Value minibatch updates per iteration.
+    pub value_updates_per_iteration: usize,
+    /// Rounds the value updates are split into, each on λ-returns recomputed with the
+    /// refitted critic (PPO-CMA trains the critic before computing advantages).
+    pub value_rounds: usize,
+    /// Value minibatch size.
+    pub value_minibatch: usize,
+    /// Iterations between checkpoints (one is always written at the end).
+    pub checkpoint_every: usize,
+    /// PPO-CMA's update (models `ppo-cma`, `ppo-cma-gail`).
+    pub cma: CmaConfig,
+    /// PPO's update (models `ppo`, `gail`, `iadrl`).
+    pub ppo: PpoConfig,
+    /// The discriminator and the imitation reward (models `gail`, `iadrl`, `ppo-cma-gail`).
+    pub gail: GailConfig,
+    /// Behaviour cloning (model `bc`).
+    pub bc: BcConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig::for_model(Model::PpoCmaGail)
+    }
+}
+
+impl TrainConfig {
+    /// The paper's setup for `model`.
+    pub fn for_model(model: Model) -> Self {
+        let samples = 4096;
+        let minibatch = 512;
+        TrainConfig {
+            model,
+            total_steps: 2_000_000,
+            samples_per_iteration: samples,
+            envs: 16,
+            policy_hidden: vec![512, 512, 512],
+            value_hidden: vec![512, 512, 512],
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            reward_scale: 0.01,
+            initial_std: 1.0,
+            value_learning_rate: 1e-3,
+            value_updates_per_iteration: 200,
+            value_rounds: 4,
+            value_minibatch: minibatch,
+            checkpoint_every: 10,
+            cma: CmaConfig::default(),
+            ppo: PpoConfig {
+                // PPO's usual 10 epochs of minibatches over the samples.
+                updates_per_iteration: 10 * samples / minibatch,
+                ..PpoConfig::default()
+            },
+            gail: GailConfig {
+                // Pure GAIL learns from the imitation reward alone, at full weight.
+                strength: if model == Model::Gail { 1.0 } else { 0.1 },
+                ..GailConfig::default()
+            },
+            bc: BcConfig::default(),
+        }
+    }
+
+    /// Reads a RON config; errors name the file and line.
+    pub fn load(path: &Path) -> Result<TrainConfig, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        ron::from_str(&text)
+            .map_err(|e| format!("{}:{}: {}", path.display(), e.span.start.line, e.code))
+    }
+
+    pub fn to_ron(&self) -> String {
+        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
+            .expect("a config serialises")
+    }
+
+    /// Iterations `total_steps` takes.
+    pub fn iterations(&self) -> usize {
+        (self.total_steps as usize).div_ceil(self.samples_per_iteration.max(1))
+    }
+
+    /// Sanity of the numbers, as sentences.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("samples_per_iteration", self.samples_per_iteration),
+            ("envs", self.envs),
+            ("value_minibatch", self.value_minibatch),
+            ("checkpoint_every", self.checkpoint_every),
+            ("cma.minibatch", self.cma.minibatch),
+            ("ppo.minibatch", self.ppo.minibatch),
+            ("gail.minibatch", self.gail.minibatch),
+            ("bc.minibatch", self.bc.minibatch),
+        ];
+        for (name, v) in positive {
+            if v == 0 {
+                return Err(format!("{name} must be at least 1"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.gamma) {
+            return Err(format!("gamma must be in [0, 1), not {}", self.gamma));
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(format!(
+                "gae_lambda must be in [0, 1], not {}",
+                self.gae_lambda
+            ));
+        }
+        if self.initial_std <= 0.0 {
+            return Err("initial_std must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// Running mean and variance of observations (Welford), used to normalise them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunningNorm {
+    pub count: f64,
+    pub mean: Vec<f64>,
+    pub m2: Vec<f64>,
+}
+
+impl RunningNorm {
+    pub fn new(dim: usize) -> Self {
+        RunningNorm {
+            count: 0.0,
+            mean: vec![0.0; dim],
+            m2: vec![0.0; dim],
+        }
+    }
+
+    pub fn update(&mut self, x: &[f32]) {
+        self.count += 1.0;
+        for (i, v) in x.iter().enumerate() {
+            let d = f64::from(*v) - self.mean[i];
+            self.mean[i] += d / self.count;
+            self.m2[i] += d * (f64::from(*v) - self.mean[i]);
+        }
+    }
+
+    /// `(x − mean) / std`, clipped to ±5.
+    pub fn normalize(&self, x: &[f32]) -> Vec<f32> {
+        x.iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let var = if self.count > 1.0 {
+                    self.m2[i] / self.count
+                } else {
+                    1.0
+                };
+                ((f64::from(*v) - self.mean[i]) / var.sqrt().max(1e-4)).clamp(-5.0, 5.0) as f32
+            })
+            .collect()
+    }
+
+    /// [`RunningNorm::normalize`] of every row of `rows` (`dim` wide).
+    pub fn normalize_rows(&self, rows: &[f32]) -> Vec<f32> {
+        rows.chunks(self.mean.len().max(1))
+            .flat_map(|r| self.normalize(r))
+            .collect()
+    }
+}
+
+/// An episode that ended.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EpisodeEnd {
+    /// Which env instance ran it.
+    pub env: usize,
+    /// The run's env step count when it ended, and its index among the run's episodes
+    /// (both filled in by the trainer).
+    pub at_step: u64,
+    pub index: u64,
+    /// The environment's return (without any imitation reward).
+    pub env_return: f64,
+    pub steps: u32,
+    pub collisions: u32,
+    /// Share of targets collected (gym tasks: 1 when terminated).
+    pub completion: f32,
+    /// The AGV's and UAV's path, for the envs that record it (env 0 of the warehouse).
+    pub path: Option<Vec<[[f32; 3]; 2]>>,
+}
+
+/// One env's step, as the trainer needs it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvOutcome {
+    pub reward: f32,
+    pub terminated: bool,
+    pub truncated: bool,
+    /// The observation that ended the episode (the env has been reset since).
+    pub final_obs: Option<Vec<f32>>,
+    pub ended: Option<EpisodeEnd>,
+}
+
+/// N env instances with automatic reset: the warehouse's [`crate::sim::vec_env::VecEnv`]
+/// or the gym ports.
+pub trait Envs {
+    fn len(&self) -> usize;
+    fn obs_dim(&self) -> usize;
+    fn act_dim(&self) -> usize;
+    /// Current observations, env-major.
+    fn observations(&self) -> &[f32];
+    /// Steps env `i` with `actions[i·k..(i+1)·k]` (already within the action bounds).
+    fn step(&mut self, actions: &[f32]) -> Vec<EnvOutcome>;
+}
+
+/// Demonstration pairs (raw observations, actions), row-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExpertData {
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+}
+
+/// One iteration's outcome.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct IterationReport {
+    pub iteration: usize,
+    pub env_steps: u64,
+    /// Env steps this iteration took.
+    pub samples: usize,
+    pub episodes_total: u64,
+    /// Episodes that ended in this iteration.
+    pub episodes: Vec<EpisodeEnd>,
+    /// Mean env return of those episodes (NaN if none).
+    pub mean_episode_return: f32,
+    /// The policy's exploration std per action entry (mean over the iteration's states).
+    pub policy_std: Vec<f32>,
+    /// Each network's last minibatch loss: `value`, `policy`/`policy_mean`/
+    /// `policy_variance`, `discriminator`, `bc`.
+    pub losses: Vec<(String, f32)>,
+    pub discriminator: Option<DiscriminatorStats>,
+    /// Mean imitation reward `−log(1 − D)` on the policy's and on the expert's pairs.
+    pub imitation_reward: Option<(f32, f32)>,
+    /// Wall seconds of the rollout and of the updates.
+    pub rollout_seconds: f64,
+    pub update_seconds: f64,
+}
+
+/// What a checkpoint's `trainer.ron` holds besides the networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerState {
+    pub iteration: usize,
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub norm: RunningNorm,
+    pub rng: Rng,
+}
+
+/// A model being trained: everything an iteration reads and writes.
+pub struct Trainer {
+    pub config: TrainConfig,
+    obs_dim: usize,
+    act_dim: usize,
+    pub policy: Policy,
+    value: Mlp,
+    value_optim: ModuleOptimizer,
+    discriminator: Option<Discriminator>,
+    bc_optim: Option<ModuleOptimizer>,
+    expert: ExpertData,
+    pub state: TrainerState,
+    device: Device,
+}
+
+impl Trainer {
+    /// Fresh networks for `config.model` on `obs_dim → act_dim`. Models that imitate take
+    /// the demonstration pairs; their observations seed the normalisation.
+    pub fn new(
+        config: TrainConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        expert: ExpertData,
+        seed: u64,
+    ) -> Result<Trainer, String> {
+        Trainer::build(config, obs_dim, act_dim, expert, seed, true)
+    }
+
+    /// A trainer to load a checkpoint into and act with: no demonstrations needed.
+    pub fn for_inference(
+        config: TrainConfig,
+        obs_dim: usize,
+        act_dim: usize,
+    ) -> Result<Trainer, String> {
+        Trainer::build(config, obs_dim, act_dim, ExpertData::default(), 0, false)
+    }
+
+    fn build(
+        config: TrainConfig,
+        obs_dim: usize,
+        act_dim: usize,
+        expert: ExpertData,
+        seed: u64,
+        require_demos: bool,
+    ) -> Result<Trainer, String> {
+        config.validate()?;
+        let model = config.model;
+        if require_demos && model.needs_demos() && expert.actions.is_empty() {
+            return Err(format!(
+                "the {} model learns from demonstrations: pass --demos FILE",
+                model.name()
+            ));
+        }
+        let device = super::device();
+        let (d, k, hidden) = (obs_dim, act_dim, &config.policy_hidden);
+        let mean_net = Mlp::new(d, hidden, k, &device).with_output(&vec![0.0; k], &device);
+        let policy = if model.uses_cma() {
+            let log_var = 2.0 * config.initial_std.ln();
+            let var_net = Mlp::new(d, hidden, k, &device).with_output(&vec![log_var; k], &device);
+            Policy::Cma(Box::new(CmaPolicy::new(
+                mean_net,
+                var_net,
+                config.cma.clone(),
+                &device,
+            )))
+        } else {
+            let std = if model == Model::Bc {
+                config.bc.rollout_std
+            } else {
+                config.initial_std
+            };
+            Policy::Ppo(Box::new(PpoPolicy::new(
+                mean_net,
+                &vec![std; k],
+                config.ppo.clone(),
+                &device,
+            )))
+        };
+        let discriminator = model
+            .uses_gail()
+            .then(|| Discriminator::new(d, k, config.gail.clone(), &device));
+        let mut norm = RunningNorm::new(d);
+        for row in expert.obs.chunks(d) {
+            norm.update(row);
+        }
+        Ok(Trainer {
+            value: Mlp::new(d, &config.value_hidden, 1, &device),
+            value_optim: AdamConfig::new().init(),
+            bc_optim: (model == Model::Bc).then(|| AdamConfig::new().init()),
+            discriminator,
+            policy,
+            expert,
+            obs_dim: d,
+            act_dim: k,
+            state: TrainerState {
+                iteration: 0,
+                env_steps: 0,
+                episodes: 0,
+                norm,
+                rng: Rng::new(seed),
+            },
+            config,
+            device,
+        })
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+
+    /// The policy's mean and variance for raw observations (normalised here).
+    pub fn act(&self, raw_obs: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let n = raw_obs.len() / self.obs_dim;
+        self.policy
+            .mean_var(&self.state.norm.normalize_rows(raw_obs), n)
+    }
+
+    /// The value estimate (in the training reward's scale) of raw observations.
+    pub fn value_of(&self, raw_obs: &[f32]) -> Vec<f32> {
+        let x = self.state.norm.normalize_rows(raw_obs);
+        self.values_normalized(&x)
+    }
+
+    fn values_normalized(&self, x: &[f32]) -> Vec<f32> {
+        if x.is_empty() {
+            return Vec::new();
+        }
+        let rows = x.len() / self.obs_dim;
+        values(
+            self.value
+                .valid()
+                .forward(tensor2(x, rows, self.obs_dim, &self.device).inner()),
+        )
+    }
+
+    /// One iteration: roll the policy out for `samples_per_iteration` steps over `envs`,
+    /// then update the discriminator, the critic and the policy.
+    pub fn iterate(&mut self, envs: &mut dyn Envs) -> IterationReport {
+        let start = std::time::Instant::now();
+        let (d, k, m_envs) = (self.obs_dim, self.act_dim, envs.len());
+        let config = self.config.clone();
+        let horizon = config.samples_per_iteration.div_ceil(m_envs);
+        let n = horizon * m_envs;
+        // Sample i = t·M + e is env e's step t.
+        let mut obs = Vec::with_capacity(n * d);
+        let mut actions = Vec::with_capacity(n * k);
+        let mut executed = Vec::with_capacity(n * k);
+        let mut env_rewards = Vec::with_capacity(n);
+        let mut ends: Vec<(bool, bool, Option<usize>)> = Vec::with_capacity(n);
+        let mut final_obs: Vec<f32> = Vec::new();
+        let mut episodes = Vec::new();
+        let mut means = Vec::with_capacity(n * k);
+        let mut vars = Vec::with_capacity(n * k);
+        for _ in 0..horizon {
+            let raw = envs.observations().to_vec();
+            let o = self.state.norm.normalize_rows(&raw);
+            let (mean, var) = self.policy.mean_var(&o, m_envs);
+            let sampled: Vec<f32> = (0..m_envs * k)
+                .map(|i| mean[i] + var[i].sqrt() * normal(&mut self.state.rng))
+                .collect();
+            let clipped: Vec<f32> = sampled.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
+            let outcomes = envs.step(&clipped);
+            for row in raw.chunks(d) {
+                self.state.norm.update(row);
+            }
+            for outcome in outcomes {
+                self.state.env_steps += 1;
+                env_rewards.push(outcome.reward);
+                match &outcome.final_obs {
+                    Some(f) => {
+                        ends.push((
+                            outcome.terminated,
+                            outcome.truncated,
+                            Some(final_obs.len() / d),
+                        ));
+                        final_obs.extend(self.state.norm.normalize(f));
+                    }
+                    None => ends.push((false, false, None)),
+                }
+                if let Some(mut end) = outcome.ended {
+                    end.at_step = self.state.env_steps;
+                    end.index = self.state.episodes;
+                    self.state.episodes += 1;
+                    episodes.push(end);
+                }
+            }
+            obs.extend_from_slice(&o);
+            actions.extend_from_slice(&sampled);
+            executed.extend_from_slice(&clipped);
+            means.extend_from_slice(&mean);
+            vars.extend_from_slice(&var);
+        }
+        let after_last = self.state.norm.normalize_rows(envs.observations());
+        let rollout_seconds = start.elapsed().as_secs_f64();
+        let start = std::time::Instant::now();
+
+        let mut losses: Vec<(String, f32)> = Vec::new();
+        let mut discriminator_stats = None;
+        let mut imitation_means = None;
+        // The training reward of every sample.
+        let env_weight = config.model.env_reward_weight();
+        let mut rewards: Vec<f32> = env_rewards.iter().map(|r| env_weight * r).collect();
+        if let Some(disc) = self.discriminator.as_mut() {
+            let expert_obs = self.state.norm.normalize_rows(&self.expert.obs);
+            let expert = Pairs {
+                obs: &expert_obs,
+                actions: &self.expert.actions,
+            };
+            let policy_pairs = Pairs {
+                obs: &obs,
+                actions: &executed,
+            };
+            let stats = disc.update(expert, policy_pairs, &mut self.state.rng);
+            losses.push(("discriminator".into(), stats.loss));
+            discriminator_stats = Some(stats);
+            let imitation = disc.imitation_reward(policy_pairs);
+            let expert_reward = disc.imitation_reward(expert);
+            let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+            let (policy_mean, expert_mean) = (mean(&imitation), mean(&expert_reward));
+            imitation_means = Some((policy_mean, expert_mean));
+            let strength = config.gail.strength;
+            for (i, r) in rewards.iter_mut().enumerate() {
+                *r += strength * imitation[i];
+                if config.gail.absorbing_terminal && ends[i].0 {
+                    *r += absorbing_bonus(expert_mean, strength, config.gamma);
+                }
+            }
+        }
+        for r in &mut rewards {
+            *r *= config.reward_scale;
+        }
+
+        let mut policy_std = vec![0.0; k];
+        for (t, v) in vars.iter().enumerate() {
+            policy_std[t % k] += v.sqrt() / n as f32;
+        }
+        if config.model == Model::Bc {
+            let Policy::Ppo(p) = &mut self.policy else {
+                unreachable!("BC clones into a PPO-shaped policy")
+            };
+            let expert_obs = self.state.norm.normalize_rows(&self.expert.obs);
+            let pairs = self.expert.actions.len() / k;
+            let optim = self.bc_optim.as_mut().expect("BC has its optimizer");
+            let (mean, loss) = bc_steps(
+                p.policy.mean.clone(),
+                optim,
+                &expert_obs,
+                &self.expert.actions,
+                pairs,
+                &config.bc,
+                &mut self.state.rng,
+                &self.device,
+            );
+            p.policy.mean = mean;
+            losses.push(("bc".into(), loss));
+        } else {
+            // PPO-CMA's order (its Algorithm 1): fit the critic on this iteration's
+            // λ-returns first, in rounds on refreshed targets, then compute the advantages
+            // with it. A stale critic biases the advantages, and PPO-CMA, which learns from
+            // the positive ones, then sees almost none.
+            let rounds = config.value_rounds.max(1);
+            let mut value_loss = f32::NAN;
+            for _ in 0..rounds {
+                let (_, returns) = self.advantages(
+                    &obs,
+                    &after_last,
+                    &final_obs,
+                    &rewards,
+                    &ends,
+                    horizon,
+                    m_envs,
+                );
+                for _ in 0..config.value_updates_per_iteration / rounds {
+                    let m = config.value_minibatch.min(n);
+                    let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m));
+                    for _ in 0..m {
+                        let i = (self.state.rng.next_u64() % n as u64) as usize;
+                        x.extend_from_slice(&obs[i * d..(i + 1) * d]);
+                        y.push(returns[i]);
+                    }
+                    let pred = self.value.forward(tensor2(&x, m, d, &self.device));
+                    let loss = (pred - tensor2(&y, m, 1, &self.device))
+                        .powf_scalar(2.0)
+                        .mean();
+                    value_loss = loss.clone().into_scalar::<f32>();
+                    let grads = GradientsParams::from_grads(loss.backward(), &self.value);
+                    self.value = self.value_optim.step(
+                        config.value_learning_rate,
+                        self.value.clone(),
+                        grads,
+                    );
+                }
+            }
+            losses.push(("value".into(), value_loss));
+            let (mut advantages, _) = self.advantages(
+                &obs,
+                &after_last,
+                &final_obs,
+                &rewards,
+                &ends,
+                horizon,
+                m_envs,
+            );
+            scale_by_std(&mut advantages, 1e-8);
+            let batch = Batch {
+                obs_dim: d,
+                act_dim: k,
+                obs,
+                actions,
+                advantages,
+                old_mean: means,
+                old_var: vars,
+            };
+            for (name, loss) in self.policy.update(&batch, &mut self.state.rng) {
+                losses.push((name.into(), loss));
+            }
+        }
+        let report = IterationReport {
+            iteration: self.state.iteration,
+            env_steps: self.state.env_steps,
+            samples: n,
+            episodes_total: self.state.episodes,
+            mean_episode_return: if episodes.is_empty() {
+                f32::NAN
+            } else {
+                (episodes.iter().map(|e| e.env_return).sum::<f64>() / episodes.len() as f64) as f32
+            },
+            episodes,
+            policy_std,
+            losses,
+            discriminator: discriminator_stats,
+            imitation_reward: imitation_means,
+            rollout_seconds,
+            update_seconds: start.elapsed().as_secs_f64(),
+        };
+        self.state.iteration += 1;
+        report
+    }
+
+    /// GAE advantages and λ-returns of one iteration's samples under the current critic.
+    #[allow(clippy::too_many_arguments)]
+    fn advantages(
+        &self,
+        obs: &[f32],
+        after_last: &[f32],
+        final_obs: &[f32],
+        rewards: &[f32],
+        ends: &[(bool, bool, Option<usize>)],
+        horizon: usize,
+        m_envs: usize,
+    ) -> (Vec<f32>, Vec<f32>) {
+        let n = horizon * m_envs;
+        let v = self.values_normalized(obs);
+        let v_last = self.values_normalized(after_last);
+        let v_final = self.values_normalized(final_obs);
+        let (mut advantages, mut returns) = (vec![0.0; n], vec![0.0; n]);
+        for e in 0..m_envs {
+            let steps: Vec<GaeStep> = (0..horizon)
+                .map(|t| {
+                    let i = t * m_envs + e;
+                    let (terminated, truncated, final_index) = ends[i];
+                    let next_value = match final_index {
+                        Some(f) => v_final[f],
+                        None if t + 1 < horizon => v[i + m_envs],
+                        None => v_last[e],
+                    };
+                    GaeStep {
+                        reward: rewards[i],
+                        value: v[i],
+                        next_value,
+                        terminated,
+                        truncated,
+                    }
+                })
+                .collect();
+            let (adv, ret) = gae(&steps, self.config.gamma, self.config.gae_lambda);
+            for t in 0..horizon {
+                advantages[t * m_envs + e] = adv[t];
+                returns[t * m_envs + e] = ret[t];
+            }
+        }
+        (advantages, returns)
+    }
+
+    /// Writes every network, optimizer and piece of state into `dir` (`trainer.ron` last,
+    /// so a folder with it is complete).
+    pub fn save(&self, dir: &Path) -> Result<(), String> {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let e =
+            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
+        self.policy.save(dir)?;
+        self.value
+            .clone()
+            .save_file(dir.join("value"))
+            .map_err(|x| e("value network", x))?;
+        self.value_optim
+            .save(dir.join("value_adam"))
+            .map_err(|x| e("value optimizer", x))?;
+        if let Some(disc) = &self.discriminator {
+            disc.save(dir)?;
+        }
+        if let Some(optim) = &self.bc_optim {
+            optim
+                .save(dir.join("bc_adam"))
+                .map_err(|x| e("BC optimizer", x))?;
+        }
+        let text = ron::ser::to_string_pretty(&self.state, ron::ser::PrettyConfig::default())
+            .map_err(|e| e.to_string())?;
+        std::fs::write(dir.join("trainer.ron"), text)
+            .map_err(|e| format!("cannot write {}/trainer.ron: {e}", dir.display()))
+    }
+
+    /// Loads what [`Trainer::save`] wrote into this trainer's (same-shaped) networks.
+    pub fn load(mut self, dir: &Path) -> Result<Trainer, String> {
+        let e = |what: &str, err: burn::store::RecordError| {
+            format!("the checkpoint's {what} does not fit: {err}")
+        };
+        let path = dir.join("trainer.ron");
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        self.state = ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        if self.state.norm.mean.len() != self.obs_dim {
+            return Err(format!(
+                "{}: normalisation of {} entries where the observations have {}",
+                path.display(),
+                self.state.norm.mean.len(),
+                self.obs_dim
+            ));
+        }
+        self.policy = self.policy.load(dir)?;
+        self.value = self
+            .value
+            .try_load_file(dir.join("value.bpk"))
+            .map_err(|x| e("value network", x))?;
+        self.value_optim = self
+            .value_optim
+            .load(dir.join("value_adam.bpk"))
+            .map_err(|x| e("value optimizer", x))?;
+        if let Some(disc) = self.discriminator.take() {
+            self.discriminator = Some(disc.load(dir)?);
+        }
+        if let Some(optim) = self.bc_optim.take() {
+            self.bc_optim = Some(
+                optim
+                    .load(dir.join("bc_adam.bpk"))
+                    .map_err(|x| e("BC optimizer", x))?,
+            );
+        }
+        Ok(self)
+    }
+}

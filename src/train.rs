@@ -1,0 +1,565 @@
+//! `agvuav train`, `agvuav eval`: the warehouse as [`Envs`] for the shared trainer, the
+//! training loop with checkpoints (every K iterations, at the end and on Ctrl-C), exact
+//! resume, a progress line and the Rerun series; and the headless evaluation of a
+//! checkpoint (or of a random policy, the baseline).
+//!
+//! A checkpoint folder (`<out>/checkpoint`) holds `meta.ron` (format, model, observation
+//! layout, sizes, the config), `trainer.ron` (iteration, steps, normalisation, RNG), the
+//! networks and optimizer states (`*.bpk`), PPO-CMA's history and `envs.bin` (each env's
+//! unfinished episode, replayed on resume). It is written to `checkpoint.partial` and then
+//! renamed, so an interrupted write never leaves a half checkpoint behind.
+
+use crate::demo::Demo;
+use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
+use crate::learn::store::{read_arrays, write_arrays};
+use crate::learn::trainer::{
+    EnvOutcome, Envs, EpisodeEnd, ExpertData, IterationReport, Model, TrainConfig, Trainer,
+};
+use crate::rng::{Rng, derive_seed};
+use crate::scene::Scene;
+use crate::sim::ACTION_LEN;
+use crate::sim::env::Env;
+use crate::sim::obs::ObsLayout;
+use crate::sim::vec_env::{VecEnv, VecEnvSnapshot};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Steps between the points of a logged trajectory (10 per second at 50 Hz).
+const PATH_EVERY_STEPS: u32 = 5;
+
+/// The warehouse's N instances for the trainer; env 0's path is kept for the 3D log.
+pub struct WarehouseEnvs {
+    vec_env: VecEnv,
+    targets: usize,
+    path: Vec<[[f32; 3]; 2]>,
+    seed: u64,
+}
+
+impl WarehouseEnvs {
+    pub fn new(scene: Arc<Scene>, n: usize, seed: u64) -> Self {
+        let targets = scene.targets.len();
+        let mut vec_env = VecEnv::new(scene, n, seed);
+        vec_env.reset();
+        WarehouseEnvs {
+            vec_env,
+            targets,
+            path: Vec::new(),
+            seed,
+        }
+    }
+
+    /// The instances as `snapshot` left them (see [`VecEnv::restore`]).
+    pub fn restore(
+        scene: Arc<Scene>,
+        seed: u64,
+        snapshot: &VecEnvSnapshot,
+    ) -> Result<Self, String> {
+        let targets = scene.targets.len();
+        Ok(WarehouseEnvs {
+            vec_env: VecEnv::restore(scene, seed, snapshot)?,
+            targets,
+            path: Vec::new(),
+            seed,
+        })
+    }
+
+    pub fn layout(&self) -> &ObsLayout {
+        self.vec_env.layout()
+    }
+
+    fn save(&self, path: &Path) -> Result<(), String> {
+        let snapshot = self.vec_env.snapshot();
+        let mut arrays: Vec<Vec<f32>> = vec![vec![self.seed as f32]];
+        // Counts as f32 would lose precision past 2^24: store them as two 24-bit halves.
+        arrays.push(
+            snapshot
+                .episodes_started
+                .iter()
+                .flat_map(|e| [(*e >> 24) as f32, (*e & 0xff_ffff) as f32])
+                .collect(),
+        );
+        for actions in &snapshot.actions {
+            arrays.push(actions.iter().flatten().copied().collect());
+        }
+        let refs: Vec<&[f32]> = arrays.iter().map(|a| &a[..]).collect();
+        write_arrays(path, &refs)
+    }
+
+    fn load_snapshot(path: &Path) -> Result<VecEnvSnapshot, String> {
+        let arrays = read_arrays(path)?;
+        let garbled = || format!("{}: not an environment snapshot", path.display());
+        let counts = arrays.get(1).ok_or_else(garbled)?;
+        let episodes_started: Vec<u64> = counts
+            .chunks_exact(2)
+            .map(|c| ((c[0] as u64) << 24) | c[1] as u64)
+            .collect();
+        let actions: Vec<Vec<[f32; 3]>> = arrays[2..]
+            .iter()
+            .map(|a| a.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+            .collect();
+        if actions.len() != episodes_started.len() {
+            return Err(garbled());
+        }
+        Ok(VecEnvSnapshot {
+            episodes_started,
+            actions,
+        })
+    }
+}
+
+impl Envs for WarehouseEnvs {
+    fn len(&self) -> usize {
+        self.vec_env.len()
+    }
+    fn obs_dim(&self) -> usize {
+        self.vec_env.obs_len()
+    }
+    fn act_dim(&self) -> usize {
+        ACTION_LEN
+    }
+    fn observations(&self) -> &[f32] {
+        self.vec_env.observations()
+    }
+    fn step(&mut self, actions: &[f32]) -> Vec<EnvOutcome> {
+        let batch: Vec<[f32; 3]> = actions
+            .chunks_exact(ACTION_LEN)
+            .map(|a| [a[0], a[1], a[2]])
+            .collect();
+        // The state before the step: after it, a finished env is already reset.
+        let before = self.vec_env.env(0).state();
+        let step = self.vec_env.env(0).episode().step;
+        if step % PATH_EVERY_STEPS == 0 {
+            self.path.push([
+                before.agv_position.to_array(),
+                before.uav_position.to_array(),
+            ]);
+        }
+        let transitions = self.vec_env.step(&batch).to_vec();
+        transitions
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let done = t.terminated || t.truncated;
+                EnvOutcome {
+                    reward: t.reward,
+                    terminated: t.terminated,
+                    truncated: t.truncated,
+                    final_obs: self.vec_env.final_observation(i).map(<[f32]>::to_vec),
+                    ended: done.then(|| EpisodeEnd {
+                        env: i,
+                        at_step: 0,
+                        index: 0,
+                        env_return: t.episode.episode_return,
+                        steps: t.episode.step,
+                        collisions: t.episode.collisions,
+                        completion: t.episode.targets_collected as f32 / self.targets.max(1) as f32,
+                        path: (i == 0).then(|| std::mem::take(&mut self.path)),
+                    }),
+                }
+            })
+            .collect()
+    }
+}
+
+/// How `agvuav train` was asked to run.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    pub model: Model,
+    pub scene: Arc<Scene>,
+    pub demos: Option<PathBuf>,
+    pub config: TrainConfig,
+    pub seed: u64,
+    pub rrd: Option<PathBuf>,
+    /// `Some(None)`: spawn or reuse a local viewer; `Some(Some(url))`: connect there.
+    pub rerun: Option<Option<String>>,
+    pub out: PathBuf,
+    pub resume: bool,
+    /// Episodes of env 0 between two 3D trajectories in the log.
+    pub trajectory_every: u64,
+    /// Print the progress line (stderr).
+    pub progress: bool,
+}
+
+/// What a finished (or interrupted) run reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainSummary {
+    pub model: String,
+    pub iterations: usize,
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub seconds: f64,
+    /// End-to-end env steps per second of this invocation (rollouts and updates).
+    pub steps_per_s: f64,
+    pub last_mean_episode_return: f32,
+    pub checkpoint: String,
+    pub interrupted: bool,
+}
+
+/// The demonstration pairs of `path`, checked against the scene's layout.
+pub fn load_expert(path: &Path, layout: &ObsLayout) -> Result<ExpertData, String> {
+    let demo = Demo::load(path).map_err(|e| format!("error: {e}"))?;
+    demo.check_layout(layout)
+        .map_err(|e| format!("error: {}: {e}", path.display()))?;
+    if demo.steps.is_empty() {
+        return Err(format!(
+            "error: {}: the demo holds no steps",
+            path.display()
+        ));
+    }
+    if demo.truncated {
+        eprintln!(
+            "note: {} is cut after its last complete step; using its {} complete steps",
+            path.display(),
+            demo.steps.len()
+        );
+    }
+    Ok(ExpertData {
+        obs: demo
+            .steps
+            .iter()
+            .flat_map(|s| s.obs.iter().copied())
+            .collect(),
+        actions: demo.steps.iter().flat_map(|s| s.action).collect(),
+    })
+}
+
+fn checkpoint_meta(trainer: &Trainer, layout: &ObsLayout) -> CheckpointMeta {
+    CheckpointMeta {
+        format_version: CHECKPOINT_FORMAT_VERSION,
+        algo: trainer.config.model,
+        layout: layout.clone(),
+        act_dim: trainer.act_dim(),
+        hidden: trainer.config.policy_hidden.clone(),
+        config: trainer.config.to_ron(),
+        norm: trainer.state.norm.clone(),
+        iteration: trainer.state.iteration,
+        env_steps: trainer.state.env_steps,
+    }
+}
+
+/// Writes the checkpoint to `<out>/checkpoint` by way of a partial folder.
+fn save_checkpoint(out: &Path, trainer: &Trainer, envs: &WarehouseEnvs) -> Result<PathBuf, String> {
+    let partial = out.join("checkpoint.partial");
+    let done = out.join("checkpoint");
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial)
+            .map_err(|e| format!("cannot clear {}: {e}", partial.display()))?;
+    }
+    checkpoint_meta(trainer, envs.layout()).save(&partial)?;
+    envs.save(&partial.join("envs.bin"))?;
+    trainer.save(&partial)?;
+    if done.exists() {
+        std::fs::remove_dir_all(&done)
+            .map_err(|e| format!("cannot replace {}: {e}", done.display()))?;
+    }
+    std::fs::rename(&partial, &done)
+        .map_err(|e| format!("cannot write {}: {e}", done.display()))?;
+    Ok(done)
+}
+
+/// A trained policy loaded for evaluation or watching.
+pub struct LoadedPolicy {
+    pub meta: CheckpointMeta,
+    pub trainer: Trainer,
+}
+
+impl LoadedPolicy {
+    /// Loads `<dir>` (a checkpoint folder, or a run folder holding `checkpoint/`) and checks
+    /// it fits `layout`.
+    pub fn load(dir: &Path, layout: &ObsLayout) -> Result<LoadedPolicy, String> {
+        let dir = if dir.join("meta.ron").exists() {
+            dir.to_path_buf()
+        } else {
+            dir.join("checkpoint")
+        };
+        let meta = CheckpointMeta::load(&dir)?;
+        let config: TrainConfig = ron::from_str(&meta.config)
+            .map_err(|e| format!("{}/meta.ron: its config does not parse: {e}", dir.display()))?;
+        meta.check_fits(layout, &config.policy_hidden)
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        let trainer = Trainer::for_inference(config, layout.len(), meta.act_dim)?
+            .load(&dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        Ok(LoadedPolicy { meta, trainer })
+    }
+
+    /// The deterministic action (the policy's mean, clipped) for one raw observation.
+    pub fn action(&self, obs: &[f32]) -> [f32; 3] {
+        let (mean, _) = self.trainer.act(obs);
+        std::array::from_fn(|j| mean[j].clamp(-1.0, 1.0))
+    }
+}
+
+/// Runs (or resumes) a training run; returns its summary.
+pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, String> {
+    let config = &options.config;
+    if config.model != options.model {
+        return Err(format!(
+            "the config is for model {}, but --algo asks for {}",
+            config.model.name(),
+            options.model.name()
+        ));
+    }
+    let layout = ObsLayout::for_scene(&options.scene);
+    let expert = match &options.demos {
+        Some(path) => load_expert(path, &layout)?,
+        None => ExpertData::default(),
+    };
+    std::fs::create_dir_all(&options.out)
+        .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
+    let checkpoint = options.out.join("checkpoint");
+    let env_seed = derive_seed(options.seed, 0xe4);
+    let (mut trainer, mut envs) = if options.resume {
+        let meta = CheckpointMeta::load(&checkpoint)?;
+        if meta.algo != options.model {
+            return Err(format!(
+                "{}: the checkpoint is of model {}, not {}",
+                checkpoint.display(),
+                meta.algo.name(),
+                options.model.name()
+            ));
+        }
+        meta.check_fits(&layout, &config.policy_hidden)
+            .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+        let saved: TrainConfig = ron::from_str(&meta.config).map_err(|e| e.to_string())?;
+        // Only the length of the run may change on resume.
+        let mut same = saved.clone();
+        same.total_steps = config.total_steps;
+        if &same != config {
+            return Err(format!(
+                "{}: the checkpoint was trained with another config; resume with the same one (only total_steps may change)",
+                checkpoint.display()
+            ));
+        }
+        let trainer = Trainer::new(
+            config.clone(),
+            layout.len(),
+            ACTION_LEN,
+            expert,
+            options.seed,
+        )?
+        .load(&checkpoint)
+        .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+        let snapshot = WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"))?;
+        let envs = WarehouseEnvs::restore(options.scene.clone(), env_seed, &snapshot)?;
+        (trainer, envs)
+    } else {
+        let trainer = Trainer::new(
+            config.clone(),
+            layout.len(),
+            ACTION_LEN,
+            expert,
+            options.seed,
+        )?;
+        (
+            trainer,
+            WarehouseEnvs::new(options.scene.clone(), config.envs, env_seed),
+        )
+    };
+    let mut log = crate::telemetry::TrainLog::open(options, &layout)?;
+    let mut progress_file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(options.resume)
+        .write(true)
+        .truncate(!options.resume)
+        .open(options.out.join("progress.jsonl"))
+        .map_err(|e| format!("cannot write {}/progress.jsonl: {e}", options.out.display()))?;
+    let iterations = config.iterations();
+    let start = Instant::now();
+    let first_steps = trainer.state.env_steps;
+    let mut last_return = f32::NAN;
+    let mut interrupted = false;
+    let mut saved_at = trainer.state.iteration;
+    while trainer.state.iteration < iterations {
+        let report = trainer.iterate(&mut envs);
+        if let Some(e) = report.episodes.last() {
+            last_return = e.env_return as f32;
+        }
+        log.iteration(&report)?;
+        write_progress(&mut progress_file, &report)?;
+        if options.progress {
+            print_progress(
+                &report,
+                iterations,
+                config.total_steps,
+                start,
+                first_steps,
+                last_return,
+            );
+        }
+        if trainer.state.iteration % config.checkpoint_every == 0 {
+            save_checkpoint(&options.out, &trainer, &envs)?;
+            saved_at = trainer.state.iteration;
+        }
+        if stop.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
+    }
+    if saved_at != trainer.state.iteration || !checkpoint.exists() {
+        save_checkpoint(&options.out, &trainer, &envs)?;
+    }
+    if options.progress {
+        eprintln!();
+    }
+    log.finish()?;
+    let seconds = start.elapsed().as_secs_f64();
+    Ok(TrainSummary {
+        model: options.model.name().into(),
+        iterations: trainer.state.iteration,
+        env_steps: trainer.state.env_steps,
+        episodes: trainer.state.episodes,
+        seconds,
+        steps_per_s: (trainer.state.env_steps - first_steps) as f64 / seconds.max(1e-9),
+        last_mean_episode_return: last_return,
+        checkpoint: checkpoint.display().to_string(),
+        interrupted,
+    })
+}
+
+/// One JSON line per iteration (without the trajectories): what resume tests compare.
+fn write_progress(file: &mut std::fs::File, report: &IterationReport) -> Result<(), String> {
+    let mut report = report.clone();
+    for e in &mut report.episodes {
+        e.path = None;
+    }
+    report.rollout_seconds = 0.0;
+    report.update_seconds = 0.0;
+    let line = serde_json::to_string(&report).map_err(|e| e.to_string())?;
+    writeln!(file, "{line}").map_err(|e| format!("cannot write progress.jsonl: {e}"))
+}
+
+fn print_progress(
+    report: &IterationReport,
+    iterations: usize,
+    total_steps: u64,
+    start: Instant,
+    first_steps: u64,
+    last_return: f32,
+) {
+    use std::io::IsTerminal;
+    let elapsed = start.elapsed().as_secs_f64();
+    let sps = (report.env_steps - first_steps) as f64 / elapsed.max(1e-9);
+    let left = total_steps.saturating_sub(report.env_steps) as f64 / sps.max(1e-9);
+    let line = format!(
+        "iteration {}/{}  steps {}/{}  {:.0} SPS  episodes {}  last episode reward {:.1}  ETA {}",
+        report.iteration + 1,
+        iterations,
+        report.env_steps,
+        total_steps,
+        sps,
+        report.episodes_total,
+        last_return,
+        format_duration(left)
+    );
+    if std::io::stderr().is_terminal() {
+        eprint!("\r{line}\x1b[K");
+    } else {
+        eprintln!("{line}");
+    }
+}
+
+fn format_duration(seconds: f64) -> String {
+    let s = seconds.round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
+    } else {
+        format!("{}m{:02}s", s / 60, s % 60)
+    }
+}
+
+/// Sets `stop` on Ctrl-C (the loop then checkpoints and returns).
+pub fn stop_on_ctrl_c() -> &'static AtomicBool {
+    static STOP: AtomicBool = AtomicBool::new(false);
+    let _ = ctrlc::set_handler(|| {
+        if STOP.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nCtrl-C: writing a checkpoint after this iteration (again to quit now)");
+    });
+    &STOP
+}
+
+/// `agvuav eval`'s answer.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    pub policy: String,
+    pub scene: String,
+    pub episodes: usize,
+    pub completion_rate: f64,
+    pub completion_std: f64,
+    /// Share of episodes that collected every target.
+    pub completed_episodes: f64,
+    pub mean_steps: f64,
+    pub std_steps: f64,
+    pub mean_collisions: f64,
+    pub std_collisions: f64,
+    pub mean_return: f64,
+    pub std_return: f64,
+}
+
+/// Runs `episodes` episodes of `scene` (episode i from seed `derive_seed(seed, i)`), with
+/// the policy's mean action, or uniform random actions when `policy` is `None`.
+pub fn evaluate(
+    scene: Arc<Scene>,
+    policy: Option<&LoadedPolicy>,
+    episodes: usize,
+    seed: u64,
+) -> EvalReport {
+    let targets = scene.targets.len().max(1) as f64;
+    let results: Vec<(f64, f64, f64, f64)> = (0..episodes)
+        .into_par_iter()
+        .map(|i| {
+            let mut env = Env::new(scene.clone());
+            let episode_seed = derive_seed(seed, i as u64);
+            let mut obs = env.reset(episode_seed);
+            let mut rng = Rng::new(episode_seed ^ 0x5eed);
+            loop {
+                let action = match policy {
+                    Some(p) => p.action(&obs),
+                    None => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
+                };
+                let r = env.step(action);
+                obs = r.obs;
+                if r.terminated || r.truncated {
+                    let e = r.episode;
+                    return (
+                        f64::from(e.targets_collected) / targets,
+                        f64::from(e.step),
+                        f64::from(e.collisions),
+                        e.episode_return,
+                    );
+                }
+            }
+        })
+        .collect();
+    let stats = |f: &dyn Fn(&(f64, f64, f64, f64)) -> f64| {
+        let n = results.len().max(1) as f64;
+        let mean = results.iter().map(f).sum::<f64>() / n;
+        let var = results.iter().map(|r| (f(r) - mean).powi(2)).sum::<f64>() / n;
+        (mean, var.sqrt())
+    };
+    let (completion_rate, completion_std) = stats(&|r| r.0);
+    let (mean_steps, std_steps) = stats(&|r| r.1);
+    let (mean_collisions, std_collisions) = stats(&|r| r.2);
+    let (mean_return, std_return) = stats(&|r| r.3);
+    EvalReport {
+        policy: policy.map_or("random".into(), |p| p.meta.algo.name().into()),
+        scene: scene.name.clone(),
+        episodes,
+        completion_rate,
+        completion_std,
+        completed_episodes: stats(&|r| if r.0 >= 1.0 { 1.0 } else { 0.0 }).0,
+        mean_steps,
+        std_steps,
+        mean_collisions,
+        std_collisions,
+        mean_return,
+        std_return,
+    }
+}
