@@ -100,8 +100,9 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     let k = 3;
     let config = CmaConfig::default();
     let (minibatch, updates) = (config.minibatch, config.updates_per_iteration);
-    let mean = Mlp::new(obs_dim, hidden, k, &device);
-    let log_var = Mlp::new(obs_dim, hidden, k, &device).with_output(&[0.0; 3], &device);
+    let mean = Mlp::new(obs_dim, hidden, k, &mut Rng::new(1), &device);
+    let log_var =
+        Mlp::new(obs_dim, hidden, k, &mut Rng::new(2), &device).with_output(&[0.0; 3], &device);
     let mut policy = CmaPolicy::new(mean, log_var, config, &device);
     let mut rng = Rng::new(3);
     let obs: Vec<f32> = (0..samples * obs_dim)
@@ -127,7 +128,7 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     policy.update(&batch, &mut rng);
     let policy_update_s = start.elapsed().as_secs_f64();
 
-    let mut value = Mlp::new(obs_dim, hidden, 1, &device);
+    let mut value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device);
     let mut optim = AdamConfig::new().init();
     let returns: Vec<f32> = (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let start = Instant::now();

@@ -61,6 +61,19 @@ pub enum Command {
         #[command(flatten)]
         view: View,
     },
+    /// Opens the window with a trained policy driving; a key or a stick takes over.
+    Watch {
+        /// A checkpoint folder, or a run folder holding checkpoint/.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[command(flatten)]
+        view: View,
+    },
     /// Runs episodes back to back under a fixed policy and prints their statistics.
     Rollout {
         #[arg(long, default_value = DEFAULT_SCENE)]
@@ -137,6 +150,11 @@ pub enum Command {
         /// Print the summary as JSON at the end (and no progress line).
         #[arg(long)]
         json: bool,
+    },
+    /// Prints a model's default config (the paper's setup) as RON, to copy and edit.
+    Config {
+        #[arg(long, value_enum)]
+        algo: crate::learn::trainer::Model,
     },
     /// Evaluates a checkpoint (or a random policy) headless: completion, steps, collisions
     /// and return, mean ± std over N episodes.
@@ -312,6 +330,17 @@ pub fn run(cli: Cli) -> ExitCode {
                 open_window(args)
             })
         }
+        Some(Command::Watch { checkpoint, scene, seed, view }) => (|| {
+            let dir = resolve_scene_path(&checkpoint);
+            let meta_dir = if dir.join("meta.ron").exists() { dir.clone() } else { dir.join("checkpoint") };
+            let meta = crate::learn::checkpoint::CheckpointMeta::load(&meta_dir).map_err(|e| format!("error: {e}"))?;
+            let scene = scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", meta.layout.scene)));
+            let layout = crate::sim::obs::ObsLayout::for_scene(&*load_scene(&scene)?);
+            let policy = crate::train::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+            let mut args = WindowArgs::drive(&scene, seed, view);
+            args.watch = Some(policy);
+            open_window(args)
+        })(),
         Some(Command::Rollout { scene, policy, steps, seed, json }) => {
             load_scene(&scene).map(|scene| {
                 let stats = rollout(scene, policy, steps, seed);
@@ -456,6 +485,10 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         })(),
+        Some(Command::Config { algo }) => {
+            println!("{}", crate::learn::trainer::TrainConfig::for_model(algo).to_ron());
+            Ok(())
+        }
         Some(Command::Eval { checkpoint, random, scene, episodes, seed, json }) => (|| {
             let (scene, policy) = match checkpoint {
                 Some(dir) => {
@@ -647,6 +680,7 @@ pub struct WindowArgs {
     pub view: View,
     pub record: Option<(PathBuf, u64)>,
     pub replay: Option<(crate::demo::Demo, usize)>,
+    pub watch: Option<crate::train::LoadedPolicy>,
 }
 
 impl WindowArgs {
@@ -657,6 +691,7 @@ impl WindowArgs {
             view,
             record: None,
             replay: None,
+            watch: None,
         }
     }
 }
@@ -666,13 +701,16 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
     use crate::window::camera::CameraChoice;
     use crate::window::{ModeOptions, WindowOptions};
     let scene = load_scene(&args.scene)?;
-    let mode = match (args.record, args.replay) {
-        (Some((out, steps)), _) => ModeOptions::Record { out, steps },
-        (None, Some((demo, speed))) => ModeOptions::Replay {
+    let mode = match (args.record, args.replay, args.watch) {
+        (Some((out, steps)), _, _) => ModeOptions::Record { out, steps },
+        (None, Some((demo, speed)), _) => ModeOptions::Replay {
             demo: Box::new(demo),
             speed,
         },
-        (None, None) => ModeOptions::Drive,
+        (None, None, Some(policy)) => ModeOptions::Watch {
+            policy: Box::new(policy),
+        },
+        (None, None, None) => ModeOptions::Drive,
     };
     crate::window::run(WindowOptions {
         scene,

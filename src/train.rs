@@ -268,6 +268,15 @@ pub struct LoadedPolicy {
     pub trainer: Trainer,
 }
 
+impl std::fmt::Debug for LoadedPolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LoadedPolicy")
+            .field("model", &self.meta.algo)
+            .field("iteration", &self.meta.iteration)
+            .finish()
+    }
+}
+
 impl LoadedPolicy {
     /// Loads `<dir>` (a checkpoint folder, or a run folder holding `checkpoint/`) and checks
     /// it fits `layout`.

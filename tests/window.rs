@@ -19,8 +19,8 @@ fn repo(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
 }
 
-/// Runs `agvuav ARGS` under `xvfb-run` with software Vulkan.
-fn under_xvfb(args: &[&str]) {
+/// Runs `agvuav ARGS` under `xvfb-run` with software Vulkan; returns its stdout.
+fn under_xvfb(args: &[&str]) -> String {
     let found = Command::new("sh")
         .args(["-c", "command -v xvfb-run"])
         .output()
@@ -49,6 +49,7 @@ fn under_xvfb(args: &[&str]) {
         "agvuav {args:?} failed: {}",
         String::from_utf8_lossy(&out.stderr)
     );
+    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 /// RGB pixels of a PNG.
@@ -337,4 +338,48 @@ fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
     }
     assert!(!app.world().resource::<Session>().paused);
     assert!(app.world().resource::<Recorder>().recorded() > kept + 10);
+}
+
+#[test]
+fn watch_screenshot_renders_with_a_checkpoint_loaded_and_the_policy_driving() {
+    let run = std::env::temp_dir().join(format!("agvuav-watch-{}", std::process::id()));
+    let trained = Command::new(env!("CARGO_BIN_EXE_agvuav"))
+        .args(["train", "--algo", "bc", "--scene", "scenes/small.ron"])
+        .args([
+            "--config",
+            "configs/ci/bc.ron",
+            "--steps",
+            "1024",
+            "--no-render",
+            "--json",
+        ])
+        .arg("--out")
+        .arg(&run)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
+    let out = run.join("watch.png");
+    let stdout = under_xvfb(&[
+        "watch",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--camera",
+        "top-down",
+        "--screenshot",
+        out.to_str().unwrap(),
+    ]);
+    assert_shows_coalition_and_targets(&out, "scenes/small.ron");
+    assert!(stdout.contains("watched bc"), "{stdout}");
+    let steps: u64 = stdout
+        .split("the policy drove ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(steps > 0, "the policy never drove: {stdout}");
 }

@@ -101,7 +101,7 @@ mod tests {
                     .collect::<Vec<_>>()
             })
             .collect();
-        let linear = Mlp::new(3, &[], 2, &device);
+        let linear = Mlp::new(3, &[], 2, &mut Rng::new(2), &device);
         let config = BcConfig {
             learning_rate: 1e-2,
             minibatch: 128,

@@ -96,8 +96,8 @@ mod tests {
 
     fn policy(hidden: &[usize]) -> CmaPolicy {
         let device = crate::learn::device();
-        let mean = Mlp::new(3, hidden, 1, &device);
-        let var = Mlp::new(3, hidden, 1, &device).with_output(&[0.0], &device);
+        let mean = Mlp::new(3, hidden, 1, &mut Rng::new(3), &device);
+        let var = Mlp::new(3, hidden, 1, &mut Rng::new(4), &device).with_output(&[0.0], &device);
         let config = CmaConfig {
             minibatch: 8,
             updates_per_iteration: 5,

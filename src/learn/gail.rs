@@ -81,8 +81,14 @@ pub struct Discriminator {
 }
 
 impl Discriminator {
-    pub fn new(obs_dim: usize, act_dim: usize, config: GailConfig, device: &Device) -> Self {
-        let net = Mlp::new(obs_dim + act_dim, &config.hidden, 1, device);
+    pub fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        config: GailConfig,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        let net = Mlp::new(obs_dim + act_dim, &config.hidden, 1, rng, device);
         Discriminator {
             net,
             optim: AdamConfig::new().init(),
@@ -227,8 +233,8 @@ mod tests {
             gradient_penalty: 0.0,
             absorbing_terminal: true,
         };
-        let mut d = Discriminator::new(2, 1, config, &device);
         let mut rng = Rng::new(4);
+        let mut d = Discriminator::new(2, 1, config, &mut rng, &device);
         let (eo, ea) = gaussian_pairs(1.0, 1000, &mut rng);
         let (po, pa) = gaussian_pairs(-1.0, 1000, &mut rng);
         let expert = Pairs {
@@ -297,8 +303,8 @@ mod tests {
                 gradient_penalty,
                 ..GailConfig::default()
             };
-            let mut d = Discriminator::new(2, 1, config, &device);
             let mut rng = Rng::new(4);
+            let mut d = Discriminator::new(2, 1, config, &mut rng, &device);
             let (eo, ea) = gaussian_pairs(1.0, 1000, &mut rng);
             let (po, pa) = gaussian_pairs(-1.0, 1000, &mut rng);
             let (e, p) = (

@@ -1,5 +1,6 @@
 //! Networks: tanh MLPs, and the diagonal-Gaussian policy heads built from them.
 
+use crate::rng::Rng;
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
@@ -12,15 +13,39 @@ pub struct Mlp {
 }
 
 impl Mlp {
-    /// `input → hidden[0] → … → output`.
-    pub fn new(input: usize, hidden: &[usize], output: usize, device: &Device) -> Self {
+    /// `input → hidden[0] → … → output`, initialised from `rng` as burn's `Linear` is by
+    /// default (weights and biases uniform in ±1/√fan_in). Our RNG, not burn's global one,
+    /// so a seeded run starts from the same networks in any thread.
+    pub fn new(
+        input: usize,
+        hidden: &[usize],
+        output: usize,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
         let sizes: Vec<usize> = std::iter::once(input)
             .chain(hidden.iter().copied())
             .chain([output])
             .collect();
         let layers = sizes
             .windows(2)
-            .map(|w| LinearConfig::new(w[0], w[1]).init(device))
+            .map(|w| {
+                let (fan_in, fan_out) = (w[0], w[1]);
+                let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+                let mut uniform = |n: usize| -> Vec<f32> {
+                    (0..n).map(|_| rng.range_f32(-bound, bound)).collect()
+                };
+                let mut layer = LinearConfig::new(fan_in, fan_out).init(device);
+                layer.weight = Param::from_tensor(Tensor::from_data(
+                    TensorData::new(uniform(fan_in * fan_out), [fan_in, fan_out]),
+                    device,
+                ));
+                layer.bias = Some(Param::from_tensor(Tensor::from_data(
+                    TensorData::new(uniform(fan_out), [fan_out]),
+                    device,
+                )));
+                layer
+            })
             .collect();
         Mlp { layers }
     }
@@ -102,7 +127,7 @@ mod tests {
     #[test]
     fn the_input_gradient_matches_finite_differences() {
         let device = crate::learn::device();
-        let net = Mlp::new(3, &[5, 4], 1, &device);
+        let net = Mlp::new(3, &[5, 4], 1, &mut Rng::new(1), &device);
         let x = [0.3f32, -0.7, 1.1];
         let (out, grad) = net.forward_with_input_gradient(tensor2(&x, 1, 3, &device));
         let at = |x: &[f32]| values(net.forward(tensor2(x, 1, 3, &device)))[0];

@@ -65,11 +65,13 @@ pub fn run_toy(
     seed: u64,
 ) -> (Vec<ToyIteration>, ToyIteration) {
     let device = super::device();
-    let mean_net = Mlp::new(1, &[], 2, &device).with_output(&config.initial_mean, &device);
+    let mean_net = Mlp::new(1, &[], 2, &mut Rng::new(seed), &device)
+        .with_output(&config.initial_mean, &device);
     let mut learner = match method {
         ToyMethod::PpoCma => {
             let log_var = 2.0 * config.initial_std.ln();
-            let var_net = Mlp::new(1, &[], 2, &device).with_output(&[log_var, log_var], &device);
+            let var_net = Mlp::new(1, &[], 2, &mut Rng::new(seed), &device)
+                .with_output(&[log_var, log_var], &device);
             let cma = CmaConfig {
                 learning_rate: config.learning_rate,
                 minibatch: config.minibatch,

@@ -128,7 +128,7 @@ impl TrainConfig {
         let minibatch = 512;
         TrainConfig {
             model,
-            total_steps: 2_000_000,
+            total_steps: 5_000_000,
             samples_per_iteration: samples,
             envs: 16,
             policy_hidden: vec![512, 512, 512],
@@ -396,10 +396,13 @@ impl Trainer {
         }
         let device = super::device();
         let (d, k, hidden) = (obs_dim, act_dim, &config.policy_hidden);
-        let mean_net = Mlp::new(d, hidden, k, &device).with_output(&vec![0.0; k], &device);
+        let mut init = Rng::new(crate::rng::derive_seed(seed, 0x1417));
+        let mean_net =
+            Mlp::new(d, hidden, k, &mut init, &device).with_output(&vec![0.0; k], &device);
         let policy = if model.uses_cma() {
             let log_var = 2.0 * config.initial_std.ln();
-            let var_net = Mlp::new(d, hidden, k, &device).with_output(&vec![log_var; k], &device);
+            let var_net =
+                Mlp::new(d, hidden, k, &mut init, &device).with_output(&vec![log_var; k], &device);
             Policy::Cma(Box::new(CmaPolicy::new(
                 mean_net,
                 var_net,
@@ -421,13 +424,13 @@ impl Trainer {
         };
         let discriminator = model
             .uses_gail()
-            .then(|| Discriminator::new(d, k, config.gail.clone(), &device));
+            .then(|| Discriminator::new(d, k, config.gail.clone(), &mut init, &device));
         let mut norm = RunningNorm::new(d);
         for row in expert.obs.chunks(d) {
             norm.update(row);
         }
         Ok(Trainer {
-            value: Mlp::new(d, &config.value_hidden, 1, &device),
+            value: Mlp::new(d, &config.value_hidden, 1, &mut init, &device),
             value_optim: AdamConfig::new().init(),
             bc_optim: (model == Model::Bc).then(|| AdamConfig::new().init()),
             discriminator,

@@ -1,7 +1,8 @@
 //! Steps the simulation from `FixedUpdate` at the scene's rate: with the pilot's action
-//! (drive and record modes) or the demo's (replay mode). It starts the next episode when
+//! (drive and record modes), the demo's (replay mode) or a trained policy's (watch mode). It starts the next episode when
 //! one ends and handles pause (`P`), reset (`Backspace`) and single steps (`N`, paused).
 
+use super::autopilot::Autopilot;
 use super::input::PilotInput;
 use super::recorder::Recorder;
 use super::replay::Replayer;
@@ -27,6 +28,8 @@ pub enum Mode {
     Record,
     /// A demo file's actions drive, step by step or at speed.
     Replay,
+    /// A trained policy drives; the pilot may take over.
+    Watch,
 }
 
 impl Mode {
@@ -35,6 +38,7 @@ impl Mode {
             Mode::Drive => "drive",
             Mode::Record => "record",
             Mode::Replay => "replay",
+            Mode::Watch => "watch",
         }
     }
 }
@@ -148,7 +152,12 @@ fn step_simulation(world: &mut World) {
                     return;
                 }
             },
-            None => pilot.action,
+            None => match world.get_resource_mut::<Autopilot>() {
+                Some(mut autopilot) => {
+                    autopilot.decide(&obs_now, pilot.active().then_some(pilot.action))
+                }
+                None => pilot.action,
+            },
         };
         let obs_before = world.get_resource::<Recorder>().map(|_| obs_now);
         let step_before = world.resource::<EpisodeState>().step;

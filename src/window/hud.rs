@@ -1,6 +1,7 @@
 //! The HUD (egui): step, episode return and the last step's reward terms, collisions,
 //! targets left, the mode, the action, and the controls.
 
+use super::autopilot::Autopilot;
 use super::camera::CameraMode;
 use super::driver::Session;
 use super::input::PilotInput;
@@ -38,6 +39,7 @@ fn draw_hud(
     camera: Res<CameraMode>,
     recorder: Option<Res<Recorder>>,
     replay: Option<Res<Replayer>>,
+    autopilot: Option<Res<Autopilot>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     egui::Window::new("agvuav")
@@ -70,6 +72,22 @@ fn draw_hud(
                 ui.label(format!(
                     "largest difference from the recording {:.1e}",
                     r.max_divergence
+                ));
+            }
+            if let Some(a) = &autopilot {
+                ui.label(format!("policy {}", a.label));
+                if a.pilot_in_control {
+                    ui.colored_label(
+                        egui::Color32::YELLOW,
+                        "you have control: let go to hand back",
+                    );
+                } else {
+                    ui.label("the policy drives: press a key or move a stick to take over");
+                }
+                let p = a.action;
+                ui.label(format!(
+                    "policy action a_x {:+.2}  a_y {:+.2}  a_z {:+.2}   value {:+.1}",
+                    p[0], p[1], p[2], a.value
                 ));
             }
             ui.label(format!(

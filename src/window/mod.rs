@@ -2,6 +2,7 @@
 //! with a HUD. It adds plugins on top of the same [`SimPlugin`] the headless env runs,
 //! stepping [`SimStep`](crate::sim::SimStep) from `FixedUpdate` at the scene's rate.
 
+pub mod autopilot;
 pub mod camera;
 pub mod driver;
 mod hud;
@@ -23,7 +24,7 @@ use std::sync::Arc;
 pub use driver::{Mode, Session};
 
 /// What the window is opened for.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct WindowOptions {
     pub scene: Arc<Scene>,
     /// Path the scene came from, shown in the title.
@@ -40,11 +41,20 @@ pub struct WindowOptions {
 }
 
 /// Drive, record to a file, or replay a file.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub enum ModeOptions {
     Drive,
-    Record { out: PathBuf, steps: u64 },
-    Replay { demo: Box<Demo>, speed: usize },
+    Record {
+        out: PathBuf,
+        steps: u64,
+    },
+    Replay {
+        demo: Box<Demo>,
+        speed: usize,
+    },
+    Watch {
+        policy: Box<crate::train::LoadedPolicy>,
+    },
 }
 
 /// A demo replays only on a scene with its observation layout.
@@ -103,6 +113,10 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
             app.insert_resource(Session::new(Mode::Replay, demo.header.seed));
             app.insert_resource(replay::Replayer::new(*demo, speed));
         }
+        ModeOptions::Watch { policy } => {
+            app.insert_resource(Session::new(Mode::Watch, options.seed));
+            app.insert_resource(autopilot::Autopilot::new(*policy));
+        }
     }
     let size = options.scene.room.size_x_m.max(options.scene.room.size_z_m);
     app.insert_resource(options.camera.mode(size));
@@ -118,6 +132,7 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         recorder::plugin,
         replay::plugin,
         rays::plugin,
+        autopilot::plugin,
         hud::plugin,
         screenshot::plugin,
     ));

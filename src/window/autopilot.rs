@@ -1,0 +1,82 @@
+//! Watch mode: a trained policy drives (its mean action, deterministic), and the pilot
+//! takes over by touching a key or a stick; letting go hands control back. The HUD shows
+//! the policy's action and its value estimate.
+
+use crate::train::LoadedPolicy;
+use bevy::prelude::*;
+use std::sync::Mutex;
+
+/// Prints who drove how long when the window closes (watch mode only).
+pub fn plugin(app: &mut App) {
+    app.add_systems(Last, report_on_exit);
+}
+
+fn report_on_exit(mut exits: MessageReader<AppExit>, autopilot: Option<Res<Autopilot>>) {
+    if let (Some(a), Some(_)) = (autopilot, exits.read().last()) {
+        println!(
+            "watched {}: the policy drove {} steps, the pilot {}",
+            a.label, a.policy_steps, a.pilot_steps
+        );
+    }
+}
+
+/// The policy at the wheel and what it last did.
+#[derive(Resource)]
+pub struct Autopilot {
+    policy: Mutex<LoadedPolicy>,
+    /// Model name and training iteration, for the HUD.
+    pub label: String,
+    /// The policy's action for the current observation.
+    pub action: [f32; 3],
+    /// Its value estimate, in the environment's reward units.
+    pub value: f32,
+    /// The pilot is driving now.
+    pub pilot_in_control: bool,
+    /// Steps driven by the policy and by the pilot so far.
+    pub policy_steps: u64,
+    pub pilot_steps: u64,
+    reward_scale: f32,
+}
+
+impl Autopilot {
+    pub fn new(policy: LoadedPolicy) -> Self {
+        Autopilot {
+            label: format!(
+                "{} (iteration {}, {} env steps)",
+                policy.meta.algo.name(),
+                policy.meta.iteration,
+                policy.meta.env_steps
+            ),
+            reward_scale: policy.trainer.config.reward_scale,
+            policy: Mutex::new(policy),
+            action: [0.0; 3],
+            value: 0.0,
+            pilot_in_control: false,
+            policy_steps: 0,
+            pilot_steps: 0,
+        }
+    }
+
+    /// The step's action: the pilot's while they touch a control, else the policy's
+    /// (evaluated either way, so the HUD shows what it would do).
+    pub fn decide(&mut self, obs: &[f32], pilot: Option<[f32; 3]>) -> [f32; 3] {
+        let policy = self
+            .policy
+            .lock()
+            .expect("the policy lock is never poisoned");
+        self.action = policy.action(obs);
+        self.value = policy.trainer.value_of(obs)[0] / self.reward_scale.max(f32::MIN_POSITIVE);
+        drop(policy);
+        self.pilot_in_control = pilot.is_some();
+        match pilot {
+            Some(action) => {
+                self.pilot_steps += 1;
+                action
+            }
+            None => {
+                self.policy_steps += 1;
+                self.action
+            }
+        }
+    }
+}
