@@ -165,6 +165,9 @@ pub enum Command {
         /// Evaluate uniform random actions instead (the baseline).
         #[arg(long, conflicts_with = "checkpoint")]
         random: bool,
+        /// Sample actions from the policy's Gaussian (as in training) instead of its mean.
+        #[arg(long)]
+        stochastic: bool,
         /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
         #[arg(long)]
         scene: Option<PathBuf>,
@@ -489,7 +492,7 @@ pub fn run(cli: Cli) -> ExitCode {
             println!("{}", crate::learn::trainer::TrainConfig::for_model(algo).to_ron());
             Ok(())
         }
-        Some(Command::Eval { checkpoint, random, scene, episodes, seed, json }) => (|| {
+        Some(Command::Eval { checkpoint, random, stochastic, scene, episodes, seed, json }) => (|| {
             let (scene, policy) = match checkpoint {
                 Some(dir) => {
                     let dir = resolve_scene_path(&dir);
@@ -505,13 +508,13 @@ pub fn run(cli: Cli) -> ExitCode {
                     (load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?, None)
                 }
             };
-            let report = crate::train::evaluate(scene, policy.as_ref(), episodes, seed);
+            let report = crate::train::evaluate(scene, policy.as_ref(), stochastic, episodes, seed);
             if json {
                 println!("{}", serde_json::to_string(&report).expect("report serialises"));
             } else {
                 println!(
-                    "{} on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
-                    report.policy, report.scene, report.episodes, report.completion_rate, report.completion_std,
+                    "{}{} on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
+                    report.policy, if report.stochastic { " (sampled)" } else { "" }, report.scene, report.episodes, report.completion_rate, report.completion_std,
                     100.0 * report.completed_episodes, report.mean_steps, report.std_steps,
                     report.mean_collisions, report.std_collisions, report.mean_return, report.std_return
                 );

@@ -29,19 +29,17 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-/// Steps between the points of a logged trajectory (10 per second at 50 Hz).
-const PATH_EVERY_STEPS: u32 = 5;
-
 /// The warehouse's N instances for the trainer; env 0's path is kept for the 3D log.
 pub struct WarehouseEnvs {
     vec_env: VecEnv,
     targets: usize,
     path: Vec<[[f32; 3]; 2]>,
     seed: u64,
+    decision_period: u32,
 }
 
 impl WarehouseEnvs {
-    pub fn new(scene: Arc<Scene>, n: usize, seed: u64) -> Self {
+    pub fn new(scene: Arc<Scene>, n: usize, seed: u64, decision_period: u32) -> Self {
         let targets = scene.targets.len();
         let mut vec_env = VecEnv::new(scene, n, seed);
         vec_env.reset();
@@ -50,6 +48,7 @@ impl WarehouseEnvs {
             targets,
             path: Vec::new(),
             seed,
+            decision_period,
         }
     }
 
@@ -57,6 +56,7 @@ impl WarehouseEnvs {
     pub fn restore(
         scene: Arc<Scene>,
         seed: u64,
+        decision_period: u32,
         snapshot: &VecEnvSnapshot,
     ) -> Result<Self, String> {
         let targets = scene.targets.len();
@@ -65,6 +65,7 @@ impl WarehouseEnvs {
             targets,
             path: Vec::new(),
             seed,
+            decision_period,
         })
     }
 
@@ -132,20 +133,21 @@ impl Envs for WarehouseEnvs {
             .collect();
         // The state before the step: after it, a finished env is already reset.
         let before = self.vec_env.env(0).state();
-        let step = self.vec_env.env(0).episode().step;
-        if step % PATH_EVERY_STEPS == 0 {
-            self.path.push([
-                before.agv_position.to_array(),
-                before.uav_position.to_array(),
-            ]);
-        }
-        let transitions = self.vec_env.step(&batch).to_vec();
+        self.path.push([
+            before.agv_position.to_array(),
+            before.uav_position.to_array(),
+        ]);
+        let transitions = self
+            .vec_env
+            .step_repeated(&batch, self.decision_period)
+            .to_vec();
         transitions
             .iter()
             .enumerate()
-            .map(|(i, t)| {
+            .map(|(i, (t, steps))| {
                 let done = t.terminated || t.truncated;
                 EnvOutcome {
+                    steps: *steps,
                     reward: t.reward,
                     terminated: t.terminated,
                     truncated: t.truncated,
@@ -202,14 +204,11 @@ pub struct TrainSummary {
 
 /// The demonstration pairs of `path`, checked against the scene's layout.
 pub fn load_expert(path: &Path, layout: &ObsLayout) -> Result<ExpertData, String> {
-    let demo = Demo::load(path).map_err(|e| format!("error: {e}"))?;
+    let demo = Demo::load(path).map_err(|e| e.to_string())?;
     demo.check_layout(layout)
-        .map_err(|e| format!("error: {}: {e}", path.display()))?;
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     if demo.steps.is_empty() {
-        return Err(format!(
-            "error: {}: the demo holds no steps",
-            path.display()
-        ));
+        return Err(format!("{}: the demo holds no steps", path.display()));
     }
     if demo.truncated {
         eprintln!(
@@ -302,6 +301,15 @@ impl LoadedPolicy {
         let (mean, _) = self.trainer.act(obs);
         std::array::from_fn(|j| mean[j].clamp(-1.0, 1.0))
     }
+
+    /// An action drawn from the policy's Gaussian, clipped, as in training (and as
+    /// ML-Agents runs a policy unless told to be deterministic).
+    pub fn sampled_action(&self, obs: &[f32], rng: &mut Rng) -> [f32; 3] {
+        let (mean, var) = self.trainer.act(obs);
+        std::array::from_fn(|j| {
+            (mean[j] + var[j].sqrt() * crate::learn::updates::normal(rng)).clamp(-1.0, 1.0)
+        })
+    }
 }
 
 /// Runs (or resumes) a training run; returns its summary.
@@ -355,7 +363,12 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         .load(&checkpoint)
         .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
         let snapshot = WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"))?;
-        let envs = WarehouseEnvs::restore(options.scene.clone(), env_seed, &snapshot)?;
+        let envs = WarehouseEnvs::restore(
+            options.scene.clone(),
+            env_seed,
+            config.decision_period,
+            &snapshot,
+        )?;
         (trainer, envs)
     } else {
         let trainer = Trainer::new(
@@ -367,7 +380,12 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         )?;
         (
             trainer,
-            WarehouseEnvs::new(options.scene.clone(), config.envs, env_seed),
+            WarehouseEnvs::new(
+                options.scene.clone(),
+                config.envs,
+                env_seed,
+                config.decision_period,
+            ),
         )
     };
     let mut log = crate::telemetry::TrainLog::open(options, &layout)?;
@@ -498,6 +516,8 @@ pub fn stop_on_ctrl_c() -> &'static AtomicBool {
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
     pub policy: String,
+    /// Actions sampled from the policy rather than its mean.
+    pub stochastic: bool,
     pub scene: String,
     pub episodes: usize,
     pub completion_rate: f64,
@@ -513,10 +533,12 @@ pub struct EvalReport {
 }
 
 /// Runs `episodes` episodes of `scene` (episode i from seed `derive_seed(seed, i)`), with
-/// the policy's mean action, or uniform random actions when `policy` is `None`.
+/// the policy's mean action (or, `stochastic`, actions sampled from it), or uniform random
+/// actions when `policy` is `None`.
 pub fn evaluate(
     scene: Arc<Scene>,
     policy: Option<&LoadedPolicy>,
+    stochastic: bool,
     episodes: usize,
     seed: u64,
 ) -> EvalReport {
@@ -528,11 +550,16 @@ pub fn evaluate(
             let episode_seed = derive_seed(seed, i as u64);
             let mut obs = env.reset(episode_seed);
             let mut rng = Rng::new(episode_seed ^ 0x5eed);
-            loop {
-                let action = match policy {
-                    Some(p) => p.action(&obs),
-                    None => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
-                };
+            let period = policy.map_or(1, |p| p.trainer.config.decision_period.max(1));
+            let mut action = [0.0; 3];
+            for step in 0.. {
+                if step % period == 0 {
+                    action = match policy {
+                        Some(p) if stochastic => p.sampled_action(&obs, &mut rng),
+                        Some(p) => p.action(&obs),
+                        None => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
+                    };
+                }
                 let r = env.step(action);
                 obs = r.obs;
                 if r.terminated || r.truncated {
@@ -545,6 +572,7 @@ pub fn evaluate(
                     );
                 }
             }
+            unreachable!("an episode ends at its step limit")
         })
         .collect();
     let stats = |f: &dyn Fn(&(f64, f64, f64, f64)) -> f64| {
@@ -559,6 +587,7 @@ pub fn evaluate(
     let (mean_return, std_return) = stats(&|r| r.3);
     EvalReport {
         policy: policy.map_or("random".into(), |p| p.meta.algo.name().into()),
+        stochastic,
         scene: scene.name.clone(),
         episodes,
         completion_rate,

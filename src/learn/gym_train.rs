@@ -58,6 +58,7 @@ impl Envs for GymEnvs {
             self.returns[e] += f64::from(reward);
             let truncated = !terminated && self.steps[e] >= env.max_steps();
             let mut outcome = EnvOutcome {
+                steps: 1,
                 reward,
                 terminated,
                 truncated,
@@ -99,6 +100,7 @@ pub fn gym_config(
     let mut config = TrainConfig::for_model(model);
     config.total_steps = (iterations * samples) as u64;
     config.samples_per_iteration = samples;
+    config.decision_period = 1;
     config.policy_hidden = vec![64, 64];
     config.value_hidden = vec![64, 64];
     config.initial_std = initial_std;

@@ -82,6 +82,9 @@ pub struct TrainConfig {
     pub samples_per_iteration: usize,
     /// Env instances stepped side by side.
     pub envs: usize,
+    /// Env steps each action is held for (ML-Agents' DecisionRequester period, 5 by
+    /// default there): one sample per decision. Gym tasks use 1.
+    pub decision_period: u32,
     /// Hidden layers of the policy's networks (paper: 3 × 512).
     pub policy_hidden: Vec<usize>,
     /// Hidden layers of the value network (paper: 3 × 512).
@@ -131,6 +134,7 @@ impl TrainConfig {
             total_steps: 5_000_000,
             samples_per_iteration: samples,
             envs: 16,
+            decision_period: 5,
             policy_hidden: vec![512, 512, 512],
             value_hidden: vec![512, 512, 512],
             gamma: 0.99,
@@ -170,9 +174,11 @@ impl TrainConfig {
             .expect("a config serialises")
     }
 
-    /// Iterations `total_steps` takes.
+    /// Iterations `total_steps` takes (each of `samples_per_iteration` decisions).
     pub fn iterations(&self) -> usize {
-        (self.total_steps as usize).div_ceil(self.samples_per_iteration.max(1))
+        let per_iteration =
+            self.samples_per_iteration.max(1) * self.decision_period.max(1) as usize;
+        (self.total_steps as usize).div_ceil(per_iteration)
     }
 
     /// Sanity of the numbers, as sentences.
@@ -180,6 +186,7 @@ impl TrainConfig {
         let positive = [
             ("samples_per_iteration", self.samples_per_iteration),
             ("envs", self.envs),
+            ("decision_period", self.decision_period as usize),
             ("value_minibatch", self.value_minibatch),
             ("checkpoint_every", self.checkpoint_every),
             ("cma.minibatch", self.cma.minibatch),
@@ -279,6 +286,8 @@ pub struct EpisodeEnd {
 /// One env's step, as the trainer needs it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EnvOutcome {
+    /// Env steps this decision took (the decision period, or fewer at an episode's end).
+    pub steps: u32,
     pub reward: f32,
     pub terminated: bool,
     pub truncated: bool,
@@ -311,7 +320,7 @@ pub struct ExpertData {
 pub struct IterationReport {
     pub iteration: usize,
     pub env_steps: u64,
-    /// Env steps this iteration took.
+    /// Samples (decisions) this iteration took.
     pub samples: usize,
     pub episodes_total: u64,
     /// Episodes that ended in this iteration.
@@ -514,7 +523,7 @@ impl Trainer {
                 self.state.norm.update(row);
             }
             for outcome in outcomes {
-                self.state.env_steps += 1;
+                self.state.env_steps += u64::from(outcome.steps);
                 env_rewards.push(outcome.reward);
                 match &outcome.final_obs {
                     Some(f) => {

@@ -18,6 +18,7 @@ pub struct VecEnv {
     obs_len: usize,
     obs: Vec<f32>,
     transitions: Vec<Transition>,
+    repeated: Vec<(Transition, u32)>,
 }
 
 struct Slot {
@@ -65,6 +66,7 @@ impl VecEnv {
             obs_len,
             obs: vec![0.0; n * obs_len],
             transitions: Vec::with_capacity(n),
+            repeated: Vec::with_capacity(n),
         }
     }
 
@@ -178,6 +180,46 @@ impl VecEnv {
             })
             .collect_into_vec(&mut self.transitions);
         &self.transitions
+    }
+
+    /// Like [`VecEnv::step`], but each instance holds its action for up to `period` steps
+    /// (a decision period, as ML-Agents' DecisionRequester), stopping early when its
+    /// episode ends. The answer sums the rewards of the steps taken; its `info` is the last
+    /// step's.
+    pub fn step_repeated(&mut self, actions: &[[f32; 3]], period: u32) -> &[(Transition, u32)] {
+        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
+        let obs_len = self.obs_len;
+        self.envs
+            .par_iter_mut()
+            .zip(self.obs.par_chunks_mut(obs_len))
+            .zip(actions.par_iter())
+            .map(|((slot, out), action)| {
+                let mut reward = 0.0;
+                let mut taken = 0;
+                let mut t = loop {
+                    let t = slot.env.step_in_place(*action);
+                    reward += t.reward;
+                    taken += 1;
+                    if t.terminated || t.truncated || taken >= period.max(1) {
+                        break t;
+                    }
+                    slot.actions.push(*action);
+                };
+                t.reward = reward;
+                if t.terminated || t.truncated {
+                    slot.final_obs = Some(slot.env.observation().to_vec());
+                    let seed = slot.next_episode_seed();
+                    slot.env.reset_in_place(seed);
+                    slot.actions.clear();
+                } else {
+                    slot.final_obs = None;
+                    slot.actions.push(*action);
+                }
+                out.copy_from_slice(slot.env.observation());
+                (t, taken)
+            })
+            .collect_into_vec(&mut self.repeated);
+        &self.repeated
     }
 
     /// The current observations, env-major.

@@ -36,6 +36,9 @@ pub struct Autopilot {
     pub policy_steps: u64,
     pub pilot_steps: u64,
     reward_scale: f32,
+    /// The policy decides every this many steps and holds its action between (as trained).
+    decision_period: u32,
+    since_decision: u32,
 }
 
 impl Autopilot {
@@ -48,6 +51,8 @@ impl Autopilot {
                 policy.meta.env_steps
             ),
             reward_scale: policy.trainer.config.reward_scale,
+            decision_period: policy.trainer.config.decision_period.max(1),
+            since_decision: 0,
             policy: Mutex::new(policy),
             action: [0.0; 3],
             value: 0.0,
@@ -60,13 +65,15 @@ impl Autopilot {
     /// The step's action: the pilot's while they touch a control, else the policy's
     /// (evaluated either way, so the HUD shows what it would do).
     pub fn decide(&mut self, obs: &[f32], pilot: Option<[f32; 3]>) -> [f32; 3] {
-        let policy = self
-            .policy
-            .lock()
-            .expect("the policy lock is never poisoned");
-        self.action = policy.action(obs);
-        self.value = policy.trainer.value_of(obs)[0] / self.reward_scale.max(f32::MIN_POSITIVE);
-        drop(policy);
+        if self.since_decision == 0 {
+            let policy = self
+                .policy
+                .lock()
+                .expect("the policy lock is never poisoned");
+            self.action = policy.action(obs);
+            self.value = policy.trainer.value_of(obs)[0] / self.reward_scale.max(f32::MIN_POSITIVE);
+        }
+        self.since_decision = (self.since_decision + 1) % self.decision_period;
         self.pilot_in_control = pilot.is_some();
         match pilot {
             Some(action) => {

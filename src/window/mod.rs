@@ -97,6 +97,8 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
     app.insert_resource(Time::<Fixed>::from_hz(f64::from(
         options.scene.physics.step_hz,
     )));
+    let summary = recorder::RecordSummary::default();
+    let mut recording = None;
     match options.mode {
         ModeOptions::Drive => {
             app.insert_resource(Session::new(Mode::Drive, options.seed));
@@ -107,6 +109,8 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
                 .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
             app.insert_resource(Session::new(Mode::Record, options.seed));
             app.insert_resource(recorder::Recorder::new(writer, steps));
+            app.insert_resource(summary.clone());
+            recording = Some(out);
         }
         ModeOptions::Replay { demo, speed } => {
             check_replay_scene(&options.scene, &demo)?;
@@ -137,16 +141,13 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         screenshot::plugin,
     ));
     let exit = app.run();
-    if let Some(recorder) = app.world().get_resource::<recorder::Recorder>() {
-        println!(
-            "recorded {} steps to {}",
-            recorder.recorded(),
-            recorder.path().display()
-        );
-        if let Some(e) = &recorder.error {
+    if let Some(out) = recording {
+        let (recorded, error) = summary.0.lock().map(|s| s.clone()).unwrap_or_default();
+        println!("recorded {recorded} steps to {}", out.display());
+        if let Some(e) = error {
             return Err(format!(
                 "recording stopped: cannot write {}: {e}",
-                recorder.path().display()
+                out.display()
             ));
         }
     }

@@ -12,6 +12,22 @@ use bevy::prelude::*;
 /// Adds the discard key; the driver does the recording.
 pub fn plugin(app: &mut App) {
     app.add_systems(Update, discard_key.run_if(resource_exists::<Recorder>));
+    app.add_systems(
+        Last,
+        publish_summary
+            .run_if(resource_exists::<Recorder>.and_then(resource_exists::<RecordSummary>)),
+    );
+}
+
+/// Steps recorded and the write error, if any, readable after the app has exited (Bevy
+/// empties the `App` when it stops running).
+#[derive(Resource, Clone, Default)]
+pub struct RecordSummary(pub std::sync::Arc<std::sync::Mutex<(u64, Option<String>)>>);
+
+fn publish_summary(recorder: Res<Recorder>, summary: Res<RecordSummary>) {
+    if let Ok(mut s) = summary.0.lock() {
+        *s = (recorder.recorded(), recorder.error.clone());
+    }
 }
 
 /// The open demo file and the recording's progress.

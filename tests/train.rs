@@ -1,0 +1,253 @@
+//! `agvuav train`, `eval` and their files, end to end through the binary: each of the
+//! paper's five models trains on the small scene and writes a checkpoint and a Rerun log
+//! the real `rerun` CLI accepts; a resumed run equals an uninterrupted one; evaluation
+//! reports the documented fields; bad input is a sentence.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn agvuav(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_agvuav"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = agvuav(args);
+    assert!(
+        out.status.success(),
+        "agvuav {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = agvuav(args);
+    assert!(!out.status.success(), "agvuav {args:?} should fail");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("agvuav-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn json(text: &str) -> serde_json::Value {
+    serde_json::from_str(text.trim().lines().last().unwrap_or("")).unwrap()
+}
+
+/// `rerun ARGS` (from `pip install rerun-sdk==0.36.3`, which scripts/deps.sh installs).
+fn rerun(args: &[&str]) -> String {
+    let out = Command::new("rerun")
+        .args(args)
+        .env("RERUN_ANALYTICS", "0")
+        .output()
+        .expect("the rerun CLI is missing: run scripts/deps.sh (pip install rerun-sdk==0.36.3)");
+    assert!(
+        out.status.success(),
+        "rerun {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
+}
+
+fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
+    let config = format!("configs/ci/{model}.ron");
+    let mut args = vec![
+        "train",
+        "--algo",
+        model,
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        &config,
+        "--no-render",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    json(&ok(&args))
+}
+
+#[test]
+fn each_paper_model_trains_and_writes_a_checkpoint_and_a_verified_rrd_with_the_named_series() {
+    for model in ["ppo", "bc", "gail", "iadrl", "ppo-cma-gail"] {
+        let out = temp(model);
+        let rrd = out.join("run.rrd");
+        let summary = train_small(model, &out, &["--rrd", rrd.to_str().unwrap()]);
+        assert_eq!(summary["model"], model);
+        assert_eq!(summary["iterations"], 4, "{summary}");
+        assert!(summary["episodes"].as_u64().unwrap() >= 4, "{summary}");
+        for file in ["meta.ron", "trainer.ron", "value.bpk", "envs.bin"] {
+            assert!(
+                out.join("checkpoint").join(file).exists(),
+                "{model}: no {file}"
+            );
+        }
+        assert!(rerun(&["rrd", "verify", rrd.to_str().unwrap()]).contains("verified"));
+        let printed = rerun(&["rrd", "print", rrd.to_str().unwrap()]);
+        let mut wanted = vec![
+            "/episode/reward",
+            "/episode/steps",
+            "/episode/collisions",
+            "/episode/completion",
+            "/policy/std/agv_accel_x",
+            "/policy/std/uav_accel_z",
+            "/perf/sps",
+            "/world/racks",
+            "/world/trajectory/agv",
+        ];
+        match model {
+            "bc" => wanted.push("/loss/bc"),
+            "ppo-cma-gail" => wanted.extend(["/loss/policy_mean", "/loss/policy_variance"]),
+            _ => wanted.push("/loss/policy"),
+        }
+        if model != "bc" {
+            wanted.push("/loss/value");
+        }
+        if model != "ppo" && model != "bc" {
+            wanted.extend([
+                "/loss/discriminator",
+                "/discriminator/expert_accuracy",
+                "/discriminator/policy_accuracy",
+            ]);
+        }
+        for series in wanted {
+            assert!(
+                printed.contains(series),
+                "{model}: {series} missing from the .rrd"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_run_stopped_and_resumed_equals_an_uninterrupted_one() {
+    let (whole, split) = (temp("whole"), temp("split"));
+    train_small("ppo-cma-gail", &whole, &["--steps", "6400"]);
+    let first = train_small("ppo-cma-gail", &split, &["--steps", "2560"]);
+    assert_eq!(first["iterations"], 2);
+    let resumed = train_small("ppo-cma-gail", &split, &["--steps", "6400", "--resume"]);
+    assert_eq!(resumed["iterations"], 5);
+    // Every iteration's losses, stds, accuracies and episodes, to the last bit.
+    let progress = |dir: &Path| std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
+    assert_eq!(progress(&whole).lines().count(), 5);
+    assert_eq!(progress(&whole), progress(&split));
+    // And the networks act alike.
+    let eval = |dir: &Path| {
+        let mut report = json(&ok(&[
+            "eval",
+            "--checkpoint",
+            dir.to_str().unwrap(),
+            "--episodes",
+            "2",
+            "--json",
+        ]));
+        report.as_object_mut().unwrap().remove("policy");
+        report
+    };
+    assert_eq!(eval(&whole), eval(&split));
+}
+
+#[test]
+fn eval_reports_the_documented_fields_and_refuses_a_checkpoint_of_another_layout() {
+    let out = temp("eval");
+    train_small("bc", &out, &["--steps", "1280"]);
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        out.to_str().unwrap(),
+        "--episodes",
+        "3",
+        "--json",
+    ]));
+    for field in [
+        "completion_rate",
+        "mean_steps",
+        "mean_collisions",
+        "mean_return",
+    ] {
+        assert!(report[field].is_number(), "{field} missing: {report}");
+    }
+    assert_eq!(report["episodes"], 3);
+    assert_eq!(report["scene"], "small");
+    let err = fails(&[
+        "eval",
+        "--checkpoint",
+        out.to_str().unwrap(),
+        "--scene",
+        "scenes/warehouse.ron",
+    ]);
+    assert!(err.contains("observation layout mismatch"), "{err}");
+    let err = fails(&["eval", "--checkpoint", "/nowhere/at/all"]);
+    assert!(err.contains("not a checkpoint folder"), "{err}");
+}
+
+#[test]
+fn bad_configs_and_missing_demos_are_refused_with_a_reason() {
+    let out = temp("bad");
+    std::fs::create_dir_all(&out).unwrap();
+    let config = out.join("bad.ron");
+    std::fs::write(&config, "(\n    model: Ppo,\n    envs: -3,\n)\n").unwrap();
+    let err = fails(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        config.to_str().unwrap(),
+        "--no-render",
+    ]);
+    assert!(err.contains("bad.ron:3"), "{err}");
+    let err = fails(&[
+        "train",
+        "--algo",
+        "gail",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/ppo.ron",
+        "--no-render",
+    ]);
+    assert!(err.contains("the config is for model ppo"), "{err}");
+    let err = fails(&[
+        "train",
+        "--algo",
+        "gail",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/gail.ron",
+        "--demos",
+        "/nowhere.ron",
+        "--no-render",
+    ]);
+    assert!(err.contains("/nowhere.ron"), "{err}");
+}
+
+#[test]
+fn the_shipped_configs_parse_and_the_paper_ones_are_the_defaults() {
+    for model in ["ppo", "ppo-cma", "bc", "gail", "iadrl", "ppo-cma-gail"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/paper/{model}.ron"));
+        let shipped = agvuav::learn::trainer::TrainConfig::load(&path).unwrap();
+        let printed = ok(&["config", "--algo", model]);
+        let default: agvuav::learn::trainer::TrainConfig = ron::from_str(&printed).unwrap();
+        assert_eq!(
+            shipped, default,
+            "configs/paper/{model}.ron is not `agvuav config --algo {model}`"
+        );
+        let ci = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/ci/{model}.ron"));
+        assert_eq!(
+            agvuav::learn::trainer::TrainConfig::load(&ci)
+                .unwrap()
+                .model,
+            shipped.model
+        );
+    }
+}
