@@ -162,3 +162,70 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
         samples_per_s: samples as f64 / (policy_update_s + value_update_s + inference_s),
     }
 }
+
+/// End-to-end training throughput (`agvuav bench train`): a few iterations of a model on
+/// a scene, rollouts and updates together, as `train --no-render` runs them.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainBench {
+    pub model: String,
+    pub scene: String,
+    pub hidden: Vec<usize>,
+    pub envs: usize,
+    pub decision_period: u32,
+    pub samples_per_iteration: usize,
+    pub iterations: usize,
+    pub threads: usize,
+    /// Env steps per second, rollouts and updates together.
+    pub steps_per_s: f64,
+    /// Shares of the wall time spent stepping envs (with the policy) and updating networks.
+    pub rollout_share: f64,
+    pub update_share: f64,
+    /// Wall time `total_steps` env steps would take at this rate, hours.
+    pub hours_for: f64,
+    pub total_steps: u64,
+}
+
+/// Trains `model` for `iterations` on `scene` with `hidden` networks (policy and value)
+/// and the paper's other settings; the demos feed the discriminator or BC.
+pub fn bench_train(
+    scene: Arc<Scene>,
+    model: crate::learn::trainer::Model,
+    hidden: &[usize],
+    iterations: usize,
+    expert: crate::learn::trainer::ExpertData,
+) -> Result<TrainBench, String> {
+    use crate::learn::trainer::{TrainConfig, Trainer};
+    let mut config = TrainConfig::for_model(model);
+    config.policy_hidden = hidden.to_vec();
+    config.value_hidden = hidden.to_vec();
+    let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+    let mut trainer = Trainer::new(config.clone(), layout.len(), 3, expert, 0)?;
+    let mut envs =
+        crate::train::WarehouseEnvs::new(scene.clone(), config.envs, 1, config.decision_period);
+    let (mut rollout, mut update) = (0.0, 0.0);
+    let start = Instant::now();
+    rayon::scope(|_| {
+        for _ in 0..iterations {
+            let report = trainer.iterate(&mut envs);
+            rollout += report.rollout_seconds;
+            update += report.update_seconds;
+        }
+    });
+    let seconds = start.elapsed().as_secs_f64();
+    let steps_per_s = trainer.state.env_steps as f64 / seconds;
+    Ok(TrainBench {
+        model: model.name().into(),
+        scene: scene.name.clone(),
+        hidden: hidden.to_vec(),
+        envs: config.envs,
+        decision_period: config.decision_period,
+        samples_per_iteration: config.samples_per_iteration,
+        iterations,
+        threads: rayon::current_num_threads(),
+        steps_per_s,
+        rollout_share: rollout / seconds,
+        update_share: update / seconds,
+        hours_for: config.total_steps as f64 / steps_per_s / 3600.0,
+        total_steps: config.total_steps,
+    })
+}

@@ -239,6 +239,20 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// End-to-end training steps per second of a model on a scene (rollouts + updates).
+    Train {
+        #[arg(long, value_enum, default_value = "ppo-cma-gail")]
+        algo: crate::learn::trainer::Model,
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        /// Hidden layers of the policy and value networks (the bar: 128 128; paper: 512 512 512).
+        #[arg(long, num_args = 1.., default_values_t = [128usize, 128])]
+        hidden: Vec<usize>,
+        #[arg(long, default_value_t = 3)]
+        iterations: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Environment steps per second (sensors on, random actions), one env and N in parallel.
     Env {
         #[arg(long, default_value = DEFAULT_SCENE)]
@@ -589,6 +603,28 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }
+        Some(Command::Bench { what: BenchCommand::Train { algo, scene, hidden, iterations, json } }) => (|| {
+            let scene = load_scene(&scene)?;
+            let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+            let demos = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
+            let expert = if algo.needs_demos() {
+                crate::train::load_expert(&demos, &layout).map_err(|e| format!("error: {e}"))?
+            } else {
+                crate::learn::trainer::ExpertData::default()
+            };
+            let b = crate::bench::bench_train(scene, algo, &hidden, iterations, expert).map_err(|e| format!("error: {e}"))?;
+            if json {
+                println!("{}", serde_json::to_string(&b).expect("bench serialises"));
+            } else {
+                println!(
+                    "{} on {}, nets {:?}, {} envs, {} iterations of {} decisions (period {}): {:.0} env steps/s \
+                     (rollouts {:.0} %, updates {:.0} %); {} steps would take {:.1} h",
+                    b.model, b.scene, b.hidden, b.envs, b.iterations, b.samples_per_iteration, b.decision_period,
+                    b.steps_per_s, 100.0 * b.rollout_share, 100.0 * b.update_share, b.total_steps, b.hours_for
+                );
+            }
+            Ok(())
+        })(),
         Some(Command::Bench { what: BenchCommand::Env { scene, envs, seconds, json } }) => {
             load_scene(&scene).map(|scene| {
                 let envs = envs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
