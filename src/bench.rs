@@ -177,6 +177,8 @@ pub struct TrainBench {
     pub threads: usize,
     /// Env steps per second, rollouts and updates together.
     pub steps_per_s: f64,
+    /// Decisions (policy samples) per second: `steps_per_s / decision_period`.
+    pub samples_per_s: f64,
     /// Shares of the wall time spent stepping envs (with the policy) and updating networks.
     pub rollout_share: f64,
     pub update_share: f64,
@@ -192,12 +194,16 @@ pub fn bench_train(
     model: crate::learn::trainer::Model,
     hidden: &[usize],
     iterations: usize,
+    decision_period: Option<u32>,
     expert: crate::learn::trainer::ExpertData,
 ) -> Result<TrainBench, String> {
     use crate::learn::trainer::{TrainConfig, Trainer};
     let mut config = TrainConfig::for_model(model);
     config.policy_hidden = hidden.to_vec();
     config.value_hidden = hidden.to_vec();
+    if let Some(period) = decision_period {
+        config.decision_period = period;
+    }
     let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
     let mut trainer = Trainer::new(config.clone(), layout.len(), 3, expert, 0)?;
     let mut envs =
@@ -223,6 +229,7 @@ pub fn bench_train(
         iterations,
         threads: rayon::current_num_threads(),
         steps_per_s,
+        samples_per_s: steps_per_s / f64::from(config.decision_period.max(1)),
         rollout_share: rollout / seconds,
         update_share: update / seconds,
         hours_for: config.total_steps as f64 / steps_per_s / 3600.0,

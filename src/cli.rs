@@ -204,6 +204,9 @@ pub enum Command {
         /// Initial exploration std of the policy.
         #[arg(long, default_value_t = 1.0)]
         initial_std: f32,
+        /// Env steps each action is held for (frame skip; 1 = the plain task).
+        #[arg(long, default_value_t = 1)]
+        decision_period: u32,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Print one JSON object (every iteration's report) at the end.
@@ -250,6 +253,9 @@ pub enum BenchCommand {
         hidden: Vec<usize>,
         #[arg(long, default_value_t = 3)]
         iterations: usize,
+        /// Env steps per decision (default: the config's, 5).
+        #[arg(long)]
+        decision_period: Option<u32>,
         #[arg(long)]
         json: bool,
     },
@@ -432,8 +438,8 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Gym { env, algo, iterations, samples, lr, initial_std, seed, json }) => {
-            run_gym(env, algo, iterations, samples, lr, initial_std, seed, json)
+        Some(Command::Gym { env, algo, iterations, samples, lr, initial_std, decision_period, seed, json }) => {
+            run_gym(env, algo, iterations, samples, lr, initial_std, decision_period, seed, json)
         }
         Some(Command::Train {
             algo,
@@ -603,7 +609,7 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }
-        Some(Command::Bench { what: BenchCommand::Train { algo, scene, hidden, iterations, json } }) => (|| {
+        Some(Command::Bench { what: BenchCommand::Train { algo, scene, hidden, iterations, decision_period, json } }) => (|| {
             let scene = load_scene(&scene)?;
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let demos = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
@@ -612,7 +618,7 @@ pub fn run(cli: Cli) -> ExitCode {
             } else {
                 crate::learn::trainer::ExpertData::default()
             };
-            let b = crate::bench::bench_train(scene, algo, &hidden, iterations, expert).map_err(|e| format!("error: {e}"))?;
+            let b = crate::bench::bench_train(scene, algo, &hidden, iterations, decision_period, expert).map_err(|e| format!("error: {e}"))?;
             if json {
                 println!("{}", serde_json::to_string(&b).expect("bench serialises"));
             } else {
@@ -651,6 +657,7 @@ fn run_gym(
     samples: usize,
     lr: Option<f64>,
     initial_std: f32,
+    decision_period: u32,
     seed: u64,
     json: bool,
 ) -> Result<(), String> {
@@ -663,6 +670,8 @@ fn run_gym(
         ));
     }
     let mut config = gym_config(algo, iterations, samples, initial_std);
+    config.decision_period = decision_period.max(1);
+    config.total_steps *= u64::from(config.decision_period);
     if let Some(lr) = lr {
         config.cma.learning_rate = lr;
         config.ppo.learning_rate = lr;

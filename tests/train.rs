@@ -251,3 +251,63 @@ fn the_shipped_configs_parse_and_the_paper_ones_are_the_defaults() {
         );
     }
 }
+
+/// Mean return of the episodes that ended in the last `n` iterations of a `gym --json` run.
+fn late_mean_return(reports: &serde_json::Value, n: usize) -> f64 {
+    let reports = reports.as_array().unwrap();
+    let returns: Vec<f64> = reports[reports.len() - n..]
+        .iter()
+        .flat_map(|r| r["episodes"].as_array().unwrap().iter())
+        .map(|e| e["env_return"].as_f64().unwrap())
+        .collect();
+    returns.iter().sum::<f64>() / returns.len().max(1) as f64
+}
+
+fn late_std(reports: &serde_json::Value) -> f64 {
+    let last = reports.as_array().unwrap().last().unwrap();
+    last["policy_std"][0].as_f64().unwrap()
+}
+
+#[test]
+fn ppo_cma_learns_pendulum_to_better_than_minus_250() {
+    let reports = json(&ok(&[
+        "gym",
+        "--env",
+        "pendulum",
+        "--algo",
+        "ppo-cma",
+        "--iterations",
+        "32",
+        "--json",
+    ]));
+    let late = late_mean_return(&reports, 4);
+    assert!(late > -250.0, "Pendulum-v1 after 128k steps: {late}");
+}
+
+#[test]
+fn ppo_cma_solves_mountain_car_and_keeps_more_exploration_than_ppo() {
+    let run = |algo: &str| {
+        json(&ok(&[
+            "gym",
+            "--env",
+            "mountain-car",
+            "--algo",
+            algo,
+            "--iterations",
+            "12",
+            "--decision-period",
+            "5",
+            "--json",
+        ]))
+    };
+    let (cma, ppo) = (run("ppo-cma"), run("ppo"));
+    let late = late_mean_return(&cma, 3);
+    assert!(late >= 90.0, "MountainCarContinuous-v0: {late}");
+    // The paper's Fig. 3: PPO-CMA's exploration std shrinks more slowly than PPO's.
+    assert!(
+        late_std(&cma) > late_std(&ppo),
+        "std {} vs {}",
+        late_std(&cma),
+        late_std(&ppo)
+    );
+}

@@ -14,6 +14,8 @@ pub struct GymEnvs {
     obs: Vec<f32>,
     steps: Vec<u32>,
     returns: Vec<f64>,
+    /// Env steps each action is held for (1: the plain task).
+    pub decision_period: u32,
 }
 
 impl GymEnvs {
@@ -27,6 +29,7 @@ impl GymEnvs {
             obs,
             steps: vec![0; n],
             returns: vec![0.0; n],
+            decision_period: 1,
         }
     }
 }
@@ -53,12 +56,21 @@ impl Envs for GymEnvs {
                 .iter()
                 .map(|x| x * scale)
                 .collect();
-            let (next, reward, terminated) = env.step(&a);
-            self.steps[e] += 1;
-            self.returns[e] += f64::from(reward);
-            let truncated = !terminated && self.steps[e] >= env.max_steps();
+            // Hold the action for the decision period, stopping at the episode's end.
+            let (mut next, mut reward, mut terminated, mut truncated) =
+                (Vec::new(), 0.0, false, false);
+            let mut taken = 0;
+            while taken < self.decision_period.max(1) && !(terminated || truncated) {
+                let (o, r, t) = env.step(&a);
+                (next, terminated) = (o, t);
+                reward += r;
+                taken += 1;
+                self.steps[e] += 1;
+                self.returns[e] += f64::from(r);
+                truncated = !terminated && self.steps[e] >= env.max_steps();
+            }
             let mut outcome = EnvOutcome {
-                steps: 1,
+                steps: taken,
                 reward,
                 terminated,
                 truncated,
@@ -116,6 +128,7 @@ pub fn train_gym(
     mut on_iteration: impl FnMut(&IterationReport),
 ) -> Result<Vec<IterationReport>, String> {
     let mut envs = GymEnvs::new(envs, seed ^ 0x6a9);
+    envs.decision_period = config.decision_period;
     let (d, k) = (envs.obs_dim(), envs.act_dim());
     let mut trainer = Trainer::new(config.clone(), d, k, ExpertData::default(), seed)?;
     let mut reports = Vec::new();
