@@ -129,7 +129,8 @@ pub enum Command {
         steps: Option<u64>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Train without a window (the only mode so far).
+        /// Train without a window. Without it, a window shows env 0 and the progress as
+        /// the run goes (closing it stops the run with a checkpoint).
         #[arg(long)]
         no_render: bool,
         /// Write the Rerun log to this .rrd file.
@@ -150,6 +151,8 @@ pub enum Command {
         /// Print the summary as JSON at the end (and no progress line).
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        view: View,
     },
     /// Prints a model's default config (the paper's setup) as RON, to copy and edit.
     Config {
@@ -456,10 +459,8 @@ pub fn run(cli: Cli) -> ExitCode {
             resume,
             trajectory_every,
             json,
+            view,
         }) => (|| {
-            if !no_render {
-                return Err("training with the window open is not built yet: pass --no-render, and watch the result with `agvuav watch`".to_string());
-            }
             let scene_path = resolve_scene_path(&scene);
             let scene = load_scene(&scene_path)?;
             let mut config = match &config {
@@ -488,9 +489,15 @@ pub fn run(cli: Cli) -> ExitCode {
                 resume,
                 trajectory_every,
                 progress: !json,
+                live: None,
             };
             let stop = crate::train::stop_on_ctrl_c();
-            let summary = rayon::scope(|_| crate::train::train(&options, stop)).map_err(|e| format!("error: {e}"))?;
+            let summary = if no_render {
+                rayon::scope(|_| crate::train::train(&options, stop))
+            } else {
+                train_in_window(options, &scene_path, seed, view, stop)?
+            }
+            .map_err(|e| format!("error: {e}"))?;
             if json {
                 println!("{}", serde_json::to_string(&summary).expect("summary serialises"));
             } else {
@@ -729,6 +736,10 @@ pub struct WindowArgs {
     pub record: Option<(PathBuf, u64)>,
     pub replay: Option<(crate::demo::Demo, usize)>,
     pub watch: Option<crate::train::LoadedPolicy>,
+    pub live: Option<(
+        crate::train::SharedLiveView,
+        &'static std::sync::atomic::AtomicBool,
+    )>,
 }
 
 impl WindowArgs {
@@ -740,8 +751,45 @@ impl WindowArgs {
             record: None,
             replay: None,
             watch: None,
+            live: None,
         }
     }
+}
+
+/// Trains on a thread of its own while the window shows env 0; returns when both are done
+/// (closing the window stops the run after its iteration, with a checkpoint).
+fn train_in_window(
+    mut options: crate::train::TrainOptions,
+    scene_path: &Path,
+    seed: u64,
+    view: View,
+    stop: &'static std::sync::atomic::AtomicBool,
+) -> Result<Result<crate::train::TrainSummary, String>, String> {
+    if !cfg!(feature = "window") {
+        return Err("error: this agvuav was built without the window (`--no-default-features`): pass --no-render".into());
+    }
+    let live = crate::train::SharedLiveView::default();
+    options.live = Some(live.clone());
+    let shared = live.clone();
+    let trainer = std::thread::spawn(move || {
+        let result = rayon::scope(|_| crate::train::train(&options, stop));
+        if let Ok(mut l) = shared.lock() {
+            l.finished = Some(match &result {
+                Ok(s) => format!("training finished: checkpoint {}", s.checkpoint),
+                Err(e) => format!("training stopped: {e}"),
+            });
+        }
+        result
+    });
+    let mut args = WindowArgs::drive(scene_path, seed, view);
+    args.live = Some((live, stop));
+    let shown = open_window(args);
+    stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    let result = trainer
+        .join()
+        .map_err(|_| "error: the training thread panicked".to_string())?;
+    shown?;
+    Ok(result)
 }
 
 #[cfg(feature = "window")]
@@ -749,16 +797,17 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
     use crate::window::camera::CameraChoice;
     use crate::window::{ModeOptions, WindowOptions};
     let scene = load_scene(&args.scene)?;
-    let mode = match (args.record, args.replay, args.watch) {
-        (Some((out, steps)), _, _) => ModeOptions::Record { out, steps },
-        (None, Some((demo, speed)), _) => ModeOptions::Replay {
+    let mode = match (args.record, args.replay, args.watch, args.live) {
+        (Some((out, steps)), ..) => ModeOptions::Record { out, steps },
+        (None, Some((demo, speed)), ..) => ModeOptions::Replay {
             demo: Box::new(demo),
             speed,
         },
-        (None, None, Some(policy)) => ModeOptions::Watch {
+        (None, None, Some(policy), _) => ModeOptions::Watch {
             policy: Box::new(policy),
         },
-        (None, None, None) => ModeOptions::Drive,
+        (None, None, None, Some((view, stop))) => ModeOptions::Train { view, stop },
+        (None, None, None, None) => ModeOptions::Drive,
     };
     crate::window::run(WindowOptions {
         scene,

@@ -29,6 +29,18 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+/// What a window shows of a run training beside it: env 0 as it is, the progress line,
+/// and how the run ended.
+#[derive(Clone, Debug, Default)]
+pub struct LiveView {
+    pub env: Option<crate::sim::env::EnvView>,
+    pub progress: String,
+    pub finished: Option<String>,
+}
+
+/// Shared between the trainer's thread and the window.
+pub type SharedLiveView = Arc<std::sync::Mutex<LiveView>>;
+
 /// The warehouse's N instances for the trainer; env 0's path is kept for the 3D log.
 pub struct WarehouseEnvs {
     vec_env: VecEnv,
@@ -36,6 +48,8 @@ pub struct WarehouseEnvs {
     path: Vec<[[f32; 3]; 2]>,
     seed: u64,
     decision_period: u32,
+    /// Where env 0's state goes after each step, when a window watches.
+    pub live: Option<SharedLiveView>,
 }
 
 impl WarehouseEnvs {
@@ -49,6 +63,7 @@ impl WarehouseEnvs {
             path: Vec::new(),
             seed,
             decision_period,
+            live: None,
         }
     }
 
@@ -66,6 +81,7 @@ impl WarehouseEnvs {
             path: Vec::new(),
             seed,
             decision_period,
+            live: None,
         })
     }
 
@@ -141,6 +157,12 @@ impl Envs for WarehouseEnvs {
             .vec_env
             .step_repeated(&batch, self.decision_period)
             .to_vec();
+        if let Some(live) = &self.live {
+            let view = self.vec_env.env_mut(0).view();
+            if let Ok(mut l) = live.lock() {
+                l.env = Some(view);
+            }
+        }
         transitions
             .iter()
             .enumerate()
@@ -185,6 +207,8 @@ pub struct TrainOptions {
     pub trajectory_every: u64,
     /// Print the progress line (stderr).
     pub progress: bool,
+    /// A window showing env 0 and the progress (train without `--no-render`).
+    pub live: Option<SharedLiveView>,
 }
 
 /// What a finished (or interrupted) run reports.
@@ -388,6 +412,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
             ),
         )
     };
+    envs.live = options.live.clone();
     let mut log = crate::telemetry::TrainLog::open(options, &layout)?;
     let mut progress_file = std::fs::OpenOptions::new()
         .create(true)
@@ -409,15 +434,21 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         }
         log.iteration(&report)?;
         write_progress(&mut progress_file, &report)?;
+        let line = progress_line(
+            &report,
+            iterations,
+            config.total_steps,
+            start,
+            first_steps,
+            last_return,
+        );
         if options.progress {
-            print_progress(
-                &report,
-                iterations,
-                config.total_steps,
-                start,
-                first_steps,
-                last_return,
-            );
+            print_progress(&line);
+        }
+        if let Some(live) = &options.live
+            && let Ok(mut l) = live.lock()
+        {
+            l.progress = line;
         }
         if trainer.state.iteration % config.checkpoint_every == 0 {
             save_checkpoint(&options.out, &trainer, &envs)?;
@@ -461,19 +492,18 @@ fn write_progress(file: &mut std::fs::File, report: &IterationReport) -> Result<
     writeln!(file, "{line}").map_err(|e| format!("cannot write progress.jsonl: {e}"))
 }
 
-fn print_progress(
+fn progress_line(
     report: &IterationReport,
     iterations: usize,
     total_steps: u64,
     start: Instant,
     first_steps: u64,
     last_return: f32,
-) {
-    use std::io::IsTerminal;
+) -> String {
     let elapsed = start.elapsed().as_secs_f64();
     let sps = (report.env_steps - first_steps) as f64 / elapsed.max(1e-9);
     let left = total_steps.saturating_sub(report.env_steps) as f64 / sps.max(1e-9);
-    let line = format!(
+    format!(
         "iteration {}/{}  steps {}/{}  {:.0} SPS  episodes {}  last episode reward {:.1}  ETA {}",
         report.iteration + 1,
         iterations,
@@ -483,7 +513,11 @@ fn print_progress(
         report.episodes_total,
         last_return,
         format_duration(left)
-    );
+    )
+}
+
+fn print_progress(line: &str) {
+    use std::io::IsTerminal;
     if std::io::stderr().is_terminal() {
         eprint!("\r{line}\x1b[K");
     } else {

@@ -1,7 +1,9 @@
 //! `agvuav train`, `eval` and their files, end to end through the binary: each of the
 //! paper's five models trains on the small scene and writes a checkpoint and a Rerun log
 //! the real `rerun` CLI accepts; a resumed run equals an uninterrupted one; evaluation
-//! reports the documented fields; bad input is a sentence.
+//! reports the documented fields; bad input is a sentence. The trainer does not depend on
+//! the window, so these run in the headless build only (CI builds both; once is enough).
+#![cfg(not(feature = "window"))]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -309,5 +311,44 @@ fn ppo_cma_solves_mountain_car_and_keeps_more_exploration_than_ppo() {
         "std {} vs {}",
         late_std(&cma),
         late_std(&ppo)
+    );
+}
+
+#[test]
+fn ppo_cma_gail_beats_a_random_policy_on_the_small_scene() {
+    let out = temp("learn");
+    let summary = json(&ok(&[
+        "train",
+        "--algo",
+        "ppo-cma-gail",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/ppo-cma-gail-learn.ron",
+        "--no-render",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(summary["env_steps"].as_u64().unwrap() >= 600_000);
+    let eval = |policy: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--scene",
+            "scenes/small.ron",
+            "--episodes",
+            "40",
+            "--json",
+        ];
+        args.extend_from_slice(policy);
+        json(&ok(&args))["completion_rate"].as_f64().unwrap()
+    };
+    let random = eval(&["--random"]);
+    let trained = eval(&["--checkpoint", out.to_str().unwrap(), "--stochastic"]);
+    eprintln!("completion over 40 episodes: ppo-cma-gail {trained:.3}, random {random:.3}");
+    // Measured: 0.100 against 0.000 (docs/training.md).
+    assert!(
+        trained >= random + 0.05 && trained >= 0.075,
+        "ppo-cma-gail {trained} vs random {random}"
     );
 }

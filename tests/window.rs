@@ -99,10 +99,18 @@ fn pixels_like(pixels: &[[u8; 3]], color: [f32; 3]) -> usize {
 /// Asserts the 1280×720 PNG shows the AGV, the UAV and each of the scene's targets in
 /// their colours; returns its pixels.
 fn assert_shows_coalition_and_targets(png: &Path, scene_file: &str) -> Vec<[u8; 3]> {
+    assert_shows(png, scene_file, true)
+}
+
+/// The AGV, every target and, with `uav`, the UAV, each in its colour.
+fn assert_shows(png: &Path, scene_file: &str, uav: bool) -> Vec<[u8; 3]> {
     let (w, h, pixels) = read_png(png);
     assert_eq!((w, h), (1280, 720));
     let scene = Scene::load(&repo(scene_file)).unwrap();
-    let mut wanted = vec![("AGV", AGV_RGB), ("UAV", UAV_RGB)];
+    let mut wanted = vec![("AGV", AGV_RGB)];
+    if uav {
+        wanted.push(("UAV", UAV_RGB));
+    }
     wanted.extend(scene.targets.iter().map(|t| (t.name.as_str(), t.color_rgb)));
     for (name, color) in wanted {
         let n = pixels_like(&pixels, color);
@@ -382,4 +390,35 @@ fn watch_screenshot_renders_with_a_checkpoint_loaded_and_the_policy_driving() {
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
     assert!(steps > 0, "the policy never drove: {stdout}");
+}
+
+#[test]
+fn training_with_the_window_open_shows_env_0_and_writes_a_checkpoint() {
+    let run = std::env::temp_dir().join(format!("agvuav-train-window-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&run);
+    let out = std::env::temp_dir().join(format!("agvuav-train-window-{}.png", std::process::id()));
+    let stdout = under_xvfb(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/ppo.ron",
+        "--steps",
+        "100000",
+        "--out",
+        run.to_str().unwrap(),
+        "--camera",
+        "top-down",
+        "--screenshot",
+        out.to_str().unwrap(),
+    ]);
+    // Env 0 is wherever training took it: a lifted UAV near a wall can be out of the
+    // top-down frame (perspective pushes it outwards), so only the AGV and targets are
+    // required.
+    assert_shows(&out, "scenes/small.ron", false);
+    // The screenshot closed the window, which stopped the run early, with a checkpoint.
+    assert!(stdout.contains("(interrupted)"), "{stdout}");
+    assert!(run.join("checkpoint").join("meta.ron").exists());
 }

@@ -70,6 +70,19 @@ pub struct TargetView {
     pub collected: bool,
 }
 
+/// What a window needs to show an env as it is: the coalition's transforms (the UAV's is
+/// local to the AGV), each target's place and state, and the episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EnvView {
+    pub agv: Transform,
+    pub uav: Transform,
+    pub uav_state: Uav,
+    /// Per target, in scene order: its centre and whether it is collected.
+    pub targets: Vec<(Vec3, bool)>,
+    pub episode: EpisodeState,
+    pub info: StepInfo,
+}
+
 /// One environment instance: a Bevy world holding the simulation plugins.
 pub struct Env {
     world: World,
@@ -219,6 +232,27 @@ impl Env {
             views[cargo.index].collected = cargo.collected;
         }
         views
+    }
+
+    /// The state to show, see [`EnvView`].
+    pub fn view(&mut self) -> EnvView {
+        let get = |e: Entity| self.world.get::<Transform>(e).copied().unwrap_or_default();
+        EnvView {
+            agv: get(self.coalition.agv),
+            uav: get(self.coalition.uav),
+            uav_state: self
+                .world
+                .get::<Uav>(self.coalition.uav)
+                .copied()
+                .unwrap_or_default(),
+            episode: self.episode(),
+            info: *self.world.resource::<StepInfo>(),
+            targets: self
+                .targets()
+                .iter()
+                .map(|t| (t.center, t.collected))
+                .collect(),
+        }
     }
 
     /// The world, for tests and tools that inspect entities.

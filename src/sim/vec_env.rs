@@ -235,4 +235,8 @@ impl VecEnv {
     pub fn env(&self, i: usize) -> &Env {
         &self.envs[i].env
     }
+
+    pub fn env_mut(&mut self, i: usize) -> &mut Env {
+        &mut self.envs[i].env
+    }
 }

@@ -30,6 +30,8 @@ pub enum Mode {
     Replay,
     /// A trained policy drives; the pilot may take over.
     Watch,
+    /// The window shows a run training on another thread; nothing steps here.
+    Train,
 }
 
 impl Mode {
@@ -39,6 +41,7 @@ impl Mode {
             Mode::Record => "record",
             Mode::Replay => "replay",
             Mode::Watch => "watch",
+            Mode::Train => "train",
         }
     }
 }
@@ -115,6 +118,9 @@ fn session_keys(keys: Res<ButtonInput<KeyCode>>, mut session: ResMut<Session>) {
 }
 
 fn step_simulation(world: &mut World) {
+    if world.resource::<Session>().mode == Mode::Train {
+        return;
+    }
     let pilot = *world.resource::<PilotInput>();
     let notice = world
         .get_resource_mut::<Recorder>()

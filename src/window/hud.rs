@@ -5,6 +5,7 @@ use super::autopilot::Autopilot;
 use super::camera::CameraMode;
 use super::driver::Session;
 use super::input::PilotInput;
+use super::live::LiveTraining;
 use super::recorder::Recorder;
 use super::replay::Replayer;
 use crate::sim::SimScene;
@@ -40,6 +41,7 @@ fn draw_hud(
     recorder: Option<Res<Recorder>>,
     replay: Option<Res<Replayer>>,
     autopilot: Option<Res<Autopilot>>,
+    live: Option<Res<LiveTraining>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     egui::Window::new("agvuav")
@@ -73,6 +75,15 @@ fn draw_hud(
                     "largest difference from the recording {:.1e}",
                     r.max_divergence
                 ));
+            }
+            if let Some(l) = &live {
+                ui.label(
+                    "training: the window shows env 0; closing it stops the run with a checkpoint",
+                );
+                ui.label(&l.progress);
+                if let Some(done) = &l.finished {
+                    ui.colored_label(egui::Color32::YELLOW, done);
+                }
             }
             if let Some(a) = &autopilot {
                 ui.label(format!("policy {}", a.label));

@@ -7,6 +7,7 @@ pub mod camera;
 pub mod driver;
 mod hud;
 pub mod input;
+pub mod live;
 mod rays;
 pub mod recorder;
 pub mod render;
@@ -54,6 +55,11 @@ pub enum ModeOptions {
     },
     Watch {
         policy: Box<crate::train::LoadedPolicy>,
+    },
+    /// Show a run training on another thread (its env 0 and progress).
+    Train {
+        view: crate::train::SharedLiveView,
+        stop: &'static std::sync::atomic::AtomicBool,
     },
 }
 
@@ -117,6 +123,15 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
             app.insert_resource(Session::new(Mode::Replay, demo.header.seed));
             app.insert_resource(replay::Replayer::new(*demo, speed));
         }
+        ModeOptions::Train { view, stop } => {
+            app.insert_resource(Session::new(Mode::Train, options.seed));
+            app.insert_resource(live::LiveTraining {
+                view,
+                stop,
+                progress: String::new(),
+                finished: None,
+            });
+        }
         ModeOptions::Watch { policy } => {
             app.insert_resource(Session::new(Mode::Watch, options.seed));
             app.insert_resource(autopilot::Autopilot::new(*policy));
@@ -137,6 +152,7 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         replay::plugin,
         rays::plugin,
         autopilot::plugin,
+        live::plugin,
         hud::plugin,
         screenshot::plugin,
     ));

@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""One PPO-CMA iteration in PyTorch on the CPU, the same work `agvuav bench learn` times:
+policy mean and log-variance networks and a value network (tanh MLPs, 3 x 512 by default),
+N = 4,096 samples of 220 observations and 3 actions, minibatch 512, K = 100 Adam updates
+per network (variance first with the mean detached, then the mean with the variance
+detached), inference on all N samples. Prints one JSON object with samples_per_s.
+
+    python3 bench/ppo_cma_iteration.py [--hidden 512 512 512] [--samples 4096]
+
+Needs torch from PyPI (`pip install torch`); bench/compare.sh runs both sides.
+"""
+import argparse
+import json
+import os
+import time
+
+import torch
+
+
+def mlp(inputs, hidden, outputs):
+    layers, width = [], inputs
+    for h in hidden:
+        layers += [torch.nn.Linear(width, h), torch.nn.Tanh()]
+        width = h
+    layers.append(torch.nn.Linear(width, outputs))
+    return torch.nn.Sequential(*layers)
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--hidden", type=int, nargs="+", default=[512, 512, 512])
+    parser.add_argument("--samples", type=int, default=4096)
+    parser.add_argument("--obs", type=int, default=220)
+    args = parser.parse_args()
+    torch.set_num_threads(os.cpu_count() or 1)
+    torch.manual_seed(0)
+    n, d, k, minibatch, updates = args.samples, args.obs, 3, 512, 100
+    mean, log_var, value = mlp(d, args.hidden, k), mlp(d, args.hidden, k), mlp(d, args.hidden, 1)
+    adam = lambda net: torch.optim.Adam(net.parameters(), lr=5e-4)
+    mean_opt, var_opt, value_opt = adam(mean), adam(log_var), adam(value)
+    obs = torch.rand(n, d) * 2 - 1
+
+    start = time.perf_counter()
+    with torch.no_grad():
+        old_mean, old_var = mean(obs), log_var(obs).clamp_min(2 * torch.log(torch.tensor(0.01))).exp()
+    inference_s = time.perf_counter() - start
+    actions = old_mean + torch.rand(n, k) * 2 - 1
+    weights = torch.rand(n, 1)
+    returns = torch.rand(n, 1) * 2 - 1
+
+    start = time.perf_counter()
+    for _ in range(updates):
+        i = torch.randint(0, n, (minibatch,))
+        x, a, w = obs[i], actions[i], weights[i]
+        mu = mean(x).detach()
+        c = log_var(x).clamp_min(2 * torch.log(torch.tensor(0.01))).exp()
+        loss = (((a - mu) ** 2 / c + c.log()).sum(1, keepdim=True) * w * 0.5).mean()
+        var_opt.zero_grad()
+        loss.backward()
+        var_opt.step()
+    for _ in range(updates):
+        i = torch.randint(0, n, (minibatch,))
+        x, a, w = obs[i], actions[i], weights[i]
+        c = log_var(x).clamp_min(2 * torch.log(torch.tensor(0.01))).exp().detach()
+        loss = (((a - mean(x)) ** 2 / c).sum(1, keepdim=True) * w * 0.5).mean()
+        mean_opt.zero_grad()
+        loss.backward()
+        mean_opt.step()
+    policy_update_s = time.perf_counter() - start
+
+    start = time.perf_counter()
+    for _ in range(updates):
+        i = torch.randint(0, n, (minibatch,))
+        loss = ((value(obs[i]) - returns[i]) ** 2).mean()
+        value_opt.zero_grad()
+        loss.backward()
+        value_opt.step()
+    value_update_s = time.perf_counter() - start
+
+    total = inference_s + policy_update_s + value_update_s
+    print(json.dumps({
+        "framework": f"torch {torch.__version__}",
+        "threads": torch.get_num_threads(),
+        "hidden": args.hidden,
+        "samples": n,
+        "minibatch": minibatch,
+        "updates_per_network": updates,
+        "policy_update_s": policy_update_s,
+        "value_update_s": value_update_s,
+        "inference_s": inference_s,
+        "samples_per_s": n / total,
+    }))
+
+
+if __name__ == "__main__":
+    main()
