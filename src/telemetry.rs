@@ -126,7 +126,7 @@ impl TrainLog {
             scalar("episode/collisions", f64::from(e.collisions))?;
             scalar("episode/completion", f64::from(e.completion))?;
             if let Some(path) = &e.path {
-                if self.env0_episodes % self.trajectory_every == 0 && path.len() > 1 {
+                if self.env0_episodes.is_multiple_of(self.trajectory_every) && path.len() > 1 {
                     for (i, who) in ["agv", "uav"].into_iter().enumerate() {
                         let points: Vec<[f32; 3]> = path.iter().map(|p| p[i]).collect();
                         let color = if i == 0 {

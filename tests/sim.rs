@@ -840,8 +840,7 @@ fn an_episode_replayed_in_a_fresh_env_from_its_seed_and_actions_ends_in_the_same
     let s = Arc::new(scene("small.ron"));
     let mut used = Env::new(s.clone());
     let mut rng = Rng::new(5);
-    let mut random =
-        |rng: &mut Rng| -> [f32; 3] { std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)) };
+    let random = |rng: &mut Rng| -> [f32; 3] { std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)) };
     used.reset(1);
     for _ in 0..1500 {
         let a = random(&mut rng);

@@ -300,6 +300,9 @@ pub struct EnvOutcome {
 /// or the gym ports.
 pub trait Envs {
     fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
     fn obs_dim(&self) -> usize;
     fn act_dim(&self) -> usize;
     /// Current observations, env-major.
