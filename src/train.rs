@@ -355,6 +355,13 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let checkpoint = options.out.join("checkpoint");
     let env_seed = derive_seed(options.seed, 0xe4);
+    let trainer = Trainer::new(
+        config.clone(),
+        layout.len(),
+        ACTION_LEN,
+        expert,
+        options.seed,
+    )?;
     let (mut trainer, mut envs) = if options.resume {
         let meta = CheckpointMeta::load(&checkpoint)?;
         if meta.algo != options.model {
@@ -377,15 +384,9 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
                 checkpoint.display()
             ));
         }
-        let trainer = Trainer::new(
-            config.clone(),
-            layout.len(),
-            ACTION_LEN,
-            expert,
-            options.seed,
-        )?
-        .load(&checkpoint)
-        .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+        let trainer = trainer
+            .load(&checkpoint)
+            .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
         let snapshot = WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"))?;
         let envs = WarehouseEnvs::restore(
             options.scene.clone(),
@@ -395,13 +396,6 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         )?;
         (trainer, envs)
     } else {
-        let trainer = Trainer::new(
-            config.clone(),
-            layout.len(),
-            ACTION_LEN,
-            expert,
-            options.seed,
-        )?;
         (
             trainer,
             WarehouseEnvs::new(

@@ -353,6 +353,19 @@ pub struct TrainerState {
     pub rng: Rng,
 }
 
+/// One iteration's rollout as GAE reads it: sample `t·envs + e` is env `e`'s step `t`;
+/// `ends` holds (terminated, truncated, index into `final_obs`) per sample.
+#[derive(Clone, Copy)]
+struct Samples<'a> {
+    obs: &'a [f32],
+    after_last: &'a [f32],
+    final_obs: &'a [f32],
+    rewards: &'a [f32],
+    ends: &'a [(bool, bool, Option<usize>)],
+    horizon: usize,
+    envs: usize,
+}
+
 /// A model being trained: everything an iteration reads and writes.
 pub struct Trainer {
     pub config: TrainConfig,
@@ -620,18 +633,19 @@ impl Trainer {
             // λ-returns first, in rounds on refreshed targets, then compute the advantages
             // with it. A stale critic biases the advantages, and PPO-CMA, which learns from
             // the positive ones, then sees almost none.
+            let samples = Samples {
+                obs: &obs,
+                after_last: &after_last,
+                final_obs: &final_obs,
+                rewards: &rewards,
+                ends: &ends,
+                horizon,
+                envs: m_envs,
+            };
             let rounds = config.value_rounds.max(1);
             let mut value_loss = f32::NAN;
             for _ in 0..rounds {
-                let (_, returns) = self.advantages(
-                    &obs,
-                    &after_last,
-                    &final_obs,
-                    &rewards,
-                    &ends,
-                    horizon,
-                    m_envs,
-                );
+                let (_, returns) = self.advantages(&samples);
                 for _ in 0..config.value_updates_per_iteration / rounds {
                     let m = config.value_minibatch.min(n);
                     let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m));
@@ -654,15 +668,7 @@ impl Trainer {
                 }
             }
             losses.push(("value".into(), value_loss));
-            let (mut advantages, _) = self.advantages(
-                &obs,
-                &after_last,
-                &final_obs,
-                &rewards,
-                &ends,
-                horizon,
-                m_envs,
-            );
+            let (mut advantages, _) = self.advantages(&samples);
             scale_by_std(&mut advantages, 1e-8);
             let batch = Batch {
                 obs_dim: d,
@@ -700,17 +706,16 @@ impl Trainer {
     }
 
     /// GAE advantages and λ-returns of one iteration's samples under the current critic.
-    #[allow(clippy::too_many_arguments)]
-    fn advantages(
-        &self,
-        obs: &[f32],
-        after_last: &[f32],
-        final_obs: &[f32],
-        rewards: &[f32],
-        ends: &[(bool, bool, Option<usize>)],
-        horizon: usize,
-        m_envs: usize,
-    ) -> (Vec<f32>, Vec<f32>) {
+    fn advantages(&self, samples: &Samples) -> (Vec<f32>, Vec<f32>) {
+        let Samples {
+            obs,
+            after_last,
+            final_obs,
+            rewards,
+            ends,
+            horizon,
+            envs: m_envs,
+        } = *samples;
         let n = horizon * m_envs;
         let v = self.values_normalized(obs);
         let v_last = self.values_normalized(after_last);

@@ -158,27 +158,10 @@ impl VecEnv {
     /// once: its row of [`VecEnv::observations`] is the new episode's first observation and
     /// [`VecEnv::final_observation`] holds the one that ended the old episode.
     pub fn step(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
-        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
-        let obs_len = self.obs_len;
-        self.envs
-            .par_iter_mut()
-            .zip(self.obs.par_chunks_mut(obs_len))
-            .zip(actions.par_iter())
-            .map(|((slot, out), action)| {
-                let t = slot.env.step_in_place(*action);
-                if t.terminated || t.truncated {
-                    slot.final_obs = Some(slot.env.observation().to_vec());
-                    let seed = slot.next_episode_seed();
-                    slot.env.reset_in_place(seed);
-                    slot.actions.clear();
-                } else {
-                    slot.final_obs = None;
-                    slot.actions.push(*action);
-                }
-                out.copy_from_slice(slot.env.observation());
-                t
-            })
-            .collect_into_vec(&mut self.transitions);
+        self.step_repeated(actions, 1);
+        self.transitions.clear();
+        self.transitions
+            .extend(self.repeated.iter().map(|(t, _)| *t));
         &self.transitions
     }
 
