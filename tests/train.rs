@@ -352,3 +352,40 @@ fn ppo_cma_gail_beats_a_random_policy_on_the_small_scene() {
         "ppo-cma-gail {trained} vs random {random}"
     );
 }
+
+#[test]
+fn rerun_streams_the_series_live_to_a_receiver() {
+    let out = temp("live");
+    std::fs::create_dir_all(&out).unwrap();
+    let saved = out.join("received.rrd");
+    let port = 20_000 + std::process::id() % 20_000;
+    let mut receiver = Command::new("rerun")
+        .args([
+            "--port",
+            &port.to_string(),
+            "--save",
+            saved.to_str().unwrap(),
+        ])
+        .env("RERUN_ANALYTICS", "0")
+        .spawn()
+        .expect("the rerun CLI is missing: run scripts/deps.sh (pip install rerun-sdk==0.36.3)");
+    let listening = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::net::TcpStream::connect(("127.0.0.1", port as u16)).is_ok()
+    });
+    assert!(listening, "rerun did not listen on {port}");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let run = out.join("run");
+    train_small("ppo", &run, &["--rerun", &url]);
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    // SIGINT lets the receiver finish the file.
+    Command::new("kill")
+        .args(["-INT", &receiver.id().to_string()])
+        .status()
+        .unwrap();
+    receiver.wait().unwrap();
+    let printed = rerun(&["rrd", "print", saved.to_str().unwrap()]);
+    for series in ["/episode/reward", "/loss/value", "/perf/sps"] {
+        assert!(printed.contains(series), "{series} did not arrive live");
+    }
+}
