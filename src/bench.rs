@@ -91,10 +91,10 @@ pub struct LearnBench {
 /// N = 4,096 samples, minibatch 512, K = 100 updates per network) on random data shaped
 /// like the warehouse's (220 observations, 3 actions).
 pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBench {
-    use crate::learn::nets::{Mlp, tensor2};
+    use crate::learn::nets::{Mlp, regress};
     use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
     use crate::rng::Rng;
-    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::optim::AdamConfig;
 
     let device = crate::learn::device();
     let k = 3;
@@ -128,27 +128,13 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     policy.update(&batch, &mut rng);
     let policy_update_s = start.elapsed().as_secs_f64();
 
-    let mut value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device);
+    let value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device);
     let mut optim = AdamConfig::new().init();
     let returns: Vec<f32> = (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let start = Instant::now();
-    for _ in 0..updates {
-        let (mut x, mut y) = (
-            Vec::with_capacity(minibatch * obs_dim),
-            Vec::with_capacity(minibatch),
-        );
-        for _ in 0..minibatch {
-            let i = (rng.next_u64() % samples as u64) as usize;
-            x.extend_from_slice(&obs[i * obs_dim..(i + 1) * obs_dim]);
-            y.push(returns[i]);
-        }
-        let pred = value.forward(tensor2(&x, minibatch, obs_dim, &device));
-        let loss = (pred - tensor2(&y, minibatch, 1, &device))
-            .powf_scalar(2.0)
-            .mean();
-        let grads = GradientsParams::from_grads(loss.backward(), &value);
-        value = optim.step(5e-4, value, grads);
-    }
+    regress(
+        value, &mut optim, &obs, &returns, samples, minibatch, updates, 5e-4, &mut rng,
+    );
     let value_update_s = start.elapsed().as_secs_f64();
     LearnBench {
         obs_dim,

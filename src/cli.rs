@@ -336,6 +336,25 @@ pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
         .map_err(|e| format!("error: {e}"))
 }
 
+/// A checkpoint (a checkpoint folder or a run folder) and the scene to run it on: `scene`,
+/// or by default the one it was trained on (`scenes/<name>.ron`). Returns the scene's
+/// path, the scene and the policy.
+fn load_policy(
+    checkpoint: &Path,
+    scene: Option<PathBuf>,
+) -> Result<(PathBuf, Arc<Scene>, crate::train::LoadedPolicy), String> {
+    let dir = crate::train::checkpoint_folder(&resolve_scene_path(checkpoint));
+    let meta =
+        crate::learn::checkpoint::CheckpointMeta::load(&dir).map_err(|e| format!("error: {e}"))?;
+    let scene_path =
+        scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", meta.layout.scene)));
+    let scene = load_scene(&scene_path)?;
+    let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+    let policy =
+        crate::train::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+    Ok((scene_path, scene, policy))
+}
+
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         None => open_window(WindowArgs::drive(Path::new(DEFAULT_SCENE), 0, View::default())),
@@ -357,12 +376,7 @@ pub fn run(cli: Cli) -> ExitCode {
             })
         }
         Some(Command::Watch { checkpoint, scene, seed, view }) => (|| {
-            let dir = resolve_scene_path(&checkpoint);
-            let meta_dir = if dir.join("meta.ron").exists() { dir.clone() } else { dir.join("checkpoint") };
-            let meta = crate::learn::checkpoint::CheckpointMeta::load(&meta_dir).map_err(|e| format!("error: {e}"))?;
-            let scene = scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", meta.layout.scene)));
-            let layout = crate::sim::obs::ObsLayout::for_scene(&*load_scene(&scene)?);
-            let policy = crate::train::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+            let (scene, _, policy) = load_policy(&checkpoint, scene)?;
             let mut args = WindowArgs::drive(&scene, seed, view);
             args.watch = Some(policy);
             open_window(args)
@@ -520,20 +534,14 @@ pub fn run(cli: Cli) -> ExitCode {
             Ok(())
         }
         Some(Command::Eval { checkpoint, random, stochastic, scene, episodes, seed, json }) => (|| {
+            // `--random` is the other side of `--checkpoint` (clap requires one of them).
+            let _ = random;
             let (scene, policy) = match checkpoint {
                 Some(dir) => {
-                    let dir = resolve_scene_path(&dir);
-                    let meta_dir = if dir.join("meta.ron").exists() { dir.clone() } else { dir.join("checkpoint") };
-                    let meta = crate::learn::checkpoint::CheckpointMeta::load(&meta_dir).map_err(|e| format!("error: {e}"))?;
-                    let scene = load_scene(&scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", meta.layout.scene))))?;
-                    let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
-                    let policy = crate::train::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+                    let (_, scene, policy) = load_policy(&dir, scene)?;
                     (scene, Some(policy))
                 }
-                None => {
-                    let _ = random;
-                    (load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?, None)
-                }
+                None => (load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?, None),
             };
             let report = crate::train::evaluate(scene, policy.as_ref(), stochastic, episodes, seed);
             if json {

@@ -81,10 +81,7 @@ pub struct TrainLog {
 }
 
 impl TrainLog {
-    pub fn open(
-        options: &crate::train::TrainOptions,
-        _layout: &crate::sim::obs::ObsLayout,
-    ) -> Result<TrainLog, String> {
+    pub fn open(options: &crate::train::TrainOptions) -> Result<TrainLog, String> {
         let builder = || RecordingStreamBuilder::new("agvuav-train");
         let rec = match (&options.rrd, &options.rerun) {
             (Some(path), _) => Some(to_file("agvuav-train", path)?),

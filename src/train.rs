@@ -46,7 +46,6 @@ pub struct WarehouseEnvs {
     vec_env: VecEnv,
     targets: usize,
     path: Vec<[[f32; 3]; 2]>,
-    seed: u64,
     decision_period: u32,
     /// Where env 0's state goes after each step, when a window watches.
     pub live: Option<SharedLiveView>,
@@ -61,7 +60,6 @@ impl WarehouseEnvs {
             vec_env,
             targets,
             path: Vec::new(),
-            seed,
             decision_period,
             live: None,
         }
@@ -79,7 +77,6 @@ impl WarehouseEnvs {
             vec_env: VecEnv::restore(scene, seed, snapshot)?,
             targets,
             path: Vec::new(),
-            seed,
             decision_period,
             live: None,
         })
@@ -91,15 +88,14 @@ impl WarehouseEnvs {
 
     fn save(&self, path: &Path) -> Result<(), String> {
         let snapshot = self.vec_env.snapshot();
-        let mut arrays: Vec<Vec<f32>> = vec![vec![self.seed as f32]];
         // Counts as f32 would lose precision past 2^24: store them as two 24-bit halves.
-        arrays.push(
+        let mut arrays: Vec<Vec<f32>> = vec![
             snapshot
                 .episodes_started
                 .iter()
                 .flat_map(|e| [(*e >> 24) as f32, (*e & 0xff_ffff) as f32])
                 .collect(),
-        );
+        ];
         for actions in &snapshot.actions {
             arrays.push(actions.iter().flatten().copied().collect());
         }
@@ -110,12 +106,12 @@ impl WarehouseEnvs {
     fn load_snapshot(path: &Path) -> Result<VecEnvSnapshot, String> {
         let arrays = read_arrays(path)?;
         let garbled = || format!("{}: not an environment snapshot", path.display());
-        let counts = arrays.get(1).ok_or_else(garbled)?;
+        let counts = arrays.first().ok_or_else(garbled)?;
         let episodes_started: Vec<u64> = counts
             .chunks_exact(2)
             .map(|c| ((c[0] as u64) << 24) | c[1] as u64)
             .collect();
-        let actions: Vec<Vec<[f32; 3]>> = arrays[2..]
+        let actions: Vec<Vec<[f32; 3]>> = arrays[1..]
             .iter()
             .map(|a| a.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
             .collect();
@@ -259,9 +255,6 @@ fn checkpoint_meta(trainer: &Trainer, layout: &ObsLayout) -> CheckpointMeta {
         act_dim: trainer.act_dim(),
         hidden: trainer.config.policy_hidden.clone(),
         config: trainer.config.to_ron(),
-        norm: trainer.state.norm.clone(),
-        iteration: trainer.state.iteration,
-        env_steps: trainer.state.env_steps,
     }
 }
 
@@ -285,6 +278,16 @@ fn save_checkpoint(out: &Path, trainer: &Trainer, envs: &WarehouseEnvs) -> Resul
     Ok(done)
 }
 
+/// `dir` itself when it is a checkpoint folder (holds `meta.ron`), else `dir/checkpoint`
+/// (a run folder).
+pub fn checkpoint_folder(dir: &Path) -> PathBuf {
+    if dir.join("meta.ron").exists() {
+        dir.to_path_buf()
+    } else {
+        dir.join("checkpoint")
+    }
+}
+
 /// A trained policy loaded for evaluation or watching.
 pub struct LoadedPolicy {
     pub meta: CheckpointMeta,
@@ -295,7 +298,7 @@ impl std::fmt::Debug for LoadedPolicy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LoadedPolicy")
             .field("model", &self.meta.algo)
-            .field("iteration", &self.meta.iteration)
+            .field("iteration", &self.trainer.state.iteration)
             .finish()
     }
 }
@@ -304,11 +307,7 @@ impl LoadedPolicy {
     /// Loads `<dir>` (a checkpoint folder, or a run folder holding `checkpoint/`) and checks
     /// it fits `layout`.
     pub fn load(dir: &Path, layout: &ObsLayout) -> Result<LoadedPolicy, String> {
-        let dir = if dir.join("meta.ron").exists() {
-            dir.to_path_buf()
-        } else {
-            dir.join("checkpoint")
-        };
+        let dir = checkpoint_folder(dir);
         let meta = CheckpointMeta::load(&dir)?;
         let config: TrainConfig = ron::from_str(&meta.config)
             .map_err(|e| format!("{}/meta.ron: its config does not parse: {e}", dir.display()))?;
@@ -407,7 +406,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         )
     };
     envs.live = options.live.clone();
-    let mut log = crate::telemetry::TrainLog::open(options, &layout)?;
+    let mut log = crate::telemetry::TrainLog::open(options)?;
     let mut progress_file = std::fs::OpenOptions::new()
         .create(true)
         .append(options.resume)

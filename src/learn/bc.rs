@@ -1,10 +1,6 @@
-//! Behaviour cloning: regress the policy mean on demonstration pairs (mean squared error),
-//! the paper's BC baseline.
+//! Behaviour cloning, the paper's BC baseline: the policy mean regressed on demonstration
+//! pairs by mean squared error ([`super::nets::regress`]); this file holds its settings.
 
-use super::nets::{Mlp, tensor2};
-use crate::rng::Rng;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// BC's settings.
@@ -33,56 +29,12 @@ impl Default for BcConfig {
     }
 }
 
-/// Fits `mean` to map `obs` (n × d) to `actions` (n × k) with a fresh optimizer; returns
-/// it and the last loss.
-pub fn fit_bc(
-    mean: Mlp,
-    obs: &[f32],
-    actions: &[f32],
-    n: usize,
-    config: &BcConfig,
-    rng: &mut Rng,
-    device: &Device,
-) -> (Mlp, f32) {
-    let mut optim = AdamConfig::new().init();
-    bc_steps(mean, &mut optim, obs, actions, n, config, rng, device)
-}
-
-/// `config.updates` minibatch steps of mean squared error with `optim`.
-#[allow(clippy::too_many_arguments)]
-pub fn bc_steps(
-    mut mean: Mlp,
-    optim: &mut ModuleOptimizer,
-    obs: &[f32],
-    actions: &[f32],
-    n: usize,
-    config: &BcConfig,
-    rng: &mut Rng,
-    device: &Device,
-) -> (Mlp, f32) {
-    let (d, k) = (obs.len() / n, actions.len() / n);
-    let m = config.minibatch.min(n);
-    let mut last = f32::NAN;
-    for _ in 0..config.updates {
-        let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m * k));
-        for _ in 0..m {
-            let i = (rng.next_u64() % n as u64) as usize;
-            x.extend_from_slice(&obs[i * d..(i + 1) * d]);
-            y.extend_from_slice(&actions[i * k..(i + 1) * k]);
-        }
-        let pred = mean.forward(tensor2(&x, m, d, device));
-        let loss = (pred - tensor2(&y, m, k, device)).powf_scalar(2.0).mean();
-        last = loss.clone().into_scalar::<f32>();
-        let grads = GradientsParams::from_grads(loss.backward(), &mean);
-        mean = optim.step(config.learning_rate, mean, grads);
-    }
-    (mean, last)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learn::nets::values;
+    use crate::learn::nets::{Mlp, regress, tensor2, values};
+    use crate::rng::Rng;
+    use burn::optim::AdamConfig;
 
     #[test]
     fn bc_recovers_a_known_linear_policy() {
@@ -108,7 +60,17 @@ mod tests {
             updates: 600,
             rollout_std: 0.1,
         };
-        let (fitted, loss) = fit_bc(linear, &obs, &actions, n, &config, &mut rng, &device);
+        let (fitted, loss) = regress(
+            linear,
+            &mut AdamConfig::new().init(),
+            &obs,
+            &actions,
+            n,
+            config.minibatch,
+            config.updates,
+            config.learning_rate,
+            &mut rng,
+        );
         assert!(loss < 1e-4, "loss {loss}");
         // Read W and b back through the network: its output at 0 and at the unit vectors.
         let probe = [

@@ -1,12 +1,48 @@
 //! Checkpoints: a folder with the networks and optimizer states (burnpack `.bpk` files)
 //! and `meta.ron` — format version, algorithm, observation layout, network sizes, the
-//! config and the observation normalisation. Loading checks the layout and the sizes
+//! config (the trainer's own state, normalisation included, is `trainer.ron`, see
+//! [`super::trainer::Trainer::save`]). Loading checks the layout and the sizes
 //! first, so a checkpoint from another scene or network size is a sentence, not a panic.
 
-use super::trainer::{Model, RunningNorm};
+use super::trainer::Model;
 use crate::sim::obs::ObsLayout;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// Writes `net` to `dir/<name>.bpk` and its optimizer's state to `dir/<name>_adam.bpk`;
+/// an error names `what`.
+pub fn save_trained<M: burn::module::Module + Clone>(
+    net: &M,
+    optim: &burn::optim::ModuleOptimizer,
+    dir: &Path,
+    name: &str,
+    what: &str,
+) -> Result<(), String> {
+    net.clone()
+        .save_file(dir.join(name))
+        .map_err(|e| format!("cannot save the {what}: {e}"))?;
+    optim
+        .save(dir.join(format!("{name}_adam")))
+        .map_err(|e| format!("cannot save the {what}'s optimizer: {e}"))
+}
+
+/// Loads what [`save_trained`] wrote into `net` and `optim` (of the shapes to expect); a
+/// file of other shapes is an error naming `what`.
+pub fn load_trained<M: burn::module::Module>(
+    net: M,
+    optim: burn::optim::ModuleOptimizer,
+    dir: &Path,
+    name: &str,
+    what: &str,
+) -> Result<(M, burn::optim::ModuleOptimizer), String> {
+    let net = net
+        .try_load_file(dir.join(format!("{name}.bpk")))
+        .map_err(|e| format!("the checkpoint's {what} does not fit: {e}"))?;
+    let optim = optim
+        .load(dir.join(format!("{name}_adam.bpk")))
+        .map_err(|e| format!("the checkpoint's {what}'s optimizer does not fit: {e}"))?;
+    Ok((net, optim))
+}
 
 /// Version of the checkpoint folder's format.
 pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
@@ -23,9 +59,6 @@ pub struct CheckpointMeta {
     pub hidden: Vec<usize>,
     /// The training config, as RON.
     pub config: String,
-    pub norm: RunningNorm,
-    pub iteration: usize,
-    pub env_steps: u64,
 }
 
 impl CheckpointMeta {
@@ -141,9 +174,6 @@ mod tests {
             act_dim: 1,
             hidden: vec![16],
             config: ron::to_string(&trained.config).unwrap(),
-            norm: RunningNorm::new(3),
-            iteration: 1,
-            env_steps: 16,
         };
         meta.save(&dir).unwrap();
         trained.save(&dir).unwrap();

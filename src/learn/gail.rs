@@ -3,6 +3,7 @@
 //! imitation reward `−log(1 − D)` (expert = 1, as the `imitation` library and ML-Agents).
 //! The augmented reward is `r_env + λ_gail · r_gail` ([`augmented_reward`]).
 
+use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
 use crate::rng::Rng;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -171,29 +172,18 @@ impl Discriminator {
 
 impl Discriminator {
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
-        let e =
-            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
-        self.net
-            .clone()
-            .save_file(dir.join("discriminator"))
-            .map_err(|x| e("discriminator", x))?;
-        self.optim
-            .save(dir.join("discriminator_adam"))
-            .map_err(|x| e("discriminator optimizer", x))
+        save_trained(
+            &self.net,
+            &self.optim,
+            dir,
+            "discriminator",
+            "discriminator",
+        )
     }
 
     pub fn load(mut self, dir: &std::path::Path) -> Result<Self, String> {
-        let e = |what: &str, err: burn::store::RecordError| {
-            format!("the checkpoint's {what} does not fit: {err}")
-        };
-        self.net = self
-            .net
-            .try_load_file(dir.join("discriminator.bpk"))
-            .map_err(|x| e("discriminator", x))?;
-        self.optim = self
-            .optim
-            .load(dir.join("discriminator_adam.bpk"))
-            .map_err(|x| e("discriminator optimizer", x))?;
+        (self.net, self.optim) =
+            load_trained(self.net, self.optim, dir, "discriminator", "discriminator")?;
         Ok(self)
     }
 }

@@ -3,6 +3,7 @@
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::activation::tanh;
 
@@ -108,6 +109,44 @@ impl Mlp {
         }
         (h, g)
     }
+}
+
+/// `updates` Adam steps of mean squared error between `net(inputs)` and `targets` on
+/// minibatches of `minibatch` rows drawn with replacement (`rows` rows in all); returns the
+/// network and the last minibatch's loss (NaN for no updates). The critic's fit, BC's
+/// regression and the benchmark's value update.
+#[allow(clippy::too_many_arguments)]
+pub fn regress(
+    mut net: Mlp,
+    optim: &mut ModuleOptimizer,
+    inputs: &[f32],
+    targets: &[f32],
+    rows: usize,
+    minibatch: usize,
+    updates: usize,
+    learning_rate: f64,
+    rng: &mut Rng,
+) -> (Mlp, f32) {
+    let (d, k) = (inputs.len() / rows, targets.len() / rows);
+    let m = minibatch.min(rows);
+    let device = net.devices()[0].clone();
+    let mut last = f32::NAN;
+    for update in 0..updates {
+        let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m * k));
+        for _ in 0..m {
+            let i = (rng.next_u64() % rows as u64) as usize;
+            x.extend_from_slice(&inputs[i * d..(i + 1) * d]);
+            y.extend_from_slice(&targets[i * k..(i + 1) * k]);
+        }
+        let pred = net.forward(tensor2(&x, m, d, &device));
+        let loss = (pred - tensor2(&y, m, k, &device)).powf_scalar(2.0).mean();
+        if update + 1 == updates {
+            last = loss.clone().into_scalar::<f32>();
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        net = optim.step(learning_rate, net, grads);
+    }
+    (net, last)
 }
 
 /// Rows of `data` (`rows × cols`, row-major) as a tensor.

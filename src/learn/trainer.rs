@@ -14,13 +14,14 @@
 //! PPO-CMA's history, normalisation, RNG), saves it all and loads it back, so a resumed run
 //! continues exactly where the saved one stopped.
 
-use super::bc::{BcConfig, bc_steps};
+use super::bc::BcConfig;
+use super::checkpoint::{load_trained, save_trained};
 use super::gae::{GaeStep, gae, scale_by_std};
 use super::gail::{Discriminator, DiscriminatorStats, GailConfig, Pairs, absorbing_bonus};
-use super::nets::{Mlp, tensor2, values};
+use super::nets::{Mlp, regress, tensor2, values};
 use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::rng::Rng;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -616,15 +617,16 @@ impl Trainer {
             let expert_obs = self.state.norm.normalize_rows(&self.expert.obs);
             let pairs = self.expert.actions.len() / k;
             let optim = self.bc_optim.as_mut().expect("BC has its optimizer");
-            let (mean, loss) = bc_steps(
+            let (mean, loss) = regress(
                 p.policy.mean.clone(),
                 optim,
                 &expert_obs,
                 &self.expert.actions,
                 pairs,
-                &config.bc,
+                config.bc.minibatch,
+                config.bc.updates,
+                config.bc.learning_rate,
                 &mut self.state.rng,
-                &self.device,
             );
             p.policy.mean = mean;
             losses.push(("bc".into(), loss));
@@ -646,26 +648,17 @@ impl Trainer {
             let mut value_loss = f32::NAN;
             for _ in 0..rounds {
                 let (_, returns) = self.advantages(&samples);
-                for _ in 0..config.value_updates_per_iteration / rounds {
-                    let m = config.value_minibatch.min(n);
-                    let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m));
-                    for _ in 0..m {
-                        let i = (self.state.rng.next_u64() % n as u64) as usize;
-                        x.extend_from_slice(&obs[i * d..(i + 1) * d]);
-                        y.push(returns[i]);
-                    }
-                    let pred = self.value.forward(tensor2(&x, m, d, &self.device));
-                    let loss = (pred - tensor2(&y, m, 1, &self.device))
-                        .powf_scalar(2.0)
-                        .mean();
-                    value_loss = loss.clone().into_scalar::<f32>();
-                    let grads = GradientsParams::from_grads(loss.backward(), &self.value);
-                    self.value = self.value_optim.step(
-                        config.value_learning_rate,
-                        self.value.clone(),
-                        grads,
-                    );
-                }
+                (self.value, value_loss) = regress(
+                    self.value.clone(),
+                    &mut self.value_optim,
+                    &obs,
+                    &returns,
+                    n,
+                    config.value_minibatch,
+                    config.value_updates_per_iteration / rounds,
+                    config.value_learning_rate,
+                    &mut self.state.rng,
+                );
             }
             losses.push(("value".into(), value_loss));
             let (mut advantages, _) = self.advantages(&samples);
@@ -754,23 +747,21 @@ impl Trainer {
     pub fn save(&self, dir: &Path) -> Result<(), String> {
         std::fs::create_dir_all(dir)
             .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-        let e =
-            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
         self.policy.save(dir)?;
-        self.value
-            .clone()
-            .save_file(dir.join("value"))
-            .map_err(|x| e("value network", x))?;
-        self.value_optim
-            .save(dir.join("value_adam"))
-            .map_err(|x| e("value optimizer", x))?;
+        save_trained(
+            &self.value,
+            &self.value_optim,
+            dir,
+            "value",
+            "value network",
+        )?;
         if let Some(disc) = &self.discriminator {
             disc.save(dir)?;
         }
         if let Some(optim) = &self.bc_optim {
             optim
                 .save(dir.join("bc_adam"))
-                .map_err(|x| e("BC optimizer", x))?;
+                .map_err(|e| format!("cannot save the BC optimizer: {e}"))?;
         }
         let text = ron::ser::to_string_pretty(&self.state, ron::ser::PrettyConfig::default())
             .map_err(|e| e.to_string())?;
@@ -780,9 +771,6 @@ impl Trainer {
 
     /// Loads what [`Trainer::save`] wrote into this trainer's (same-shaped) networks.
     pub fn load(mut self, dir: &Path) -> Result<Trainer, String> {
-        let e = |what: &str, err: burn::store::RecordError| {
-            format!("the checkpoint's {what} does not fit: {err}")
-        };
         let path = dir.join("trainer.ron");
         let text = std::fs::read_to_string(&path)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
@@ -796,14 +784,8 @@ impl Trainer {
             ));
         }
         self.policy = self.policy.load(dir)?;
-        self.value = self
-            .value
-            .try_load_file(dir.join("value.bpk"))
-            .map_err(|x| e("value network", x))?;
-        self.value_optim = self
-            .value_optim
-            .load(dir.join("value_adam.bpk"))
-            .map_err(|x| e("value optimizer", x))?;
+        (self.value, self.value_optim) =
+            load_trained(self.value, self.value_optim, dir, "value", "value network")?;
         if let Some(disc) = self.discriminator.take() {
             self.discriminator = Some(disc.load(dir)?);
         }
@@ -811,7 +793,7 @@ impl Trainer {
             self.bc_optim = Some(
                 optim
                     .load(dir.join("bc_adam.bpk"))
-                    .map_err(|x| e("BC optimizer", x))?,
+                    .map_err(|e| format!("the checkpoint's BC optimizer does not fit: {e}"))?,
             );
         }
         Ok(self)

@@ -2,6 +2,7 @@
 //! the authors' `ppocma` code), PPO's clipped surrogate, and the same surrogate unclipped
 //! (plain policy gradient run for many minibatches: the drift of the paper's Fig. 1).
 
+use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
 use crate::rng::Rng;
 use burn::module::Param;
@@ -175,22 +176,20 @@ impl CmaPolicy {
 
     /// Writes both networks and both optimizers' states into `dir` (burnpack files).
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
-        let e =
-            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
-        self.mean
-            .clone()
-            .save_file(dir.join("policy_mean"))
-            .map_err(|x| e("mean network", x))?;
-        self.log_var
-            .clone()
-            .save_file(dir.join("policy_log_var"))
-            .map_err(|x| e("variance network", x))?;
-        self.mean_optim
-            .save(dir.join("policy_mean_adam"))
-            .map_err(|x| e("mean optimizer", x))?;
-        self.var_optim
-            .save(dir.join("policy_log_var_adam"))
-            .map_err(|x| e("variance optimizer", x))?;
+        save_trained(
+            &self.mean,
+            &self.mean_optim,
+            dir,
+            "policy_mean",
+            "mean network",
+        )?;
+        save_trained(
+            &self.log_var,
+            &self.var_optim,
+            dir,
+            "policy_log_var",
+            "variance network",
+        )?;
         let arrays: Vec<&[f32]> = self
             .history
             .iter()
@@ -202,25 +201,20 @@ impl CmaPolicy {
     /// Loads what [`CmaPolicy::save`] wrote into networks of this policy's shapes; a file
     /// of other shapes is an error naming the network.
     pub fn load(mut self, dir: &std::path::Path) -> Result<Self, String> {
-        let e = |what: &str, err: burn::store::RecordError| {
-            format!("the checkpoint's {what} does not fit: {err}")
-        };
-        self.mean = self
-            .mean
-            .try_load_file(dir.join("policy_mean.bpk"))
-            .map_err(|x| e("mean network", x))?;
-        self.log_var = self
-            .log_var
-            .try_load_file(dir.join("policy_log_var.bpk"))
-            .map_err(|x| e("variance network", x))?;
-        self.mean_optim = self
-            .mean_optim
-            .load(dir.join("policy_mean_adam.bpk"))
-            .map_err(|x| e("mean optimizer", x))?;
-        self.var_optim = self
-            .var_optim
-            .load(dir.join("policy_log_var_adam.bpk"))
-            .map_err(|x| e("variance optimizer", x))?;
+        (self.mean, self.mean_optim) = load_trained(
+            self.mean,
+            self.mean_optim,
+            dir,
+            "policy_mean",
+            "mean network",
+        )?;
+        (self.log_var, self.var_optim) = load_trained(
+            self.log_var,
+            self.var_optim,
+            dir,
+            "policy_log_var",
+            "variance network",
+        )?;
         let arrays = super::store::read_arrays(&dir.join("policy_cma_history.bin"))?;
         if arrays.len() % 3 != 0 {
             return Err("the checkpoint's PPO-CMA history is garbled".into());
@@ -400,30 +394,12 @@ impl PpoPolicy {
 
     /// Writes the policy and its optimizer's state into `dir`.
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
-        let e =
-            |what: &str, err: burn::store::RecordError| format!("cannot save the {what}: {err}");
-        self.policy
-            .clone()
-            .save_file(dir.join("policy"))
-            .map_err(|x| e("policy", x))?;
-        self.optim
-            .save(dir.join("policy_adam"))
-            .map_err(|x| e("policy optimizer", x))
+        save_trained(&self.policy, &self.optim, dir, "policy", "policy")
     }
 
     /// Loads what [`PpoPolicy::save`] wrote; other shapes are an error.
     pub fn load(mut self, dir: &std::path::Path) -> Result<Self, String> {
-        let e = |what: &str, err: burn::store::RecordError| {
-            format!("the checkpoint's {what} does not fit: {err}")
-        };
-        self.policy = self
-            .policy
-            .try_load_file(dir.join("policy.bpk"))
-            .map_err(|x| e("policy", x))?;
-        self.optim = self
-            .optim
-            .load(dir.join("policy_adam.bpk"))
-            .map_err(|x| e("policy optimizer", x))?;
+        (self.policy, self.optim) = load_trained(self.policy, self.optim, dir, "policy", "policy")?;
         Ok(self)
     }
 

@@ -47,8 +47,8 @@ impl Autopilot {
             label: format!(
                 "{} (iteration {}, {} env steps)",
                 policy.meta.algo.name(),
-                policy.meta.iteration,
-                policy.meta.env_steps
+                policy.trainer.state.iteration,
+                policy.trainer.state.env_steps
             ),
             reward_scale: policy.trainer.config.reward_scale,
             decision_period: policy.trainer.config.decision_period.max(1),
