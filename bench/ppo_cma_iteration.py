@@ -3,7 +3,8 @@
 policy mean and log-variance networks and a value network (tanh MLPs, 3 x 512 by default),
 N = 4,096 samples of 220 observations and 3 actions, minibatch 512, K = 100 Adam updates
 per network (variance first with the mean detached, then the mean with the variance
-detached), inference on all N samples. Prints one JSON object with samples_per_s.
+detached and mirrored negative-advantage actions), sigmoid soft clips on the mean and the
+log-variance as in ppocma, inference on all N samples. Prints one JSON object with samples_per_s.
 
     python3 bench/ppo_cma_iteration.py [--hidden 512 512 512] [--samples 4096]
 
@@ -40,29 +41,39 @@ def main():
     mean_opt, var_opt, value_opt = adam(mean), adam(log_var), adam(value)
     obs = torch.rand(n, d) * 2 - 1
 
+    lo, hi = 2 * torch.log(torch.tensor(0.01)), 2 * torch.log(torch.tensor(2.0))
+    soft_mean = lambda x: torch.sigmoid(mean(x)) * 2 - 1
+    soft_var = lambda x: (lo + (hi - lo) * torch.sigmoid(log_var(x))).exp()
+    log_density = lambda a, mu, c: -0.5 * (((a - mu) ** 2 / c + c.log()).sum(1, keepdim=True))
+
     start = time.perf_counter()
     with torch.no_grad():
-        old_mean, old_var = mean(obs), log_var(obs).clamp_min(2 * torch.log(torch.tensor(0.01))).exp()
+        old_mean, old_var = soft_mean(obs), soft_var(obs)
     inference_s = time.perf_counter() - start
-    actions = old_mean + torch.rand(n, k) * 2 - 1
-    weights = torch.rand(n, 1)
+    actions = (old_mean + torch.rand(n, k) * 2 - 1).clamp(-1, 1)
+    advantages = torch.rand(n, 1) * 2 - 1
     returns = torch.rand(n, 1) * 2 - 1
 
     start = time.perf_counter()
     for _ in range(updates):
         i = torch.randint(0, n, (minibatch,))
-        x, a, w = obs[i], actions[i], weights[i]
-        mu = mean(x).detach()
-        c = log_var(x).clamp_min(2 * torch.log(torch.tensor(0.01))).exp()
-        loss = (((a - mu) ** 2 / c + c.log()).sum(1, keepdim=True) * w * 0.5).mean()
+        x, a, adv = obs[i], actions[i], advantages[i]
+        mu = soft_mean(x).detach()
+        loss = -(adv.clamp_min(0) * log_density(a, mu, soft_var(x))).mean()
         var_opt.zero_grad()
         loss.backward()
         var_opt.step()
+    with torch.no_grad():
+        mu_old = soft_mean(obs)
     for _ in range(updates):
         i = torch.randint(0, n, (minibatch,))
-        x, a, w = obs[i], actions[i], weights[i]
-        c = log_var(x).clamp_min(2 * torch.log(torch.tensor(0.01))).exp().detach()
-        loss = (((a - mean(x)) ** 2 / c).sum(1, keepdim=True) * w * 0.5).mean()
+        x, a, adv, old = obs[i], actions[i], advantages[i], mu_old[i]
+        c = soft_var(x).detach()
+        mu = soft_mean(x)
+        kernel = torch.exp(-0.5 * (a - old) ** 2 / c).mean(1, keepdim=True)
+        loss = -(adv.clamp_min(0) * log_density(a, mu, c)).mean() - (
+            (-adv).clamp_min(0) * kernel * log_density(2 * old - a, mu, c)
+        ).mean()
         mean_opt.zero_grad()
         loss.backward()
         mean_opt.step()

@@ -101,9 +101,9 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     let config = CmaConfig::default();
     let (minibatch, updates) = (config.minibatch, config.updates_per_iteration);
     let mean = Mlp::new(obs_dim, hidden, k, &mut Rng::new(1), &device);
-    let log_var =
-        Mlp::new(obs_dim, hidden, k, &mut Rng::new(2), &device).with_output(&[0.0; 3], &device);
-    let mut policy = CmaPolicy::new(mean, log_var, config, &device);
+    let log_var = Mlp::new(obs_dim, hidden, k, &mut Rng::new(2), &device);
+    let mut policy =
+        CmaPolicy::new(mean, log_var, 1.0, config, &device).starting_at(&[0.0; 3], 1.0);
     let mut rng = Rng::new(3);
     let obs: Vec<f32> = (0..samples * obs_dim)
         .map(|_| rng.range_f32(-1.0, 1.0))
@@ -112,20 +112,22 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     let start = Instant::now();
     let (old_mean, old_var) = policy.mean_var(&obs, samples);
     let inference_s = start.elapsed().as_secs_f64();
+    let actions: Vec<f32> = old_mean
+        .iter()
+        .map(|m| (m + rng.range_f32(-1.0, 1.0)).clamp(-1.0, 1.0))
+        .collect();
     let batch = Batch {
         obs_dim,
         act_dim: k,
-        actions: old_mean
-            .iter()
-            .map(|m| m + rng.range_f32(-1.0, 1.0))
-            .collect(),
+        executed: actions.clone(),
+        actions,
         advantages: (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
         obs: obs.clone(),
         old_mean,
         old_var,
     };
     let start = Instant::now();
-    policy.update(&batch, &mut rng);
+    policy.update(&batch, &|rows| rows.to_vec(), &mut rng);
     let policy_update_s = start.elapsed().as_secs_f64();
 
     let value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device);

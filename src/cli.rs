@@ -92,8 +92,19 @@ pub enum Command {
     Expert {
         #[arg(long, default_value = DEFAULT_SCENE)]
         scene: PathBuf,
+        /// Env steps to drive (the paper's demo size); the last episode may be cut.
         #[arg(long, default_value_t = 10_000)]
         steps: u64,
+        /// Drive this many whole episodes (layouts) instead of `--steps`.
+        #[arg(long, conflicts_with = "steps")]
+        episodes: Option<u64>,
+        /// Env steps each decision is held for (the trained models' period).
+        #[arg(long, default_value_t = 5)]
+        decision_period: u32,
+        /// Gaussian noise (std) added to each executed decision (DART); the demo keeps
+        /// the planner's clean choice as the label learners imitate.
+        #[arg(long, default_value_t = 0.0)]
+        noise: f32,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// The demo file to write (omit to only print the statistics).
@@ -163,11 +174,19 @@ pub enum Command {
     /// and return, mean ± std over N episodes.
     Eval {
         /// A checkpoint folder, or a run folder holding checkpoint/.
-        #[arg(long, required_unless_present = "random")]
+        #[arg(long, required_unless_present_any = ["random", "planner"])]
         checkpoint: Option<PathBuf>,
         /// Evaluate uniform random actions instead (the baseline).
-        #[arg(long, conflicts_with = "checkpoint")]
+        #[arg(long, conflicts_with_all = ["checkpoint", "planner"])]
         random: bool,
+        /// Evaluate the A* planner expert instead (the reference cost).
+        #[arg(long, conflicts_with = "checkpoint")]
+        planner: bool,
+        /// Env steps each action is held for. Default: the checkpoint's period; for
+        /// `--random` and `--planner` the trained models' default (5), so the baseline
+        /// acts at the same period as the models it is compared with.
+        #[arg(long)]
+        decision_period: Option<u32>,
         /// Sample actions from the policy's Gaussian (as in training) instead of its mean.
         #[arg(long)]
         stochastic: bool,
@@ -404,8 +423,9 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Expert { scene, steps, seed, out, json }) => load_scene(&scene).and_then(|scene| {
-            let stats = crate::expert::run_expert(scene, steps, seed, out.as_deref())
+        Some(Command::Expert { scene, steps, episodes, decision_period, noise, seed, out, json }) => load_scene(&scene).and_then(|scene| {
+            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise };
+            let stats = crate::expert::run_expert(scene, run, seed, out.as_deref())
                 .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
             if json {
                 println!("{}", serde_json::to_string(&stats).expect("stats serialise"));
@@ -533,7 +553,8 @@ pub fn run(cli: Cli) -> ExitCode {
             println!("{}", crate::learn::trainer::TrainConfig::for_model(algo).to_ron());
             Ok(())
         }
-        Some(Command::Eval { checkpoint, random, stochastic, scene, episodes, seed, json }) => (|| {
+        Some(Command::Eval { checkpoint, random, planner, decision_period, stochastic, scene, episodes, seed, json }) => (|| {
+            use crate::train::Driver;
             // `--random` is the other side of `--checkpoint` (clap requires one of them).
             let _ = random;
             let (scene, policy) = match checkpoint {
@@ -543,13 +564,23 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
                 None => (load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?, None),
             };
-            let report = crate::train::evaluate(scene, policy.as_ref(), stochastic, episodes, seed);
+            let default_period = crate::learn::trainer::TrainConfig::default().decision_period;
+            let (driver, period) = match &policy {
+                Some(p) => (Driver::Policy { policy: p, stochastic }, p.trainer.config.decision_period),
+                None if planner => (Driver::Planner, default_period),
+                None => (Driver::Random, default_period),
+            };
+            let period = decision_period.unwrap_or(period);
+            if period == 0 {
+                return Err("error: --decision-period must be at least 1".to_string());
+            }
+            let report = crate::train::evaluate(scene, driver, period, episodes, seed);
             if json {
                 println!("{}", serde_json::to_string(&report).expect("report serialises"));
             } else {
                 println!(
-                    "{}{} on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
-                    report.policy, if report.stochastic { " (sampled)" } else { "" }, report.scene, report.episodes, report.completion_rate, report.completion_std,
+                    "{}{} (decision period {}) on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
+                    report.policy, if report.stochastic { " (sampled)" } else { "" }, report.decision_period, report.scene, report.episodes, report.completion_rate, report.completion_std,
                     100.0 * report.completed_episodes, report.mean_steps, report.std_steps,
                     report.mean_collisions, report.std_collisions, report.mean_return, report.std_return
                 );

@@ -40,6 +40,15 @@ pub struct DemoHeader {
     pub date: String,
     /// Who drove: "keyboard", "gamepad", "planner", …
     pub source: String,
+    /// Env steps each recorded action was held for (the driver decided at steps
+    /// `0, P, 2P, …` of each episode); learners take their pairs at those steps. 1 for
+    /// files written before this field existed and for manual driving.
+    #[serde(default = "one")]
+    pub decision_period: u32,
+}
+
+fn one() -> u32 {
+    1
 }
 
 impl DemoHeader {
@@ -55,6 +64,7 @@ impl DemoHeader {
             seed,
             date: utc_now_iso8601(),
             source: source.to_string(),
+            decision_period: 1,
         }
     }
 }
@@ -82,11 +92,23 @@ pub struct DemoStep {
     pub step: u32,
     /// The observation the action was chosen on.
     pub obs: Vec<f32>,
+    /// The action executed (what replay repeats).
     pub action: [f32; ACTION_LEN],
     pub reward: f32,
     pub terms: StepInfo,
     pub terminated: bool,
     pub truncated: bool,
+    /// The driver's own choice when the executed action was perturbed (the planner's
+    /// noise injection, DART): learners imitate this label. `None`: the action itself.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<[f32; ACTION_LEN]>,
+}
+
+impl DemoStep {
+    /// The action to imitate: the label when there is one, else the executed action.
+    pub fn imitated_action(&self) -> [f32; ACTION_LEN] {
+        self.label.unwrap_or(self.action)
+    }
 }
 
 /// A demo file as loaded: discarded episodes are already removed.
@@ -363,10 +385,19 @@ impl DemoWriter {
         let terms = ron::to_string(&step.terms).map_err(std::io::Error::other)?;
         write!(
             line,
-            "),reward:{},terms:{terms},terminated:{},truncated:{}))",
+            "),reward:{},terms:{terms},terminated:{},truncated:{}",
             step.reward, step.terminated, step.truncated
         )
         .ok();
+        if let Some(label) = step.label {
+            write!(
+                line,
+                ",label:Some(({},{},{}))",
+                label[0], label[1], label[2]
+            )
+            .ok();
+        }
+        line.push_str("))");
         writeln!(self.out, "{line}")?;
         self.kept_steps += 1;
         self.current_episode_steps += 1;

@@ -4,7 +4,8 @@
 //! learned policy is compared with. It reads the true target positions (privileged).
 
 use crate::demo::{DemoHeader, DemoStep, DemoWriter};
-use crate::rng::derive_seed;
+use crate::learn::updates::normal;
+use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
 use crate::sim::env::Env;
 use bevy::math::{Vec2, Vec3};
@@ -32,6 +33,9 @@ const TURN_SPEED_MPS: f32 = 1.2;
 const BRAKE_SHARE: f32 = 0.5;
 /// Velocity-tracking gain, 1/s.
 const VELOCITY_GAIN: f32 = 4.0;
+/// Within this horizontal distance of a high target the UAV climbs to its height while
+/// the AGV arrives, metres.
+const LIFT_RADIUS_M: f32 = 2.0;
 /// Below a target: close enough to lift, metres and m/s.
 const SETTLE_M: f32 = 0.15;
 const SETTLE_MPS: f32 = 0.15;
@@ -303,12 +307,19 @@ impl Expert {
             );
         }
         let [ax, az] = self.follow(pos, vel, goal);
+        // Near a high target the UAV already climbs to its height while the AGV arrives
+        // (a smooth, imitable rule); elsewhere it rides docked.
+        let lift_goal = if needs_uav && pos.distance(goal) < LIFT_RADIUS_M {
+            target.center.y - self.scene.uav_docked_center_m()
+        } else {
+            0.0
+        };
         let [_, _, ay] = brake(
             &self.scene,
             Vec2::ZERO,
             state.uav_lift_m,
             state.uav_vertical_speed_mps,
-            0.0,
+            lift_goal,
         );
         [ax, az, ay]
     }
@@ -426,21 +437,40 @@ pub struct ExpertStats {
     pub mean_episode_steps: f64,
 }
 
-/// Runs the expert for `steps` steps (episodes back to back, episode `e` seeded
-/// `derive_seed(seed, e)`), writing every step to `out` when given.
+/// How much the expert drives and how often it decides.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExpertRun {
+    /// Stop after this many env steps (the last episode may be cut)…
+    pub steps: u64,
+    /// …or, when set, after this many whole episodes (`steps` is then ignored).
+    pub episodes: Option<u64>,
+    /// Env steps each action is held for: the expert decides at steps `0, P, 2P, …` of an
+    /// episode, as a policy with that decision period does.
+    pub decision_period: u32,
+    /// Standard deviation of Gaussian noise added to each decision before it is executed
+    /// (DART, Laskey et al. 2017): the planner then shows how to recover from the states a
+    /// cloned policy drifts into; the demo keeps its clean choice as each step's label.
+    /// 0: no noise.
+    pub noise: f32,
+}
+
+/// Runs the expert (episodes back to back, episode `e` seeded `derive_seed(seed, e)`),
+/// writing every step to `out` when given.
 pub fn run_expert(
     scene: Arc<Scene>,
-    steps: u64,
+    run: ExpertRun,
     seed: u64,
     out: Option<&Path>,
 ) -> std::io::Result<ExpertStats> {
+    let period = run.decision_period.max(1);
     let mut env = Env::new(scene.clone());
     let mut expert = Expert::new(scene.clone());
     let mut writer = match out {
-        Some(path) => Some(DemoWriter::create(
-            path,
-            &DemoHeader::new(&scene, seed, "planner"),
-        )?),
+        Some(path) => {
+            let mut header = DemoHeader::new(&scene, seed, "planner");
+            header.decision_period = period;
+            Some(DemoWriter::create(path, &header)?)
+        }
         None => None,
     };
     let mut stats = ExpertStats {
@@ -451,7 +481,14 @@ pub fn run_expert(
     let (mut returns, mut lengths) = (0.0, 0.0);
     let mut need_reset = true;
     let mut obs = Vec::new();
-    for _ in 0..steps {
+    let mut action = [0.0; 3];
+    let mut label = [0.0; 3];
+    let mut noise_rng = Rng::new(derive_seed(seed, 0xda27));
+    let done = |stats: &ExpertStats| match run.episodes {
+        Some(n) => stats.finished_episodes >= n,
+        None => stats.steps >= run.steps,
+    };
+    while !done(&stats) {
         if need_reset {
             let episode_seed = derive_seed(seed, stats.episodes);
             env.reset_in_place(episode_seed);
@@ -465,7 +502,15 @@ pub fn run_expert(
         obs.clear();
         obs.extend_from_slice(env.observation());
         let step_in_episode = env.episode().step;
-        let action = expert.act(&mut env);
+        if step_in_episode.is_multiple_of(period) {
+            label = expert.act(&mut env);
+            action = label;
+            if run.noise > 0.0 {
+                for a in &mut action {
+                    *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
+                }
+            }
+        }
         let t = env.step_in_place(action);
         if let Some(w) = writer.as_mut() {
             w.step(&DemoStep {
@@ -477,6 +522,7 @@ pub fn run_expert(
                 terms: t.info,
                 terminated: t.terminated,
                 truncated: t.truncated,
+                label: (run.noise > 0.0).then_some(label),
             })?;
         }
         stats.steps += 1;

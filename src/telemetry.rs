@@ -71,6 +71,8 @@ pub fn log_toy_panel(
 ///   (PPO-CMA), `discriminator`, `bc`;
 /// - `discriminator/expert_accuracy`, `discriminator/policy_accuracy`,
 ///   `gail/imitation_reward/policy`, `gail/imitation_reward/expert`;
+/// - `diagnostics/positive_advantages`, `diagnostics/clipped_actions`,
+///   `diagnostics/saturated_means`, `diagnostics/explained_variance` (the critic's);
 /// - `perf/sps` (env steps per second, end to end);
 /// - `world/racks`, `world/room` (static) and `world/trajectory/{agv,uav}` (one of env
 ///   0's episodes every few, on timeline `episode`).
@@ -165,6 +167,21 @@ impl TrainLog {
         if let Some((policy, expert)) = report.imitation_reward {
             scalar("gail/imitation_reward/policy", f64::from(policy))?;
             scalar("gail/imitation_reward/expert", f64::from(expert))?;
+        }
+        let diag = &report.diagnostics;
+        scalar(
+            "diagnostics/clipped_actions",
+            f64::from(diag.clipped_actions),
+        )?;
+        scalar(
+            "diagnostics/saturated_means",
+            f64::from(diag.saturated_means),
+        )?;
+        if let Some(share) = diag.positive_advantages {
+            scalar("diagnostics/positive_advantages", f64::from(share))?;
+        }
+        if let Some(ev) = diag.explained_variance {
+            scalar("diagnostics/explained_variance", f64::from(ev))?;
         }
         let seconds = report.rollout_seconds + report.update_seconds;
         if seconds > 0.0 {

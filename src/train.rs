@@ -10,6 +10,7 @@
 //! renamed, so an interrupted write never leaves a half checkpoint behind.
 
 use crate::demo::Demo;
+use crate::expert::Expert;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
 use crate::learn::store::{read_arrays, write_arrays};
 use crate::learn::trainer::{
@@ -237,13 +238,12 @@ pub fn load_expert(path: &Path, layout: &ObsLayout) -> Result<ExpertData, String
             demo.steps.len()
         );
     }
+    // One pair per decision: the steps where the driver chose the action it then held.
+    let period = demo.header.decision_period.max(1);
+    let decisions = || demo.steps.iter().filter(move |s| s.step % period == 0);
     Ok(ExpertData {
-        obs: demo
-            .steps
-            .iter()
-            .flat_map(|s| s.obs.iter().copied())
-            .collect(),
-        actions: demo.steps.iter().flat_map(|s| s.action).collect(),
+        obs: decisions().flat_map(|s| s.obs.iter().copied()).collect(),
+        actions: decisions().flat_map(|s| s.imitated_action()).collect(),
     })
 }
 
@@ -545,6 +545,8 @@ pub struct EvalReport {
     pub policy: String,
     /// Actions sampled from the policy rather than its mean.
     pub stochastic: bool,
+    /// Env steps each action was held for.
+    pub decision_period: u32,
     pub scene: String,
     pub episodes: usize,
     pub completion_rate: f64,
@@ -559,17 +561,41 @@ pub struct EvalReport {
     pub std_return: f64,
 }
 
-/// Runs `episodes` episodes of `scene` (episode i from seed `derive_seed(seed, i)`), with
-/// the policy's mean action (or, `stochastic`, actions sampled from it), or uniform random
-/// actions when `policy` is `None`.
+/// Who drives in an evaluation.
+#[derive(Clone, Copy)]
+pub enum Driver<'a> {
+    /// A trained policy: its mean action, or `stochastic`, actions sampled from it.
+    Policy {
+        policy: &'a LoadedPolicy,
+        stochastic: bool,
+    },
+    /// Uniform random actions in [−1, 1]³, the baseline.
+    Random,
+    /// The A* planner expert (privileged: it reads the true target positions).
+    Planner,
+}
+
+impl Driver<'_> {
+    pub fn name(&self) -> String {
+        match self {
+            Driver::Policy { policy, .. } => policy.meta.algo.name().into(),
+            Driver::Random => "random".into(),
+            Driver::Planner => "planner".into(),
+        }
+    }
+}
+
+/// Runs `episodes` episodes of `scene` (episode i from seed `derive_seed(seed, i)`) with
+/// `driver` deciding every `decision_period` env steps and the action held in between.
 pub fn evaluate(
     scene: Arc<Scene>,
-    policy: Option<&LoadedPolicy>,
-    stochastic: bool,
+    driver: Driver,
+    decision_period: u32,
     episodes: usize,
     seed: u64,
 ) -> EvalReport {
     let targets = scene.targets.len().max(1) as f64;
+    let period = decision_period.max(1);
     let results: Vec<(f64, f64, f64, f64)> = (0..episodes)
         .into_par_iter()
         .map(|i| {
@@ -577,14 +603,22 @@ pub fn evaluate(
             let episode_seed = derive_seed(seed, i as u64);
             let mut obs = env.reset(episode_seed);
             let mut rng = Rng::new(episode_seed ^ 0x5eed);
-            let period = policy.map_or(1, |p| p.trainer.config.decision_period.max(1));
+            let mut planner = matches!(driver, Driver::Planner).then(|| {
+                let mut p = Expert::new(scene.clone());
+                p.begin_episode(&mut env);
+                p
+            });
             let mut action = [0.0; 3];
             for step in 0.. {
                 if step % period == 0 {
-                    action = match policy {
-                        Some(p) if stochastic => p.sampled_action(&obs, &mut rng),
-                        Some(p) => p.action(&obs),
-                        None => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
+                    action = match driver {
+                        Driver::Policy {
+                            policy,
+                            stochastic: true,
+                        } => policy.sampled_action(&obs, &mut rng),
+                        Driver::Policy { policy, .. } => policy.action(&obs),
+                        Driver::Random => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
+                        Driver::Planner => planner.as_mut().expect("planner").act(&mut env),
                     };
                 }
                 let r = env.step(action);
@@ -613,8 +647,15 @@ pub fn evaluate(
     let (mean_collisions, std_collisions) = stats(&|r| r.2);
     let (mean_return, std_return) = stats(&|r| r.3);
     EvalReport {
-        policy: policy.map_or("random".into(), |p| p.meta.algo.name().into()),
-        stochastic,
+        policy: driver.name(),
+        stochastic: matches!(
+            driver,
+            Driver::Policy {
+                stochastic: true,
+                ..
+            }
+        ),
+        decision_period: period,
         scene: scene.name.clone(),
         episodes,
         completion_rate,

@@ -524,7 +524,7 @@ fn cli_rollout_and_bench_print_the_documented_json() {
 // ---- demonstration files and the scripted expert ----
 
 use agvuav::demo::{Demo, DemoHeader, DemoStep, DemoWriter};
-use agvuav::expert::{Expert, run_expert};
+use agvuav::expert::{Expert, ExpertRun, run_expert};
 use agvuav::sim::episode::StepInfo;
 
 fn temp(name: &str) -> std::path::PathBuf {
@@ -547,6 +547,7 @@ fn demo_step(episode: u64, step: u32, obs_len: usize, k: f32) -> DemoStep {
         },
         terminated: false,
         truncated: step == 2,
+        label: None,
     }
 }
 
@@ -604,7 +605,13 @@ fn a_demo_round_trips_and_discarded_episodes_are_dropped() {
 fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
     let s = Arc::new(scene("small.ron"));
     let path = temp("cut-source.ron");
-    run_expert(s, 120, 3, Some(&path)).unwrap();
+    let run = ExpertRun {
+        steps: 120,
+        episodes: None,
+        decision_period: 1,
+        noise: 0.0,
+    };
+    run_expert(s, run, 3, Some(&path)).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let header_end = bytes
         .iter()
@@ -663,6 +670,49 @@ fn a_demo_of_another_layout_version_is_refused_saying_so() {
 }
 
 #[test]
+fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
+    let s = Arc::new(scene("small.ron"));
+    let path = temp("dart.ron");
+    let run = ExpertRun {
+        steps: 0,
+        episodes: Some(2),
+        decision_period: 5,
+        noise: 0.3,
+    };
+    let stats = run_expert(s.clone(), run, 4, Some(&path)).unwrap();
+    assert_eq!(stats.finished_episodes, 2);
+    let demo = Demo::load(&path).unwrap();
+    assert_eq!(demo.header.decision_period, 5);
+    // Actions change only at steps 0, 5, 10, … of an episode, and every step carries the
+    // planner's clean choice as its label, which differs from the executed action.
+    for w in demo.steps.windows(2) {
+        if w[1].episode == w[0].episode && w[1].step % 5 != 0 {
+            assert_eq!(w[1].action, w[0].action, "step {}", w[1].step);
+            assert_eq!(w[1].label, w[0].label);
+        }
+    }
+    assert!(demo.steps.iter().all(|st| st.label.is_some()));
+    assert!(demo.steps.iter().any(|st| st.label != Some(st.action)));
+    // Learners take one pair per decision, with the label as the action.
+    let expert = agvuav::train::load_expert(&path, &ObsLayout::for_scene(&s)).unwrap();
+    let decisions: Vec<&DemoStep> = demo.steps.iter().filter(|st| st.step % 5 == 0).collect();
+    assert_eq!(expert.actions.len(), 3 * decisions.len());
+    assert_eq!(&expert.actions[..3], &decisions[0].label.unwrap()[..]);
+    // Without noise the file has no labels and reads as before.
+    let clean = temp("clean.ron");
+    let run = ExpertRun { noise: 0.0, ..run };
+    run_expert(s, run, 4, Some(&clean)).unwrap();
+    let text = std::fs::read_to_string(&clean).unwrap();
+    assert!(!text.contains("label"));
+    let demo = Demo::load(&clean).unwrap();
+    assert!(
+        demo.steps
+            .iter()
+            .all(|st| st.imitated_action() == st.action)
+    );
+}
+
+#[test]
 fn the_planner_completes_every_paper_episode_without_a_collision() {
     let s = Arc::new(scene("warehouse.ron"));
     let mut env = Env::new(s.clone());
@@ -701,7 +751,7 @@ fn the_planner_completes_every_paper_episode_without_a_collision() {
 fn the_shipped_planner_demos_load_and_match_their_scenes() {
     for (file, scene_name, steps) in [
         ("planner-warehouse.ron", "warehouse.ron", 10_000),
-        ("planner-small.ron", "small.ron", 3_000),
+        ("planner-small.ron", "small.ron", 10_000),
     ] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("demos")
@@ -709,6 +759,7 @@ fn the_shipped_planner_demos_load_and_match_their_scenes() {
         let demo = Demo::load(&path).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(demo.steps.len(), steps, "{file}");
         assert!(!demo.truncated);
+        assert_eq!(demo.header.decision_period, 5, "{file}: the models' period");
         let s = scene(scene_name);
         demo.check_layout(&ObsLayout::for_scene(&s)).unwrap();
         assert_eq!(

@@ -16,6 +16,12 @@ pub struct BcConfig {
     /// Standard deviation of the actions the cloned policy samples while it is rolled out
     /// (for the training curves; evaluation uses the mean).
     pub rollout_std: f32,
+    /// The other models with demos: strength of ML-Agents' `behavioral_cloning`
+    /// auxiliary, `updates` minibatch steps of this regression after each policy update at
+    /// learning rate `strength × the policy's`, fading linearly to 0 over
+    /// `auxiliary_steps` env steps (0: constant). 0 turns it off (the paper's setup).
+    pub auxiliary_strength: f32,
+    pub auxiliary_steps: u64,
 }
 
 impl Default for BcConfig {
@@ -25,6 +31,8 @@ impl Default for BcConfig {
             minibatch: 256,
             updates: 200,
             rollout_std: 0.1,
+            auxiliary_strength: 0.0,
+            auxiliary_steps: 0,
         }
     }
 }
@@ -59,6 +67,7 @@ mod tests {
             minibatch: 128,
             updates: 600,
             rollout_std: 0.1,
+            ..BcConfig::default()
         };
         let (fitted, loss) = regress(
             linear,

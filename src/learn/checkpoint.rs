@@ -44,8 +44,10 @@ pub fn load_trained<M: burn::module::Module>(
     Ok((net, optim))
 }
 
-/// Version of the checkpoint folder's format.
-pub const CHECKPOINT_FORMAT_VERSION: u32 = 1;
+/// Version of the checkpoint folder's format: 2 since PPO-CMA's networks are soft-clipped
+/// and its history keeps raw states and advantages (a version-1 folder would load and act
+/// wrongly, so it is refused).
+pub const CHECKPOINT_FORMAT_VERSION: u32 = 2;
 
 /// `meta.ron`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -130,13 +132,13 @@ mod tests {
     fn policy(hidden: &[usize]) -> CmaPolicy {
         let device = crate::learn::device();
         let mean = Mlp::new(3, hidden, 1, &mut Rng::new(3), &device);
-        let var = Mlp::new(3, hidden, 1, &mut Rng::new(4), &device).with_output(&[0.0], &device);
+        let var = Mlp::new(3, hidden, 1, &mut Rng::new(4), &device);
         let config = CmaConfig {
             minibatch: 8,
             updates_per_iteration: 5,
             ..CmaConfig::default()
         };
-        CmaPolicy::new(mean, var, config, &device)
+        CmaPolicy::new(mean, var, 1.0, config, &device).starting_at(&[0.0], 1.0)
     }
 
     fn layout() -> ObsLayout {
@@ -160,13 +162,14 @@ mod tests {
             act_dim: 1,
             obs: (0..48).map(|i| (i as f32 * 0.3).sin()).collect(),
             actions: (0..16).map(|i| (i as f32 * 0.7).cos()).collect(),
+            executed: (0..16).map(|i| (i as f32 * 0.7).cos()).collect(),
             advantages: (0..16)
                 .map(|i| if i % 2 == 0 { 1.0 } else { -0.5 })
                 .collect(),
             old_mean: vec![0.0; 16],
             old_var: vec![1.0; 16],
         };
-        trained.update(&batch, &mut rng);
+        trained.update(&batch, &|rows| rows.to_vec(), &mut rng);
         let meta = CheckpointMeta {
             format_version: CHECKPOINT_FORMAT_VERSION,
             algo: Model::PpoCma,

@@ -32,6 +32,9 @@ pub struct GailConfig {
     /// expert's mean imitation reward (after DAC, Kostrikov et al. 2019), so finishing is
     /// never worth less than lingering: the survival bias of `−log(1 − D) ≥ 0`.
     pub absorbing_terminal: bool,
+    /// The discriminator sees the action beside the observation, `D(o, a)`; off, it sees
+    /// the observation only, `D(o)` (ML-Agents' `use_actions`, false by default there).
+    pub use_actions: bool,
 }
 
 impl Default for GailConfig {
@@ -44,6 +47,7 @@ impl Default for GailConfig {
             strength: 0.1,
             gradient_penalty: 10.0,
             absorbing_terminal: true,
+            use_actions: false,
         }
     }
 }
@@ -71,7 +75,7 @@ pub struct DiscriminatorStats {
     pub policy_accuracy: f32,
 }
 
-/// `D(o, a) = σ(MLP([o, a]))`.
+/// `D(o, a) = σ(MLP([o, a]))`, or `σ(MLP(o))` without `use_actions`.
 pub struct Discriminator {
     pub net: Mlp,
     optim: ModuleOptimizer,
@@ -89,7 +93,8 @@ impl Discriminator {
         rng: &mut Rng,
         device: &Device,
     ) -> Self {
-        let net = Mlp::new(obs_dim + act_dim, &config.hidden, 1, rng, device);
+        let inputs = obs_dim + if config.use_actions { act_dim } else { 0 };
+        let net = Mlp::new(inputs, &config.hidden, 1, rng, device);
         Discriminator {
             net,
             optim: AdamConfig::new().init(),
@@ -102,12 +107,15 @@ impl Discriminator {
 
     fn inputs(&self, pairs: Pairs, rows: &[usize]) -> Tensor<2> {
         let (d, k) = (self.obs_dim, self.act_dim);
-        let mut x = Vec::with_capacity(rows.len() * (d + k));
+        let width = d + if self.config.use_actions { k } else { 0 };
+        let mut x = Vec::with_capacity(rows.len() * width);
         for &i in rows {
             x.extend_from_slice(&pairs.obs[i * d..(i + 1) * d]);
-            x.extend_from_slice(&pairs.actions[i * k..(i + 1) * k]);
+            if self.config.use_actions {
+                x.extend_from_slice(&pairs.actions[i * k..(i + 1) * k]);
+            }
         }
-        tensor2(&x, rows.len(), d + k, &self.device)
+        tensor2(&x, rows.len(), width, &self.device)
     }
 
     /// D for every pair.
@@ -222,6 +230,7 @@ mod tests {
             strength: 0.1,
             gradient_penalty: 0.0,
             absorbing_terminal: true,
+            use_actions: true,
         };
         let mut rng = Rng::new(4);
         let mut d = Discriminator::new(2, 1, config, &mut rng, &device);
@@ -291,6 +300,7 @@ mod tests {
                 minibatch: 128,
                 updates_per_iteration: 150,
                 gradient_penalty,
+                use_actions: true,
                 ..GailConfig::default()
             };
             let mut rng = Rng::new(4);
@@ -326,6 +336,37 @@ mod tests {
             "{slope_penalised} vs {slope_plain} ({plain:?})"
         );
         assert!((slope_penalised - 1.0).abs() < 0.6, "{slope_penalised}");
+    }
+
+    #[test]
+    fn without_use_actions_the_discriminator_sees_observations_only() {
+        let device = crate::learn::device();
+        let mut rng = Rng::new(5);
+        let d = Discriminator::new(2, 1, GailConfig::default(), &mut rng, &device);
+        let obs = [0.3f32, -0.2, 1.0, 0.5];
+        let r1 = d.imitation_reward(Pairs {
+            obs: &obs,
+            actions: &[1.0, -1.0],
+        });
+        let r2 = d.imitation_reward(Pairs {
+            obs: &obs,
+            actions: &[-0.4, 0.9],
+        });
+        assert_eq!(r1, r2, "the actions must not matter");
+        let with = GailConfig {
+            use_actions: true,
+            ..GailConfig::default()
+        };
+        let d = Discriminator::new(2, 1, with, &mut rng, &device);
+        let r1 = d.imitation_reward(Pairs {
+            obs: &obs,
+            actions: &[1.0, -1.0],
+        });
+        let r2 = d.imitation_reward(Pairs {
+            obs: &obs,
+            actions: &[-0.4, 0.9],
+        });
+        assert_ne!(r1, r2, "with use_actions they do");
     }
 
     #[test]

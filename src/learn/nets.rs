@@ -65,6 +65,11 @@ impl Mlp {
         self
     }
 
+    /// Width of the output layer.
+    pub fn output_size(&self) -> usize {
+        self.layers.last().map_or(0, |l| l.weight.val().dims()[1])
+    }
+
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         let n = self.layers.len();
         for (i, layer) in self.layers.iter().enumerate() {

@@ -9,6 +9,10 @@ use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, 
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 
+/// The toy's actions lie in `[−3, 3]²` (PPO-CMA's soft clip needs bounds; the optimum
+/// and the start `(1, 1)` are well inside).
+pub const TOY_ACTION_BOUND: f32 = 3.0;
+
 /// The toy's settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -69,16 +73,17 @@ pub fn run_toy(
         .with_output(&config.initial_mean, &device);
     let mut learner = match method {
         ToyMethod::PpoCma => {
-            let log_var = 2.0 * config.initial_std.ln();
-            let var_net = Mlp::new(1, &[], 2, &mut Rng::new(seed), &device)
-                .with_output(&[log_var, log_var], &device);
+            let var_net = Mlp::new(1, &[], 2, &mut Rng::new(seed), &device);
             let cma = CmaConfig {
                 learning_rate: config.learning_rate,
                 minibatch: config.minibatch,
                 updates_per_iteration: config.updates_per_iteration,
                 ..CmaConfig::default()
             };
-            Policy::Cma(Box::new(CmaPolicy::new(mean_net, var_net, cma, &device)))
+            Policy::Cma(Box::new(
+                CmaPolicy::new(mean_net, var_net, TOY_ACTION_BOUND, cma, &device)
+                    .starting_at(&config.initial_mean, config.initial_std),
+            ))
         }
         ToyMethod::Ppo | ToyMethod::PolicyGradient => {
             let ppo = PpoConfig {
@@ -120,12 +125,13 @@ pub fn run_toy(
             obs_dim: 1,
             act_dim: 2,
             obs: obs.clone(),
+            executed: actions.clone(),
             actions,
             advantages,
             old_mean: mean,
             old_var: var,
         };
-        learner.update(&batch, &mut rng);
+        learner.update(&batch, &|rows| rows.to_vec(), &mut rng);
     }
     let (mean, var) = policy_now(&learner);
     let last = ToyIteration {

@@ -109,6 +109,10 @@ pub struct TrainConfig {
     pub value_minibatch: usize,
     /// Iterations between checkpoints (one is always written at the end).
     pub checkpoint_every: usize,
+    /// Behaviour-cloning pretraining of the policy mean on the demos before the first
+    /// iteration, in minibatch steps (`bc.minibatch`, `bc.learning_rate`); 0 is the
+    /// paper's setup (no pretraining). Models with demos only.
+    pub bc_pretrain_updates: usize,
     /// PPO-CMA's update (models `ppo-cma`, `ppo-cma-gail`).
     pub cma: CmaConfig,
     /// PPO's update (models `ppo`, `gail`, `iadrl`).
@@ -147,6 +151,7 @@ impl TrainConfig {
             value_rounds: 4,
             value_minibatch: minibatch,
             checkpoint_every: 10,
+            bc_pretrain_updates: 0,
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -339,9 +344,60 @@ pub struct IterationReport {
     pub discriminator: Option<DiscriminatorStats>,
     /// Mean imitation reward `−log(1 − D)` on the policy's and on the expert's pairs.
     pub imitation_reward: Option<(f32, f32)>,
+    /// What makes a failing run visible: advantages, clipping, the critic.
+    pub diagnostics: Diagnostics,
     /// Wall seconds of the rollout and of the updates.
     pub rollout_seconds: f64,
     pub update_seconds: f64,
+}
+
+/// An iteration's health figures (`progress.jsonl`, Rerun `diagnostics/*`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Diagnostics {
+    /// Share of samples with a positive advantage (PPO-CMA learns its mean from these).
+    pub positive_advantages: Option<f32>,
+    /// Share of sampled action entries outside [−1, 1] (executed clipped).
+    pub clipped_actions: f32,
+    /// Share of the policy's mean entries with |μ| ≥ 0.99 (at the bound).
+    pub saturated_means: f32,
+    /// The critic's explained variance of the λ-returns after its fit,
+    /// `1 − Var(R − V) / Var(R)` (1 is perfect, ≤ 0 no better than a constant).
+    pub explained_variance: Option<f32>,
+}
+
+/// The rollout's share of clipped actions and saturated means.
+struct RolloutDiagnostics {
+    clipped_actions: f32,
+    saturated_means: f32,
+}
+
+impl RolloutDiagnostics {
+    fn of(sampled: &[f32], means: &[f32]) -> Self {
+        let share = |v: &[f32], f: &dyn Fn(f32) -> bool| {
+            v.iter().filter(|x| f(**x)).count() as f32 / v.len().max(1) as f32
+        };
+        RolloutDiagnostics {
+            clipped_actions: share(sampled, &|a| a.abs() > 1.0),
+            saturated_means: share(means, &|m| m.abs() >= 0.99),
+        }
+    }
+}
+
+/// `1 − Var(A) / Var(R)` with `A = R − V` the advantages and `R` the λ-returns.
+pub fn explained_variance_of(advantages: &[f32], returns: &[f32]) -> f32 {
+    let var = |v: &[f32]| {
+        let n = v.len().max(1) as f64;
+        let mean = v.iter().map(|x| f64::from(*x)).sum::<f64>() / n;
+        v.iter()
+            .map(|x| (f64::from(*x) - mean).powi(2))
+            .sum::<f64>()
+            / n
+    };
+    let total = var(returns);
+    if total <= 0.0 {
+        return 0.0;
+    }
+    (1.0 - var(advantages) / total) as f32
 }
 
 /// What a checkpoint's `trainer.ron` holds besides the networks.
@@ -426,15 +482,11 @@ impl Trainer {
         let mean_net =
             Mlp::new(d, hidden, k, &mut init, &device).with_output(&vec![0.0; k], &device);
         let policy = if model.uses_cma() {
-            let log_var = 2.0 * config.initial_std.ln();
-            let var_net =
-                Mlp::new(d, hidden, k, &mut init, &device).with_output(&vec![log_var; k], &device);
-            Policy::Cma(Box::new(CmaPolicy::new(
-                mean_net,
-                var_net,
-                config.cma.clone(),
-                &device,
-            )))
+            let var_net = Mlp::new(d, hidden, k, &mut init, &device);
+            Policy::Cma(Box::new(
+                CmaPolicy::new(mean_net, var_net, 1.0, config.cma.clone(), &device)
+                    .starting_at(&vec![0.0; k], config.initial_std),
+            ))
         } else {
             let std = if model == Model::Bc {
                 config.bc.rollout_std
@@ -455,6 +507,19 @@ impl Trainer {
         for row in expert.obs.chunks(d) {
             norm.update(row);
         }
+        let mut rng = Rng::new(seed);
+        let mut policy = policy;
+        if require_demos && model.needs_demos() && config.bc_pretrain_updates > 0 {
+            let x = norm.normalize_rows(&expert.obs);
+            policy.clone_behaviour(
+                &x,
+                &expert.actions,
+                config.bc.minibatch,
+                config.bc_pretrain_updates,
+                config.bc.learning_rate,
+                &mut rng,
+            );
+        }
         Ok(Trainer {
             value: Mlp::new(d, &config.value_hidden, 1, &mut init, &device),
             value_optim: AdamConfig::new().init(),
@@ -469,7 +534,7 @@ impl Trainer {
                 env_steps: 0,
                 episodes: 0,
                 norm,
-                rng: Rng::new(seed),
+                rng,
             },
             config,
             device,
@@ -518,12 +583,12 @@ impl Trainer {
         let horizon = config.samples_per_iteration.div_ceil(m_envs);
         let n = horizon * m_envs;
         // Sample i = t·M + e is env e's step t.
-        let mut obs = Vec::with_capacity(n * d);
+        let mut raw_obs = Vec::with_capacity(n * d);
         let mut actions = Vec::with_capacity(n * k);
         let mut executed = Vec::with_capacity(n * k);
         let mut env_rewards = Vec::with_capacity(n);
         let mut ends: Vec<(bool, bool, Option<usize>)> = Vec::with_capacity(n);
-        let mut final_obs: Vec<f32> = Vec::new();
+        let mut raw_final_obs: Vec<f32> = Vec::new();
         let mut episodes = Vec::new();
         let mut means = Vec::with_capacity(n * k);
         let mut vars = Vec::with_capacity(n * k);
@@ -547,9 +612,9 @@ impl Trainer {
                         ends.push((
                             outcome.terminated,
                             outcome.truncated,
-                            Some(final_obs.len() / d),
+                            Some(raw_final_obs.len() / d),
                         ));
-                        final_obs.extend(self.state.norm.normalize(f));
+                        raw_final_obs.extend_from_slice(f);
                     }
                     None => ends.push((false, false, None)),
                 }
@@ -560,17 +625,23 @@ impl Trainer {
                     episodes.push(end);
                 }
             }
-            obs.extend_from_slice(&o);
+            raw_obs.extend_from_slice(&raw);
             actions.extend_from_slice(&sampled);
             executed.extend_from_slice(&clipped);
             means.extend_from_slice(&mean);
             vars.extend_from_slice(&var);
         }
+        // The updates see every state through the normaliser as it is now, after the
+        // rollout (ppocma scales the iteration's states once, after updating its scaler).
+        let obs = self.state.norm.normalize_rows(&raw_obs);
+        let final_obs = self.state.norm.normalize_rows(&raw_final_obs);
         let after_last = self.state.norm.normalize_rows(envs.observations());
+        let diagnostics_rollout = RolloutDiagnostics::of(&actions, &means);
         let rollout_seconds = start.elapsed().as_secs_f64();
         let start = std::time::Instant::now();
 
         let mut losses: Vec<(String, f32)> = Vec::new();
+        let (mut explained_variance, mut positive_advantages) = (None, None);
         let mut discriminator_stats = None;
         let mut imitation_means = None;
         // The training reward of every sample.
@@ -586,14 +657,17 @@ impl Trainer {
                 obs: &obs,
                 actions: &executed,
             };
-            let stats = disc.update(expert, policy_pairs, &mut self.state.rng);
-            losses.push(("discriminator".into(), stats.loss));
-            discriminator_stats = Some(stats);
+            // The iteration's imitation reward comes from the discriminator as it was
+            // before this iteration's update (ML-Agents evaluates the reward signals when
+            // it processes the trajectory, then updates them).
             let imitation = disc.imitation_reward(policy_pairs);
             let expert_reward = disc.imitation_reward(expert);
             let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
             let (policy_mean, expert_mean) = (mean(&imitation), mean(&expert_reward));
             imitation_means = Some((policy_mean, expert_mean));
+            let stats = disc.update(expert, policy_pairs, &mut self.state.rng);
+            losses.push(("discriminator".into(), stats.loss));
+            discriminator_stats = Some(stats);
             let strength = config.gail.strength;
             for (i, r) in rewards.iter_mut().enumerate() {
                 *r += strength * imitation[i];
@@ -661,19 +735,28 @@ impl Trainer {
                 );
             }
             losses.push(("value".into(), value_loss));
-            let (mut advantages, _) = self.advantages(&samples);
+            let (mut advantages, returns) = self.advantages(&samples);
+            explained_variance = Some(explained_variance_of(&advantages, &returns));
+            positive_advantages =
+                Some(advantages.iter().filter(|a| **a > 0.0).count() as f32 / n.max(1) as f32);
             scale_by_std(&mut advantages, 1e-8);
             let batch = Batch {
                 obs_dim: d,
                 act_dim: k,
-                obs,
+                obs: raw_obs,
                 actions,
+                executed,
                 advantages,
                 old_mean: means,
                 old_var: vars,
             };
-            for (name, loss) in self.policy.update(&batch, &mut self.state.rng) {
+            let norm = &self.state.norm;
+            let normalize = |rows: &[f32]| norm.normalize_rows(rows);
+            for (name, loss) in self.policy.update(&batch, &normalize, &mut self.state.rng) {
                 losses.push((name.into(), loss));
+            }
+            if let Some(loss) = self.behavioural_cloning_auxiliary() {
+                losses.push(("bc_auxiliary".into(), loss));
             }
         }
         let report = IterationReport {
@@ -691,11 +774,50 @@ impl Trainer {
             losses,
             discriminator: discriminator_stats,
             imitation_reward: imitation_means,
+            diagnostics: Diagnostics {
+                positive_advantages,
+                clipped_actions: diagnostics_rollout.clipped_actions,
+                saturated_means: diagnostics_rollout.saturated_means,
+                explained_variance,
+            },
             rollout_seconds,
             update_seconds: start.elapsed().as_secs_f64(),
         };
         self.state.iteration += 1;
         report
+    }
+
+    /// ML-Agents' `behavioral_cloning` auxiliary, for models with demos and a positive
+    /// `bc.auxiliary_strength`: the policy mean regressed on the demos at the policy's
+    /// learning rate times a strength that fades linearly over `bc.auxiliary_steps` env
+    /// steps. Returns its loss.
+    fn behavioural_cloning_auxiliary(&mut self) -> Option<f32> {
+        let bc = &self.config.bc;
+        if !self.config.model.needs_demos() || bc.auxiliary_strength <= 0.0 {
+            return None;
+        }
+        let fade = if bc.auxiliary_steps == 0 {
+            1.0
+        } else {
+            (1.0 - self.state.env_steps as f64 / bc.auxiliary_steps as f64).max(0.0)
+        };
+        if fade <= 0.0 {
+            return None;
+        }
+        let policy_lr = match &self.policy {
+            Policy::Cma(p) => p.config.learning_rate,
+            Policy::Ppo(p) => p.config.learning_rate,
+        };
+        let lr = policy_lr * f64::from(bc.auxiliary_strength) * fade;
+        let x = self.state.norm.normalize_rows(&self.expert.obs);
+        Some(self.policy.clone_behaviour(
+            &x,
+            &self.expert.actions,
+            bc.minibatch,
+            bc.updates,
+            lr,
+            &mut self.state.rng,
+        ))
     }
 
     /// GAE advantages and λ-returns of one iteration's samples under the current critic.

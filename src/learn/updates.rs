@@ -8,6 +8,7 @@ use crate::rng::Rng;
 use burn::module::Param;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
+use burn::tensor::activation::sigmoid;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
@@ -16,12 +17,17 @@ use std::collections::VecDeque;
 pub struct Batch {
     pub obs_dim: usize,
     pub act_dim: usize,
+    /// Raw observations (the updates normalise them with the normaliser of the moment).
     pub obs: Vec<f32>,
-    /// The sampled (unclipped) actions.
+    /// The sampled (unclipped) actions: PPO's likelihood ratio.
     pub actions: Vec<f32>,
+    /// The actions the env executed (clipped to the bounds): PPO-CMA learns from these,
+    /// as ppocma memorises the clipped action.
+    pub executed: Vec<f32>,
     /// One per sample, already scaled (PPO-CMA: divided by their std, not centred).
     pub advantages: Vec<f32>,
-    /// The policy's mean and variance when the actions were sampled.
+    /// The behaviour policy's mean and variance when the actions were sampled (PPO's
+    /// likelihood ratio; PPO-CMA recomputes its μ_old at update time, as ppocma does).
     pub old_mean: Vec<f32>,
     pub old_var: Vec<f32>,
 }
@@ -74,71 +80,93 @@ impl Default for CmaConfig {
     }
 }
 
-/// A training sample for PPO-CMA: state, action and its (non-negative) weight.
-#[derive(Clone, Debug)]
-struct Weighted {
-    obs: Vec<f32>,
-    actions: Vec<f32>,
-    weights: Vec<f32>,
+/// σ_k of the mirroring kernel, in units of the policy's std (ppocma Agent.py:
+/// `negativeAdvantageAvoidanceSigma = 1` for PPO-CMA-m).
+pub const MIRROR_KERNEL_SIGMA: f32 = 1.0;
+
+/// `lo + (hi − lo) · σ(x)`: ppocma's `softClip`, which keeps the mean inside the action
+/// bounds and the log-variance between its limits with a gradient everywhere.
+pub fn soft_clip(x: f32, lo: f32, hi: f32) -> f32 {
+    lo + (hi - lo) / (1.0 + (-x).exp())
 }
 
-/// The samples PPO-CMA learns from: positive advantages as they are and, when mirroring,
-/// each negative-advantage action `a` as `2μ_old − a` with weight `−A·ψ`,
-/// `ψ = exp(−½ Σ (a − μ_old)²/c_old)` (PPO-CMA §3.3, ppocma policy.py).
-fn weighted_samples(batch: &Batch, mirror: bool) -> Weighted {
-    let (d, k) = (batch.obs_dim, batch.act_dim);
-    let mut out = Weighted {
-        obs: Vec::new(),
-        actions: Vec::new(),
-        weights: Vec::new(),
-    };
-    for i in 0..batch.len() {
-        let a = &batch.actions[i * k..(i + 1) * k];
-        let mu = &batch.old_mean[i * k..(i + 1) * k];
-        let c = &batch.old_var[i * k..(i + 1) * k];
-        let adv = batch.advantages[i];
-        if adv > 0.0 {
-            out.obs.extend_from_slice(&batch.obs[i * d..(i + 1) * d]);
-            out.actions.extend_from_slice(a);
-            out.weights.push(adv);
-        } else if mirror && adv < 0.0 {
-            let psi = (-0.5 * (0..k).map(|j| (a[j] - mu[j]).powi(2) / c[j]).sum::<f32>()).exp();
-            out.obs.extend_from_slice(&batch.obs[i * d..(i + 1) * d]);
-            out.actions.extend((0..k).map(|j| 2.0 * mu[j] - a[j]));
-            out.weights.push(-adv * psi);
-        }
-    }
-    out
+/// The `x` with `soft_clip(x, lo, hi) = y` (`y` strictly inside the bounds).
+pub fn soft_clip_inverse(y: f32, lo: f32, hi: f32) -> f32 {
+    let p = ((y - lo) / (hi - lo)).clamp(1e-6, 1.0 - 1e-6);
+    (p / (1.0 - p)).ln()
 }
 
-/// Mirroring weights, exposed for tests against hand-computed values.
-pub fn mirror_weights(batch: &Batch) -> Vec<(Vec<f32>, f32)> {
-    let w = weighted_samples(batch, true);
-    let k = batch.act_dim;
-    (0..w.weights.len())
-        .map(|i| (w.actions[i * k..(i + 1) * k].to_vec(), w.weights[i]))
-        .collect()
+/// ppocma's Gaussian log-density without the constant: `−Σ_j ½((a − μ)²/c + log c)`.
+pub fn log_density(a: &[f32], mean: &[f32], var: &[f32]) -> f32 {
+    (0..a.len())
+        .map(|j| -0.5 * ((a[j] - mean[j]).powi(2) / var[j] + var[j].ln()))
+        .sum()
 }
 
-/// The PPO-CMA losses on a minibatch, as plain numbers (for tests): the variance loss
-/// `mean_i w_i Σ_j ½((a−μ)²/c + log c)` and the mean loss `mean_i w_i Σ_j ½(a−μ)²/c`.
-pub fn cma_losses(
+/// The mirroring kernel of PPO-CMA-m (ppocma policy.py `avoidanceKernel`):
+/// `ψ = mean_j exp(−½ (a_j − μ_old,j)² / (σ_k² · c_j))`, `c` the current variance.
+pub fn mirror_kernel(a: &[f32], old_mean: &[f32], var: &[f32]) -> f32 {
+    let width = MIRROR_KERNEL_SIGMA * MIRROR_KERNEL_SIGMA;
+    (0..a.len())
+        .map(|j| (-0.5 * (a[j] - old_mean[j]).powi(2) / (width * var[j])).exp())
+        .sum::<f32>()
+        / a.len().max(1) as f32
+}
+
+/// The variance network's loss on a minibatch, as plain numbers (ppocma
+/// `policySigmaLoss`): `−mean_i relu(A_i) · log N(a_i; μ_i, c_i)`, over all rows (a
+/// non-positive advantage weighs 0).
+pub fn variance_loss(actions: &[f32], adv: &[f32], mean: &[f32], var: &[f32], k: usize) -> f32 {
+    let rows = adv.len();
+    -(0..rows)
+        .map(|i| {
+            let r = i * k..(i + 1) * k;
+            adv[i].max(0.0) * log_density(&actions[r.clone()], &mean[r.clone()], &var[r])
+        })
+        .sum::<f32>()
+        / rows.max(1) as f32
+}
+
+/// The mean network's loss on a minibatch, as plain numbers (ppocma `policyMeanLoss`):
+/// `−mean_i relu(A_i) · log N(a_i; μ_i, c_i)`, and with mirroring also
+/// `− mean_i relu(−A_i) · ψ_i · log N(2μ_old,i − a_i; μ_i, c_i)`.
+pub fn mean_loss(
     actions: &[f32],
-    weights: &[f32],
+    adv: &[f32],
     mean: &[f32],
     var: &[f32],
+    old_mean: &[f32],
     k: usize,
-) -> (f32, f32) {
-    let n = weights.len() as f32;
-    let (mut lv, mut lm) = (0.0, 0.0);
-    for (i, w) in weights.iter().enumerate() {
-        for j in 0..k {
-            let (a, m, c) = (actions[i * k + j], mean[i * k + j], var[i * k + j]);
-            lv += w * 0.5 * ((a - m).powi(2) / c + c.ln());
-            lm += w * 0.5 * (a - m).powi(2) / c;
+    mirror: bool,
+) -> f32 {
+    let rows = adv.len();
+    let mut total = 0.0;
+    for (i, &advantage) in adv.iter().enumerate() {
+        let r = i * k..(i + 1) * k;
+        let (a, mu, c, old) = (
+            &actions[r.clone()],
+            &mean[r.clone()],
+            &var[r.clone()],
+            &old_mean[r],
+        );
+        total -= advantage.max(0.0) * log_density(a, mu, c);
+        if mirror {
+            let mirrored: Vec<f32> = (0..k).map(|j| 2.0 * old[j] - a[j]).collect();
+            total -=
+                (-advantage).max(0.0) * mirror_kernel(a, old, c) * log_density(&mirrored, mu, c);
         }
     }
-    (lv / n, lm / n)
+    total / rows.max(1) as f32
+}
+
+/// One iteration's samples as the variance history keeps them (ppocma policy.py): the raw
+/// states (normalised with the normaliser as it is when they are used), the actions and
+/// the scaled advantages.
+#[derive(Clone, Debug)]
+struct HistoryEntry {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    advantages: Vec<f32>,
 }
 
 /// What one PPO-CMA iteration did.
@@ -146,23 +174,32 @@ pub fn cma_losses(
 pub struct CmaStats {
     pub variance_loss: f32,
     pub mean_loss: f32,
-    pub samples: usize,
+    /// Samples in the variance history.
+    pub history_samples: usize,
 }
 
-/// The PPO-CMA policy: the mean and the log-variance come from separate networks, each
-/// with its own Adam optimizer.
+/// The PPO-CMA policy (ppocma policy.py with `separateVarAdapt`): the mean and the
+/// log-variance come from separate networks, each with its own Adam optimizer, and each
+/// network's output goes through a soft clip: `μ = lo + (hi − lo)·σ(m(s))` inside the
+/// action bounds `[−bound, bound]`, `log c = log σ_min² + (log σ_max² − log σ_min²)·σ(v(s))`
+/// with `σ_max = 1.0 × (hi − lo)`.
 pub struct CmaPolicy {
+    /// The mean network, before its soft clip.
     pub mean: Mlp,
+    /// The log-variance network, before its soft clip.
     pub log_var: Mlp,
     mean_optim: ModuleOptimizer,
     var_optim: ModuleOptimizer,
-    history: VecDeque<Weighted>,
+    history: VecDeque<HistoryEntry>,
     pub config: CmaConfig,
+    bound: f32,
     device: Device,
 }
 
 impl CmaPolicy {
-    pub fn new(mean: Mlp, log_var: Mlp, config: CmaConfig, device: &Device) -> Self {
+    /// A policy over actions in `[−bound, bound]` from two networks (their output layers
+    /// are set by [`CmaPolicy::starting_at`]).
+    pub fn new(mean: Mlp, log_var: Mlp, bound: f32, config: CmaConfig, device: &Device) -> Self {
         CmaPolicy {
             mean,
             log_var,
@@ -170,11 +207,41 @@ impl CmaPolicy {
             var_optim: AdamConfig::new().init(),
             history: VecDeque::new(),
             config,
+            bound,
             device: device.clone(),
         }
     }
 
-    /// Writes both networks and both optimizers' states into `dir` (burnpack files).
+    /// Zero output weights and the biases that make every state start at `mean` and
+    /// `std` (ppocma pretrains its networks to the same initial Gaussian).
+    pub fn starting_at(mut self, mean: &[f32], std: f32) -> Self {
+        let (lo, hi) = self.log_var_limits();
+        let mean_bias: Vec<f32> = mean
+            .iter()
+            .map(|m| soft_clip_inverse(*m, -self.bound, self.bound))
+            .collect();
+        let var_bias = vec![soft_clip_inverse(2.0 * std.ln(), lo, hi); mean.len()];
+        self.mean = self.mean.with_output(&mean_bias, &self.device);
+        self.log_var = self.log_var.with_output(&var_bias, &self.device);
+        self
+    }
+
+    /// `(log σ_min², log σ_max²)`.
+    fn log_var_limits(&self) -> (f32, f32) {
+        let max_std = 2.0 * self.bound;
+        (2.0 * self.config.min_std.ln(), 2.0 * max_std.ln())
+    }
+
+    fn mean_of(&self, net_out: Tensor<2>) -> Tensor<2> {
+        sigmoid(net_out) * (2.0 * self.bound) - self.bound
+    }
+
+    fn var_of(&self, net_out: Tensor<2>) -> Tensor<2> {
+        let (lo, hi) = self.log_var_limits();
+        (sigmoid(net_out) * (hi - lo) + lo).exp()
+    }
+
+    /// Writes both networks, both optimizers' states and the variance history into `dir`.
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
         save_trained(
             &self.mean,
@@ -193,7 +260,7 @@ impl CmaPolicy {
         let arrays: Vec<&[f32]> = self
             .history
             .iter()
-            .flat_map(|h| [&h.obs[..], &h.actions[..], &h.weights[..]])
+            .flat_map(|h| [&h.obs[..], &h.actions[..], &h.advantages[..]])
             .collect();
         super::store::write_arrays(&dir.join("policy_cma_history.bin"), &arrays)
     }
@@ -221,85 +288,80 @@ impl CmaPolicy {
         }
         self.history = arrays
             .chunks_exact(3)
-            .map(|c| Weighted {
+            .map(|c| HistoryEntry {
                 obs: c[0].clone(),
                 actions: c[1].clone(),
-                weights: c[2].clone(),
+                advantages: c[2].clone(),
             })
             .collect();
         Ok(self)
     }
 
-    fn var_of(&self, log_var: Tensor<2>) -> Tensor<2> {
-        let min_log_var = 2.0 * self.config.min_std.ln();
-        log_var.clamp_min(min_log_var).exp()
-    }
-
-    /// Mean and variance for `n` observations.
+    /// Mean and variance for `n` (normalised) observations.
     pub fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
         let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
-        let mean = self.mean.valid().forward(x.clone().inner());
-        let min_log_var = 2.0 * self.config.min_std.ln();
-        let var = self
-            .log_var
-            .valid()
-            .forward(x.inner())
-            .clamp_min(min_log_var)
-            .exp();
+        let mean = self.mean_of(self.mean.valid().forward(x.clone().inner()));
+        let var = self.var_of(self.log_var.valid().forward(x.inner()));
         (values(mean), values(var))
     }
 
-    /// One PPO-CMA iteration: the variance network first, on the last `history`
-    /// iterations' samples with the mean held fixed; then the mean network on this
-    /// iteration's samples with the (new) variance held fixed (ppocma Agent.py).
-    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> CmaStats {
-        let (d, k) = (batch.obs_dim, batch.act_dim);
-        let current = weighted_samples(batch, self.config.mirror);
-        self.history.push_back(current.clone());
+    /// One PPO-CMA iteration (ppocma `Policy.train`): the variance network first, K
+    /// minibatches from the last `history` iterations with the mean held fixed; then the
+    /// mean network, K minibatches of this iteration with the new variance held fixed and,
+    /// in PPO-CMA-m, negative-advantage actions mirrored through the pre-update mean.
+    /// `batch.obs` are raw; `normalize` maps raw rows to the network's input.
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        normalize: &dyn Fn(&[f32]) -> Vec<f32>,
+        rng: &mut Rng,
+    ) -> CmaStats {
+        let (d, k, n) = (batch.obs_dim, batch.act_dim, batch.len());
+        self.history.push_back(HistoryEntry {
+            obs: batch.obs.clone(),
+            actions: batch.executed.clone(),
+            advantages: batch.advantages.clone(),
+        });
         while self.history.len() > self.config.history.max(1) {
             self.history.pop_front();
         }
         let mut stats = CmaStats {
-            samples: current.weights.len(),
+            history_samples: self.history.iter().map(|h| h.advantages.len()).sum(),
             ..Default::default()
         };
-        if current.weights.is_empty() {
+        if n == 0 {
             return stats;
         }
+        let current_x = normalize(&batch.obs);
+        // μ_old: the mean network before this iteration's update, on today's normalisation.
+        let (old_mean, _) = self.mean_var(&current_x, n);
+        let m = self.config.minibatch.min(n).max(1);
         let lr = self.config.learning_rate;
-        let all = Weighted {
-            obs: self
-                .history
-                .iter()
-                .flat_map(|h| h.obs.iter().copied())
-                .collect(),
-            actions: self
-                .history
-                .iter()
-                .flat_map(|h| h.actions.iter().copied())
-                .collect(),
-            weights: self
-                .history
-                .iter()
-                .flat_map(|h| h.weights.iter().copied())
-                .collect(),
-        };
         for _ in 0..self.config.updates_per_iteration {
-            let (x, a, w) = self.minibatch(&all, d, k, rng);
-            let mean = self.mean.forward(x.clone()).detach();
-            let var = self.var_of(self.log_var.forward(x));
-            let loss =
-                (((a - mean).powf_scalar(2.0) / var.clone() + var.log()).sum_dim(1) * w * 0.5)
-                    .mean();
+            let (mut x, mut a, mut adv) = (Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..m {
+                let h = &self.history[(rng.next_u64() % self.history.len() as u64) as usize];
+                let rows = h.advantages.len();
+                let i = (rng.next_u64() % rows as u64) as usize;
+                x.extend(normalize(&h.obs[i * d..(i + 1) * d]));
+                a.extend_from_slice(&h.actions[i * k..(i + 1) * k]);
+                adv.push(h.advantages[i]);
+            }
+            let loss = self.variance_loss_graph(&x, &a, &adv, m);
             stats.variance_loss = loss.clone().into_scalar::<f32>();
             let grads = GradientsParams::from_grads(loss.backward(), &self.log_var);
             self.log_var = self.var_optim.step(lr, self.log_var.clone(), grads);
         }
         for _ in 0..self.config.updates_per_iteration {
-            let (x, a, w) = self.minibatch(&current, d, k, rng);
-            let var = self.var_of(self.log_var.forward(x.clone())).detach();
-            let mean = self.mean.forward(x);
-            let loss = (((a - mean).powf_scalar(2.0) / var).sum_dim(1) * w * 0.5).mean();
+            let (mut x, mut a, mut adv, mut old) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for _ in 0..m {
+                let i = (rng.next_u64() % n as u64) as usize;
+                x.extend_from_slice(&current_x[i * d..(i + 1) * d]);
+                a.extend_from_slice(&batch.executed[i * k..(i + 1) * k]);
+                adv.push(batch.advantages[i]);
+                old.extend_from_slice(&old_mean[i * k..(i + 1) * k]);
+            }
+            let loss = self.mean_loss_graph(&x, &a, &adv, &old, m);
             stats.mean_loss = loss.clone().into_scalar::<f32>();
             let grads = GradientsParams::from_grads(loss.backward(), &self.mean);
             self.mean = self.mean_optim.step(lr, self.mean.clone(), grads);
@@ -307,32 +369,82 @@ impl CmaPolicy {
         stats
     }
 
-    fn minibatch(
+    /// [`variance_loss`] as a burn graph over the variance network (the mean detached).
+    fn variance_loss_graph(&self, x: &[f32], a: &[f32], adv: &[f32], m: usize) -> Tensor<1> {
+        let (d, k) = (x.len() / m, a.len() / m);
+        let dev = &self.device;
+        let x = tensor2(x, m, d, dev);
+        let weight = tensor2(adv, m, 1, dev).clamp_min(0.0);
+        let mean = self.mean_of(self.mean.forward(x.clone())).detach();
+        let log_var_out = self.log_var.forward(x);
+        let var = self.var_of(log_var_out);
+        let log_p = gaussian_log_density(tensor2(a, m, k, dev), mean, var);
+        -(weight * log_p).mean()
+    }
+
+    /// [`mean_loss`] as a burn graph over the mean network (the variance detached).
+    fn mean_loss_graph(
         &self,
-        s: &Weighted,
-        d: usize,
-        k: usize,
-        rng: &mut Rng,
-    ) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
-        let n = s.weights.len();
-        let m = self.config.minibatch.min(n).max(1);
-        let (mut x, mut a, mut w) = (
-            Vec::with_capacity(m * d),
-            Vec::with_capacity(m * k),
-            Vec::with_capacity(m),
-        );
-        for _ in 0..m {
-            let i = (rng.next_u64() % n as u64) as usize;
-            x.extend_from_slice(&s.obs[i * d..(i + 1) * d]);
-            a.extend_from_slice(&s.actions[i * k..(i + 1) * k]);
-            w.push(s.weights[i]);
+        x: &[f32],
+        a: &[f32],
+        adv: &[f32],
+        old: &[f32],
+        m: usize,
+    ) -> Tensor<1> {
+        let (d, k) = (x.len() / m, a.len() / m);
+        let dev = &self.device;
+        let x = tensor2(x, m, d, dev);
+        let adv = tensor2(adv, m, 1, dev);
+        let var = self.var_of(self.log_var.forward(x.clone())).detach();
+        let mean = self.mean_of(self.mean.forward(x));
+        let a = tensor2(a, m, k, dev);
+        let positive = adv.clone().clamp_min(0.0);
+        let mut loss =
+            -(positive * gaussian_log_density(a.clone(), mean.clone(), var.clone())).mean();
+        if self.config.mirror {
+            let old = tensor2(old, m, k, dev);
+            let width = MIRROR_KERNEL_SIGMA * MIRROR_KERNEL_SIGMA;
+            let kernel = ((a.clone() - old.clone()).powf_scalar(2.0) / (var.clone() * width)
+                * -0.5)
+                .exp()
+                .mean_dim(1);
+            let mirrored = old * 2.0 - a;
+            let negative = adv.neg().clamp_min(0.0);
+            loss = loss - (negative * kernel * gaussian_log_density(mirrored, mean, var)).mean();
         }
+        loss
+    }
+
+    /// One minibatch step of behaviour cloning: the (soft-clipped) mean regressed on
+    /// demonstrated actions by mean squared error, with the mean network's optimizer.
+    /// Returns the loss.
+    pub fn clone_step(&mut self, x: &[f32], a: &[f32], m: usize, learning_rate: f64) -> f32 {
+        let (d, k) = (x.len() / m, a.len() / m);
+        let dev = &self.device;
+        let mean = self.mean_of(self.mean.forward(tensor2(x, m, d, dev)));
+        let loss = (mean - tensor2(a, m, k, dev)).powf_scalar(2.0).mean();
+        let value = loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(loss.backward(), &self.mean);
+        self.mean = self
+            .mean_optim
+            .step(learning_rate, self.mean.clone(), grads);
+        value
+    }
+
+    /// The two losses the graphs compute on a minibatch of normalised states, for tests
+    /// against [`variance_loss`] and [`mean_loss`].
+    pub fn graph_losses(&self, x: &[f32], a: &[f32], adv: &[f32], old: &[f32]) -> (f32, f32) {
+        let m = adv.len();
         (
-            tensor2(&x, m, d, &self.device),
-            tensor2(&a, m, k, &self.device),
-            tensor2(&w, m, 1, &self.device),
+            self.variance_loss_graph(x, a, adv, m).into_scalar::<f32>(),
+            self.mean_loss_graph(x, a, adv, old, m).into_scalar::<f32>(),
         )
     }
+}
+
+/// `−Σ_j ½((a − μ)²/c + log c)` per row, as a column.
+fn gaussian_log_density(a: Tensor<2>, mean: Tensor<2>, var: Tensor<2>) -> Tensor<2> {
+    (((a - mean).powf_scalar(2.0) / var.clone() + var.log()).sum_dim(1)) * -0.5
 }
 
 /// PPO's settings.
@@ -403,6 +515,19 @@ impl PpoPolicy {
         Ok(self)
     }
 
+    /// One minibatch step of behaviour cloning: the mean regressed on demonstrated
+    /// actions by mean squared error. Returns the loss.
+    pub fn clone_step(&mut self, x: &[f32], a: &[f32], m: usize, learning_rate: f64) -> f32 {
+        let (d, k) = (x.len() / m, a.len() / m);
+        let dev = &self.device;
+        let mean = self.policy.mean.forward(tensor2(x, m, d, dev));
+        let loss = (mean - tensor2(a, m, k, dev)).powf_scalar(2.0).mean();
+        let value = loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(loss.backward(), &self.policy);
+        self.policy = self.optim.step(learning_rate, self.policy.clone(), grads);
+        value
+    }
+
     pub fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
         let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
         let policy = self.policy.valid();
@@ -415,10 +540,17 @@ impl PpoPolicy {
         (mean, (0..n * k).map(|i| var[i % k]).collect())
     }
 
-    /// `updates_per_iteration` minibatch steps on the (clipped) surrogate.
-    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> f32 {
+    /// `updates_per_iteration` minibatch steps on the (clipped) surrogate; `batch.obs` are
+    /// raw, `normalize` maps them to the network's input.
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        normalize: &dyn Fn(&[f32]) -> Vec<f32>,
+        rng: &mut Rng,
+    ) -> f32 {
         let (d, k) = (batch.obs_dim, batch.act_dim);
         let n = batch.len();
+        let obs = normalize(&batch.obs);
         let m = self.config.minibatch.min(n).max(1);
         let mut last = 0.0;
         for _ in 0..self.config.updates_per_iteration {
@@ -426,7 +558,7 @@ impl PpoPolicy {
                 (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for _ in 0..m {
                 let i = (rng.next_u64() % n as u64) as usize;
-                x.extend_from_slice(&batch.obs[i * d..(i + 1) * d]);
+                x.extend_from_slice(&obs[i * d..(i + 1) * d]);
                 a.extend_from_slice(&batch.actions[i * k..(i + 1) * k]);
                 adv.push(batch.advantages[i]);
                 logp_old.push(gaussian_log_prob(
@@ -481,18 +613,61 @@ impl Policy {
         }
     }
 
-    /// One iteration's policy update; returns the last minibatch's loss of each network.
-    pub fn update(&mut self, batch: &Batch, rng: &mut Rng) -> Vec<(&'static str, f32)> {
+    /// One iteration's policy update on raw observations (`normalize` maps them to the
+    /// networks' input); returns the last minibatch's loss of each network.
+    pub fn update(
+        &mut self,
+        batch: &Batch,
+        normalize: &dyn Fn(&[f32]) -> Vec<f32>,
+        rng: &mut Rng,
+    ) -> Vec<(&'static str, f32)> {
         match self {
             Policy::Cma(p) => {
-                let stats = p.update(batch, rng);
+                let stats = p.update(batch, normalize, rng);
                 vec![
                     ("policy_variance", stats.variance_loss),
                     ("policy_mean", stats.mean_loss),
                 ]
             }
-            Policy::Ppo(p) => vec![("policy", p.update(batch, rng))],
+            Policy::Ppo(p) => vec![("policy", p.update(batch, normalize, rng))],
         }
+    }
+
+    /// Behaviour cloning of the policy mean on demonstration pairs (`obs` normalised):
+    /// `updates` minibatch steps of mean squared error. Returns the last loss.
+    pub fn clone_behaviour(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        minibatch: usize,
+        updates: usize,
+        learning_rate: f64,
+        rng: &mut Rng,
+    ) -> f32 {
+        let k = match self {
+            Policy::Cma(p) => p.mean.output_size(),
+            Policy::Ppo(p) => p.policy.mean.output_size(),
+        };
+        let rows = actions.len() / k.max(1);
+        if rows == 0 {
+            return f32::NAN;
+        }
+        let d = obs.len() / rows;
+        let m = minibatch.min(rows).max(1);
+        let mut last = f32::NAN;
+        for _ in 0..updates {
+            let (mut x, mut a) = (Vec::with_capacity(m * d), Vec::with_capacity(m * k));
+            for _ in 0..m {
+                let i = (rng.next_u64() % rows as u64) as usize;
+                x.extend_from_slice(&obs[i * d..(i + 1) * d]);
+                a.extend_from_slice(&actions[i * k..(i + 1) * k]);
+            }
+            last = match self {
+                Policy::Cma(p) => p.clone_step(&x, &a, m, learning_rate),
+                Policy::Ppo(p) => p.clone_step(&x, &a, m, learning_rate),
+            };
+        }
+        last
     }
 
     pub fn save(&self, dir: &std::path::Path) -> Result<(), String> {
@@ -523,57 +698,121 @@ pub fn gaussian_log_prob(a: &[f32], mean: &[f32], var: &[f32]) -> f32 {
 mod tests {
     use super::*;
 
-    fn batch() -> Batch {
-        Batch {
-            obs_dim: 1,
-            act_dim: 1,
-            obs: vec![1.0, 1.0, 1.0],
-            actions: vec![1.0, -0.5, 0.3],
-            advantages: vec![2.0, -1.0, 0.0],
-            old_mean: vec![0.0, 0.0, 0.0],
-            old_var: vec![1.0, 1.0, 1.0],
+    fn close(a: f32, b: f32, tol: f32) -> bool {
+        (a - b).abs() <= tol * (1.0 + b.abs())
+    }
+
+    #[test]
+    fn the_soft_clip_is_ppocmas_sigmoid_and_inverts() {
+        // lo + (hi − lo)·σ(x): σ(0) = ½, σ(ln 3) = ¾.
+        assert!(close(soft_clip(0.0, -1.0, 1.0), 0.0, 1e-7));
+        assert!(close(soft_clip(3f32.ln(), -1.0, 1.0), 0.5, 1e-6));
+        assert!(close(soft_clip(3f32.ln(), 2.0, 6.0), 5.0, 1e-6));
+        assert!(close(soft_clip_inverse(0.5, -1.0, 1.0), 3f32.ln(), 1e-6));
+        assert!(soft_clip(80.0, -1.0, 1.0) <= 1.0 && soft_clip(-80.0, -1.0, 1.0) >= -1.0);
+    }
+
+    #[test]
+    fn the_mirror_kernel_is_the_mean_over_action_entries() {
+        // a − μ_old = (1, 0), c = (1, 4): ψ = (e^{−½} + e^0) / 2 = 0.803265.
+        let psi = mirror_kernel(&[1.0, 2.0], &[0.0, 2.0], &[1.0, 4.0]);
+        assert!(close(psi, 0.803_265_3, 1e-6), "{psi}");
+        // The product over entries (the old formula) would be e^{−½} = 0.6065.
+    }
+
+    #[test]
+    fn the_reference_losses_match_hand_computed_values() {
+        // Two rows, 1-D: a = (1, 0.5), A = (2, −1), μ = (0, 0), c = (1, 0.25), μ_old = (0, 0).
+        // log N(1; 0, 1) = −½; log N(0.5; 0, 0.25) = −½(1 + ln 0.25) = 0.193147.
+        // variance loss = −(2·(−½) + 0) / 2 = 0.5 (the negative row weighs nothing).
+        let (a, adv, mu, c, old) = ([1.0, 0.5], [2.0, -1.0], [0.0, 0.0], [1.0, 0.25], [0.0, 0.0]);
+        assert!(close(variance_loss(&a, &adv, &mu, &c, 1), 0.5, 1e-6));
+        // mean loss without mirroring: the same 0.5. With it, row 2 adds
+        // −1·ψ·log N(−0.5; 0, 0.25)/2, ψ = exp(−½·0.25/0.25) = e^{−½}:
+        // 0.5 − 0.606531·0.193147/2 = 0.441425.
+        assert!(close(
+            mean_loss(&a, &adv, &mu, &c, &old, 1, false),
+            0.5,
+            1e-6
+        ));
+        let mirrored = mean_loss(&a, &adv, &mu, &c, &old, 1, true);
+        assert!(close(mirrored, 0.441_425, 1e-5), "{mirrored}");
+    }
+
+    fn policy(bound: f32) -> CmaPolicy {
+        let device = crate::learn::device();
+        let mut rng = Rng::new(7);
+        let mean = Mlp::new(2, &[8], 2, &mut rng, &device);
+        let var = Mlp::new(2, &[8], 2, &mut rng, &device);
+        CmaPolicy::new(mean, var, bound, CmaConfig::default(), &device)
+    }
+
+    #[test]
+    fn a_fresh_policy_starts_at_the_asked_mean_and_std_inside_the_bounds() {
+        let p = policy(3.0).starting_at(&[1.0, -0.5], 0.2);
+        let (mean, var) = p.mean_var(&[0.3, -2.0, 1.0, 0.0], 2);
+        for row in 0..2 {
+            assert!(close(mean[2 * row], 1.0, 1e-5) && close(mean[2 * row + 1], -0.5, 1e-5));
+            assert!(close(var[2 * row].sqrt(), 0.2, 1e-4), "{var:?}");
         }
-    }
-
-    #[test]
-    fn mirroring_flips_negative_actions_through_the_mean_with_a_gaussian_weight() {
-        let w = mirror_weights(&batch());
-        assert_eq!(w.len(), 2, "zero advantages drop out");
-        assert_eq!(w[0], (vec![1.0], 2.0));
-        // a' = 2·0 − (−0.5) = 0.5, weight 1 · exp(−½ · 0.25) = 0.882497.
-        assert_eq!(w[1].0, vec![0.5]);
-        assert!((w[1].1 - 0.882_497).abs() < 1e-5, "{}", w[1].1);
-        let unmirrored = weighted_samples(&batch(), false);
-        assert_eq!(unmirrored.weights, vec![2.0]);
-    }
-
-    #[test]
-    fn the_cma_losses_match_hand_computed_values() {
-        // Two samples, 1-D: a = (1, 0.5), w = (2, 1), μ = (0, 0), c = (1, 0.25).
-        // variance loss: [2·½(1/1 + ln 1) + 1·½(0.25/0.25 + ln 0.25)] / 2 = [1 + ½(1 − 1.386294)] / 2
-        let (lv, lm) = cma_losses(&[1.0, 0.5], &[2.0, 1.0], &[0.0, 0.0], &[1.0, 0.25], 1);
+        // Far from the data the soft clips still hold: |μ| ≤ bound, σ ≤ 2·bound.
+        let wild = policy(1.0);
+        let (mean, var) = wild.mean_var(&[1e4, -1e4], 1);
+        assert!(mean.iter().all(|m| m.abs() <= 1.0), "{mean:?}");
         assert!(
-            (lv - (1.0 + 0.5 * (1.0 - 1.386_294)) / 2.0).abs() < 1e-5,
+            var.iter().all(|v| *v <= 4.0 + 1e-4 && *v >= 1e-4 - 1e-9),
+            "{var:?}"
+        );
+    }
+
+    #[test]
+    fn the_burn_losses_are_the_reference_formulas() {
+        let p = policy(1.0);
+        let x = [0.2f32, -0.4, 1.0, 0.3, -0.7, 0.9];
+        let a = [0.5f32, -0.2, 0.9, 1.0, -1.0, 0.1];
+        let adv = [1.5f32, -0.7, 0.0];
+        let old = [0.1f32, 0.0, -0.2, 0.3, 0.0, 0.0];
+        let (mean, var) = p.mean_var(&x, 3);
+        let (lv, lm) = p.graph_losses(&x, &a, &adv, &old);
+        assert!(
+            close(lv, variance_loss(&a, &adv, &mean, &var, 2), 1e-5),
             "{lv}"
         );
-        // mean loss: [2·½·1 + 1·½·1] / 2 = 0.75
-        assert!((lm - 0.75).abs() < 1e-6, "{lm}");
+        let reference = mean_loss(&a, &adv, &mean, &var, &old, 2, true);
+        assert!(close(lm, reference, 1e-5), "{lm} vs {reference}");
     }
 
     #[test]
-    fn the_burn_variance_loss_is_the_hand_computed_one() {
-        // The same minibatch through CmaPolicy's burn graph gives the same number.
-        let device = crate::learn::device();
-        let x = tensor2(&[1.0, 1.0], 2, 1, &device);
-        let a = tensor2(&[1.0, 0.5], 2, 1, &device);
-        let w = tensor2(&[2.0, 1.0], 2, 1, &device);
-        let mean = tensor2(&[0.0, 0.0], 2, 1, &device);
-        let var = tensor2(&[1.0, 0.25], 2, 1, &device);
-        let _ = x;
-        let loss =
-            (((a - mean).powf_scalar(2.0) / var.clone() + var.log()).sum_dim(1) * w * 0.5).mean();
-        let (lv, _) = cma_losses(&[1.0, 0.5], &[2.0, 1.0], &[0.0, 0.0], &[1.0, 0.25], 1);
-        assert!((loss.into_scalar::<f32>() - lv).abs() < 1e-5);
+    fn the_variance_history_keeps_raw_states_and_normalises_them_when_used() {
+        // Raw states with a normaliser give what the normalised states give unnormalised.
+        let raw = Batch {
+            obs_dim: 2,
+            act_dim: 2,
+            obs: vec![10.0, 20.0, 12.0, 18.0],
+            actions: vec![0.5, -0.5, 0.2, 0.1],
+            executed: vec![0.5, -0.5, 0.2, 0.1],
+            advantages: vec![1.0, -1.0],
+            old_mean: vec![0.0; 4],
+            old_var: vec![1.0; 4],
+        };
+        let scaled = Batch {
+            obs: raw.obs.iter().map(|v| v / 10.0).collect(),
+            ..raw.clone()
+        };
+        let scale = |rows: &[f32]| rows.iter().map(|v| v / 10.0).collect::<Vec<_>>();
+        let identity = |rows: &[f32]| rows.to_vec();
+        let mut p = policy(1.0).starting_at(&[0.0, 0.0], 1.0);
+        p.update(&raw, &scale, &mut Rng::new(1));
+        let mut q = policy(1.0).starting_at(&[0.0, 0.0], 1.0);
+        q.update(&scaled, &identity, &mut Rng::new(1));
+        assert_eq!(p.mean_var(&[1.0, 2.0], 1), q.mean_var(&[1.0, 2.0], 1));
+        assert_eq!(p.history[0].obs, raw.obs, "the history keeps raw states");
+        // A later iteration reads the old rows through the normaliser of that moment.
+        let shifted = |rows: &[f32]| rows.iter().map(|v| v / 10.0 - 1.0).collect::<Vec<_>>();
+        let (mut p2, mut q2) = (p, q);
+        p2.update(&raw, &shifted, &mut Rng::new(2));
+        q2.update(&raw, &scale, &mut Rng::new(2));
+        assert_ne!(p2.mean_var(&[1.0, 2.0], 1), q2.mean_var(&[1.0, 2.0], 1));
     }
 
     #[test]

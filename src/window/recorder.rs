@@ -90,6 +90,7 @@ impl Recorder {
             terms: info,
             terminated: episode.terminated,
             truncated: episode.truncated,
+            label: None,
         };
         let result = self.writer.step(&line);
         self.keep(result);
