@@ -354,13 +354,15 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let checkpoint = options.out.join("checkpoint");
     let env_seed = derive_seed(options.seed, 0xe4);
-    let trainer = Trainer::new(
+    let mut trainer = Trainer::new(
         config.clone(),
         layout.len(),
         ACTION_LEN,
         expert,
         options.seed,
     )?;
+    let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
+    trainer.hide_from_discriminator(&names)?;
     let (mut trainer, mut envs) = if options.resume {
         let meta = CheckpointMeta::load(&checkpoint)?;
         if meta.algo != options.model {

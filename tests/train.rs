@@ -262,6 +262,26 @@ fn bad_configs_and_missing_demos_are_refused_with_a_reason() {
         "--no-render",
     ]);
     assert!(err.contains("/nowhere.ron"), "{err}");
+    let unseen = out.join("unseen.ron");
+    std::fs::write(
+        &unseen,
+        "(\n    model: Gail,\n    gail: (unseen: [\"episode/progress\", \"no/such\"]),\n)\n",
+    )
+    .unwrap();
+    let err = fails(&[
+        "train",
+        "--algo",
+        "gail",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        unseen.to_str().unwrap(),
+        "--no-render",
+    ]);
+    assert!(
+        err.contains("\"no/such\", which is not an observation entry"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -35,6 +35,10 @@ pub struct GailConfig {
     /// The discriminator sees the action beside the observation, `D(o, a)`; off, it sees
     /// the observation only, `D(o)` (ML-Agents' `use_actions`, false by default there).
     pub use_actions: bool,
+    /// Observation entries (by name, e.g. `"episode/progress"`) the discriminator does not
+    /// see: they reach it as 0. Not in ML-Agents, which shows it the policy's whole
+    /// observation; empty by default.
+    pub unseen: Vec<String>,
 }
 
 impl Default for GailConfig {
@@ -48,6 +52,7 @@ impl Default for GailConfig {
             gradient_penalty: 10.0,
             absorbing_terminal: true,
             use_actions: false,
+            unseen: Vec::new(),
         }
     }
 }
@@ -79,6 +84,8 @@ pub struct DiscriminatorStats {
 pub struct Discriminator {
     pub net: Mlp,
     optim: ModuleOptimizer,
+    /// Observation entries it sees as 0 (`GailConfig::unseen`, resolved to indices).
+    masked: Vec<usize>,
     obs_dim: usize,
     act_dim: usize,
     pub config: GailConfig,
@@ -98,6 +105,7 @@ impl Discriminator {
         Discriminator {
             net,
             optim: AdamConfig::new().init(),
+            masked: Vec::new(),
             obs_dim,
             act_dim,
             config,
@@ -105,12 +113,21 @@ impl Discriminator {
         }
     }
 
+    /// Hides observation entries `indices` from the discriminator (they read as 0).
+    pub fn mask_entries(&mut self, indices: &[usize]) {
+        self.masked = indices.to_vec();
+    }
+
     fn inputs(&self, pairs: Pairs, rows: &[usize]) -> Tensor<2> {
         let (d, k) = (self.obs_dim, self.act_dim);
         let width = d + if self.config.use_actions { k } else { 0 };
         let mut x = Vec::with_capacity(rows.len() * width);
         for &i in rows {
+            let start = x.len();
             x.extend_from_slice(&pairs.obs[i * d..(i + 1) * d]);
+            for &j in &self.masked {
+                x[start + j] = 0.0;
+            }
             if self.config.use_actions {
                 x.extend_from_slice(&pairs.actions[i * k..(i + 1) * k]);
             }
@@ -231,6 +248,7 @@ mod tests {
             gradient_penalty: 0.0,
             absorbing_terminal: true,
             use_actions: true,
+            unseen: Vec::new(),
         };
         let mut rng = Rng::new(4);
         let mut d = Discriminator::new(2, 1, config, &mut rng, &device);
@@ -367,6 +385,21 @@ mod tests {
             actions: &[-0.4, 0.9],
         });
         assert_ne!(r1, r2, "with use_actions they do");
+    }
+
+    #[test]
+    fn a_masked_entry_does_not_reach_the_discriminator() {
+        let device = crate::learn::device();
+        let mut d = Discriminator::new(2, 1, GailConfig::default(), &mut Rng::new(6), &device);
+        d.mask_entries(&[1]);
+        let reward = |obs: &[f32]| {
+            d.imitation_reward(Pairs {
+                obs,
+                actions: &[0.0],
+            })
+        };
+        assert_eq!(reward(&[0.3, 5.0]), reward(&[0.3, -2.0]));
+        assert_ne!(reward(&[0.3, 5.0]), reward(&[0.9, 5.0]));
     }
 
     #[test]

@@ -545,6 +545,27 @@ impl Trainer {
         self.obs_dim
     }
 
+    /// Resolves `gail.unseen` against the observation entries' `names` and hides those
+    /// entries from the discriminator; an unknown name is an error.
+    pub fn hide_from_discriminator(&mut self, names: &[String]) -> Result<(), String> {
+        let Some(disc) = self.discriminator.as_mut() else {
+            return Ok(());
+        };
+        let indices = self
+            .config
+            .gail
+            .unseen
+            .iter()
+            .map(|unseen| {
+                names.iter().position(|n| n == unseen).ok_or_else(|| {
+                    format!("gail.unseen names {unseen:?}, which is not an observation entry")
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        disc.mask_entries(&indices);
+        Ok(())
+    }
+
     pub fn act_dim(&self) -> usize {
         self.act_dim
     }
