@@ -110,8 +110,21 @@ fn each_paper_model_trains_and_writes_a_checkpoint_and_a_verified_rrd_with_the_n
             _ => wanted.push("/loss/policy"),
         }
         if model != "bc" {
-            wanted.push("/loss/value");
+            wanted.extend([
+                "/loss/value",
+                "/diagnostics/positive_advantages",
+                "/diagnostics/explained_variance",
+            ]);
         }
+        wanted.extend([
+            "/diagnostics/clipped_actions",
+            "/diagnostics/saturated_means",
+        ]);
+        let progress = std::fs::read_to_string(out.join("progress.jsonl")).unwrap();
+        let last: serde_json::Value =
+            serde_json::from_str(progress.lines().last().unwrap()).unwrap();
+        let share = last["diagnostics"]["clipped_actions"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&share), "{model}: {last}");
         if model != "ppo" && model != "bc" {
             wanted.extend([
                 "/loss/discriminator",

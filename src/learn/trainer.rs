@@ -383,6 +383,16 @@ impl RolloutDiagnostics {
     }
 }
 
+/// The BC auxiliary's strength factor after `env_steps`: 1 fading linearly to 0 at
+/// `over` steps (ML-Agents' linear schedule); constant 1 when `over` is 0.
+pub fn auxiliary_fade(env_steps: u64, over: u64) -> f64 {
+    if over == 0 {
+        1.0
+    } else {
+        (1.0 - env_steps as f64 / over as f64).max(0.0)
+    }
+}
+
 /// `1 − Var(A) / Var(R)` with `A = R − V` the advantages and `R` the λ-returns.
 pub fn explained_variance_of(advantages: &[f32], returns: &[f32]) -> f32 {
     let var = |v: &[f32]| {
@@ -817,11 +827,7 @@ impl Trainer {
         if !self.config.model.needs_demos() || bc.auxiliary_strength <= 0.0 {
             return None;
         }
-        let fade = if bc.auxiliary_steps == 0 {
-            1.0
-        } else {
-            (1.0 - self.state.env_steps as f64 / bc.auxiliary_steps as f64).max(0.0)
-        };
+        let fade = auxiliary_fade(self.state.env_steps, bc.auxiliary_steps);
         if fade <= 0.0 {
             return None;
         }
@@ -940,5 +946,59 @@ impl Trainer {
             );
         }
         Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bc_auxiliary_fades_linearly_and_stops() {
+        assert_eq!(auxiliary_fade(0, 1000), 1.0);
+        assert_eq!(auxiliary_fade(250, 1000), 0.75);
+        assert_eq!(auxiliary_fade(1000, 1000), 0.0);
+        assert_eq!(auxiliary_fade(5000, 1000), 0.0);
+        assert_eq!(auxiliary_fade(5000, 0), 1.0, "0 means constant");
+    }
+
+    #[test]
+    fn explained_variance_is_one_for_a_perfect_critic_and_zero_for_a_constant() {
+        let returns = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(explained_variance_of(&[0.0; 4], &returns), 1.0);
+        // V = mean(R): the advantages are R − 2.5, as spread as R.
+        let adv: Vec<f32> = returns.iter().map(|r| r - 2.5).collect();
+        assert!(explained_variance_of(&adv, &returns).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bc_pretraining_starts_the_policy_at_the_demonstrated_actions() {
+        // Demos of a = (0.5, −0.3, 0.8) whatever the state: after pretraining the mean of
+        // a fresh PPO-CMA policy is there; without it, at 0.
+        let (d, k, n) = (4, 3, 256);
+        let mut rng = Rng::new(3);
+        let expert = ExpertData {
+            obs: (0..n * d).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
+            actions: (0..n).flat_map(|_| [0.5, -0.3, 0.8]).collect(),
+        };
+        let config = |updates| TrainConfig {
+            policy_hidden: vec![16],
+            value_hidden: vec![16],
+            bc_pretrain_updates: updates,
+            bc: BcConfig {
+                learning_rate: 1e-2,
+                minibatch: 64,
+                ..BcConfig::default()
+            },
+            ..TrainConfig::for_model(Model::PpoCmaGail)
+        };
+        let probe = expert.obs[..d].to_vec();
+        let pretrained = Trainer::new(config(400), d, k, expert.clone(), 1).unwrap();
+        let (mean, _) = pretrained.act(&probe);
+        for (m, want) in mean.iter().zip([0.5, -0.3, 0.8]) {
+            assert!((m - want).abs() < 0.05, "{mean:?}");
+        }
+        let fresh = Trainer::new(config(0), d, k, expert, 1).unwrap();
+        assert!(fresh.act(&probe).0.iter().all(|m| m.abs() < 1e-6));
     }
 }
