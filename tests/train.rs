@@ -424,6 +424,23 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
 }
 
 #[test]
+fn the_shipped_small_scene_policy_loads_and_collects_the_targets() {
+    // trained/small-bc: BC on 1,000 noise-injected planner episodes (docs/training.md):
+    // 0.860 over 100 unseen episodes; 0.95 on these 10.
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        "trained/small-bc",
+        "--episodes",
+        "10",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "small");
+    let completion = report["completion_rate"].as_f64().unwrap();
+    assert!(completion >= 0.8, "{report}");
+}
+
+#[test]
 fn rerun_streams_the_series_live_to_a_receiver() {
     let out = temp("live");
     std::fs::create_dir_all(&out).unwrap();
