@@ -298,6 +298,31 @@ fn bad_configs_and_missing_demos_are_refused_with_a_reason() {
 }
 
 #[test]
+fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
+    let mut seen = 0;
+    for folder in ["configs/small", "configs/warehouse"] {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let config =
+                agvuav::learn::trainer::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            config
+                .validate()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let name = path.file_stem().unwrap().to_string_lossy().to_string();
+            assert!(
+                name.starts_with(config.model.name()),
+                "{} holds model {}",
+                path.display(),
+                config.model.name()
+            );
+            seen += 1;
+        }
+    }
+    assert!(seen >= 8, "{seen} configs");
+}
+
+#[test]
 fn the_shipped_configs_parse_and_the_paper_ones_are_the_defaults() {
     for model in ["ppo", "ppo-cma", "bc", "gail", "iadrl", "ppo-cma-gail"] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/paper/{model}.ron"));
