@@ -450,8 +450,8 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
 
 #[test]
 fn the_shipped_small_scene_policy_loads_and_collects_the_targets() {
-    // trained/small-bc: BC on 1,000 noise-injected planner episodes (docs/training.md):
-    // 0.860 over 100 unseen episodes; 0.95 on these 10.
+    // trained/small-bc: BC on 2,000 noise-injected planner episodes (docs/training.md):
+    // 0.945 over 100 unseen episodes; 1.00 on these 10.
     let report = json(&ok(&[
         "eval",
         "--checkpoint",
@@ -462,7 +462,7 @@ fn the_shipped_small_scene_policy_loads_and_collects_the_targets() {
     ]));
     assert_eq!(report["scene"], "small");
     let completion = report["completion_rate"].as_f64().unwrap();
-    assert!(completion >= 0.8, "{report}");
+    assert!(completion >= 0.9, "{report}");
 }
 
 #[test]
