@@ -137,12 +137,7 @@ pub fn regress(
     let device = net.devices()[0].clone();
     let mut last = f32::NAN;
     for update in 0..updates {
-        let (mut x, mut y) = (Vec::with_capacity(m * d), Vec::with_capacity(m * k));
-        for _ in 0..m {
-            let i = (rng.next_u64() % rows as u64) as usize;
-            x.extend_from_slice(&inputs[i * d..(i + 1) * d]);
-            y.extend_from_slice(&targets[i * k..(i + 1) * k]);
-        }
+        let (x, y) = sample_rows(inputs, targets, rows, m, rng);
         let pred = net.forward(tensor2(&x, m, d, &device));
         let loss = (pred - tensor2(&y, m, k, &device)).powf_scalar(2.0).mean();
         if update + 1 == updates {
@@ -152,6 +147,25 @@ pub fn regress(
         net = optim.step(learning_rate, net, grads);
     }
     (net, last)
+}
+
+/// `m` rows drawn with replacement from the paired row-major tables `a` and `b` (`rows`
+/// rows each), the same rows from both: a regression minibatch.
+pub fn sample_rows(
+    a: &[f32],
+    b: &[f32],
+    rows: usize,
+    m: usize,
+    rng: &mut Rng,
+) -> (Vec<f32>, Vec<f32>) {
+    let (da, db) = (a.len() / rows, b.len() / rows);
+    let (mut x, mut y) = (Vec::with_capacity(m * da), Vec::with_capacity(m * db));
+    for _ in 0..m {
+        let i = (rng.next_u64() % rows as u64) as usize;
+        x.extend_from_slice(&a[i * da..(i + 1) * da]);
+        y.extend_from_slice(&b[i * db..(i + 1) * db]);
+    }
+    (x, y)
 }
 
 /// Rows of `data` (`rows × cols`, row-major) as a tensor.

@@ -678,8 +678,14 @@ impl Trainer {
         // The training reward of every sample.
         let env_weight = config.model.env_reward_weight();
         let mut rewards: Vec<f32> = env_rewards.iter().map(|r| env_weight * r).collect();
+        // The demos through today's normaliser: the discriminator, BC and the BC
+        // auxiliary all read them, and the normaliser does not move until the next rollout.
+        let expert_obs = if config.model.needs_demos() {
+            self.state.norm.normalize_rows(&self.expert.obs)
+        } else {
+            Vec::new()
+        };
         if let Some(disc) = self.discriminator.as_mut() {
-            let expert_obs = self.state.norm.normalize_rows(&self.expert.obs);
             let expert = Pairs {
                 obs: &expert_obs,
                 actions: &self.expert.actions,
@@ -719,7 +725,6 @@ impl Trainer {
             let Policy::Ppo(p) = &mut self.policy else {
                 unreachable!("BC clones into a PPO-shaped policy")
             };
-            let expert_obs = self.state.norm.normalize_rows(&self.expert.obs);
             let pairs = self.expert.actions.len() / k;
             let optim = self.bc_optim.as_mut().expect("BC has its optimizer");
             let (mean, loss) = regress(
@@ -786,7 +791,7 @@ impl Trainer {
             for (name, loss) in self.policy.update(&batch, &normalize, &mut self.state.rng) {
                 losses.push((name.into(), loss));
             }
-            if let Some(loss) = self.behavioural_cloning_auxiliary() {
+            if let Some(loss) = self.behavioural_cloning_auxiliary(&expert_obs) {
                 losses.push(("bc_auxiliary".into(), loss));
             }
         }
@@ -822,7 +827,7 @@ impl Trainer {
     /// `bc.auxiliary_strength`: the policy mean regressed on the demos at the policy's
     /// learning rate times a strength that fades linearly over `bc.auxiliary_steps` env
     /// steps. Returns its loss.
-    fn behavioural_cloning_auxiliary(&mut self) -> Option<f32> {
+    fn behavioural_cloning_auxiliary(&mut self, expert_obs: &[f32]) -> Option<f32> {
         let bc = &self.config.bc;
         if !self.config.model.needs_demos() || bc.auxiliary_strength <= 0.0 {
             return None;
@@ -836,9 +841,8 @@ impl Trainer {
             Policy::Ppo(p) => p.config.learning_rate,
         };
         let lr = policy_lr * f64::from(bc.auxiliary_strength) * fade;
-        let x = self.state.norm.normalize_rows(&self.expert.obs);
         Some(self.policy.clone_behaviour(
-            &x,
+            expert_obs,
             &self.expert.actions,
             bc.minibatch,
             bc.updates,

@@ -652,16 +652,10 @@ impl Policy {
         if rows == 0 {
             return f32::NAN;
         }
-        let d = obs.len() / rows;
         let m = minibatch.min(rows).max(1);
         let mut last = f32::NAN;
         for _ in 0..updates {
-            let (mut x, mut a) = (Vec::with_capacity(m * d), Vec::with_capacity(m * k));
-            for _ in 0..m {
-                let i = (rng.next_u64() % rows as u64) as usize;
-                x.extend_from_slice(&obs[i * d..(i + 1) * d]);
-                a.extend_from_slice(&actions[i * k..(i + 1) * k]);
-            }
+            let (x, a) = super::nets::sample_rows(obs, actions, rows, m, rng);
             last = match self {
                 Policy::Cma(p) => p.clone_step(&x, &a, m, learning_rate),
                 Policy::Ppo(p) => p.clone_step(&x, &a, m, learning_rate),
