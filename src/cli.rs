@@ -105,6 +105,16 @@ pub enum Command {
         /// the planner's clean choice as the label learners imitate.
         #[arg(long, default_value_t = 0.0)]
         noise: f32,
+        /// DAgger: this trained policy (a run or checkpoint folder) drives and the planner
+        /// labels each decision; the demo then covers the states the policy reaches.
+        #[arg(long)]
+        dagger: Option<PathBuf>,
+        /// With --dagger: the share of decisions the planner executes itself.
+        #[arg(long, default_value_t = 0.0, requires = "dagger")]
+        beta: f32,
+        /// Stop each episode after this many env steps (default: the scene's limit).
+        #[arg(long)]
+        max_episode_steps: Option<u32>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// The demo file to write (omit to only print the statistics).
@@ -126,9 +136,11 @@ pub enum Command {
         #[arg(long, default_value = DEFAULT_SCENE)]
         scene: PathBuf,
         /// Demonstrations for bc, gail, iadrl and ppo-cma-gail (default: the shipped
-        /// planner demo of the scene, demos/planner-<scene>.ron).
-        #[arg(long)]
-        demos: Option<PathBuf>,
+        /// planner demo of the scene, demos/planner-<scene>.ron). Several files (repeat
+        /// the flag, or separate with commas) are pooled; DAgger demos (`expert --dagger`)
+        /// feed behaviour cloning but not the discriminator.
+        #[arg(long, value_delimiter = ',')]
+        demos: Vec<PathBuf>,
         /// A RON config (see configs/); default: the paper's setup for --algo.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -423,21 +435,32 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Expert { scene, steps, episodes, decision_period, noise, seed, out, json }) => load_scene(&scene).and_then(|scene| {
-            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise };
-            let stats = crate::expert::run_expert(scene, run, seed, out.as_deref())
+        Some(Command::Expert { scene, steps, episodes, decision_period, noise, dagger, beta, max_episode_steps, seed, out, json }) => load_scene(&scene).and_then(|scene| {
+            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps };
+            let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+            let policy = dagger
+                .map(|dir| crate::train::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))
+                .transpose()
+                .map_err(|e| format!("error: {e}"))?;
+            if !(0.0..=1.0).contains(&beta) {
+                return Err(format!("error: --beta is a share of decisions, in [0, 1]; got {beta}"));
+            }
+            let dagger = policy.as_ref().map(|policy| crate::expert::Dagger { policy, beta });
+            let stats = crate::expert::run_expert(scene, run, seed, out.as_deref(), dagger)
                 .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
             if json {
                 println!("{}", serde_json::to_string(&stats).expect("stats serialise"));
             } else {
                 println!(
-                    "planner on {}: {} steps, {} episodes ({} finished, {} completed), {} collisions, \
+                    "{} on {}: {} steps, {} episodes ({} finished, {} completed, {} cut), {} collisions, \
                      mean finished-episode return {:.2} over {:.0} steps{}",
+                    if policy.is_some() { "policy labelled by the planner (DAgger)" } else { "planner" },
                     stats.scene,
                     stats.steps,
                     stats.episodes,
                     stats.finished_episodes,
                     stats.completed_episodes,
+                    stats.cut_episodes,
                     stats.collisions,
                     stats.mean_episode_return,
                     stats.mean_episode_steps,
@@ -507,10 +530,11 @@ pub fn run(cli: Cli) -> ExitCode {
             if let Some(steps) = steps {
                 config.total_steps = steps;
             }
-            let demos = demos.map(|d| resolve_scene_path(&d)).or_else(|| {
-                let default = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
-                (algo.needs_demos() && default.exists()).then_some(default)
-            });
+            let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
+            let default = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
+            if demos.is_empty() && algo.needs_demos() && default.exists() {
+                demos.push(default);
+            }
             let options = crate::train::TrainOptions {
                 model: algo,
                 scene: scene.clone(),

@@ -176,31 +176,33 @@ impl Demo {
         };
         let file =
             File::open(path).map_err(|e| err(0, format!("cannot open the demo file: {e}")))?;
+        // Lines are parsed as they are read (a demo of millions of steps is gigabytes of
+        // text); only a last line without its newline can be incomplete.
         let mut reader = BufReader::new(file);
         let mut raw = Vec::new();
-        let mut lines: Vec<(String, bool)> = Vec::new();
-        loop {
+        let mut line_no = 0;
+        let mut next_line = |raw: &mut Vec<u8>| -> Result<Option<(String, bool)>, DemoError> {
             raw.clear();
+            line_no += 1;
             let n = reader
-                .read_until(b'\n', &mut raw)
-                .map_err(|e| err(lines.len() + 1, e.to_string()))?;
+                .read_until(b'\n', raw)
+                .map_err(|e| err(line_no, e.to_string()))?;
             if n == 0 {
-                break;
+                return Ok(None);
             }
             let complete = raw.last() == Some(&b'\n');
-            lines.push((
-                String::from_utf8_lossy(&raw).trim_end().to_string(),
+            Ok(Some((
+                String::from_utf8_lossy(raw).trim_end().to_string(),
                 complete,
-            ));
-        }
-        if lines.first().map(|l| l.0.as_str()) != Some(DEMO_MAGIC) {
+            )))
+        };
+        if next_line(&mut raw)?.map(|l| l.0).as_deref() != Some(DEMO_MAGIC) {
             return Err(err(
                 1,
                 format!("not an agvuav demo file (the first line is not {DEMO_MAGIC:?})"),
             ));
         }
-        let header_line = lines
-            .get(1)
+        let header_line = next_line(&mut raw)?
             .filter(|l| l.1)
             .ok_or_else(|| err(2, "the header is missing or cut".into()))?;
         let header: DemoHeader = ron::from_str(&header_line.0)
@@ -230,17 +232,18 @@ impl Demo {
             steps: Vec::new(),
             truncated: false,
         };
-        let last = lines.len() - 1;
-        for (i, (text, complete)) in lines.iter().enumerate().skip(2) {
-            if text.is_empty() && *complete {
+        let mut i = 1;
+        while let Some((text, complete)) = next_line(&mut raw)? {
+            i += 1;
+            if !complete {
+                // The recorder was stopped inside this line.
+                demo.truncated = true;
+                break;
+            }
+            if text.is_empty() {
                 continue;
             }
-            let parsed: Result<DemoLine, _> = ron::from_str(text);
-            match parsed {
-                Ok(_) | Err(_) if i == last && !complete => {
-                    demo.truncated = true;
-                    break;
-                }
+            match ron::from_str::<DemoLine>(&text) {
                 Ok(DemoLine::Episode { index, seed }) => demo.episodes.push((index, seed)),
                 Ok(DemoLine::Step(step)) => {
                     if step.obs.len() != demo.header.layout.len() {

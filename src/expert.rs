@@ -8,6 +8,7 @@ use crate::learn::updates::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
 use crate::sim::env::Env;
+use crate::train::LoadedPolicy;
 use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
 use std::cmp::Ordering;
@@ -36,6 +37,9 @@ const VELOCITY_GAIN: f32 = 4.0;
 /// Within this horizontal distance of a high target the UAV climbs to its height while
 /// the AGV arrives, metres.
 const LIFT_RADIUS_M: f32 = 2.0;
+/// Farther than this from its path (pushed off it, or under DAgger, where a policy drives),
+/// the expert chooses its order again from where the AGV is and plans a new path, metres.
+const REPLAN_M: f32 = 1.0;
 /// Below a target: close enough to lift, metres and m/s.
 const SETTLE_M: f32 = 0.15;
 const SETTLE_MPS: f32 = 0.15;
@@ -234,9 +238,18 @@ impl Expert {
     /// Plans the visiting order for the episode that `env` just started: the permutation
     /// of targets with the cheapest sum of A* path costs.
     pub fn begin_episode(&mut self, env: &mut Env) {
+        self.plan_order(env);
+    }
+
+    /// The cheapest order (sum of A* path costs) over the targets not yet collected,
+    /// starting where the AGV is; the path to the first is planned on the next action.
+    fn plan_order(&mut self, env: &mut Env) {
         let targets = env.targets();
         let start = xz(env.state().agv_position);
-        let points: Vec<Vec2> = targets.iter().map(|t| xz(t.center)).collect();
+        let left: Vec<usize> = (0..targets.len())
+            .filter(|&i| !targets[i].collected)
+            .collect();
+        let points: Vec<Vec2> = left.iter().map(|&i| xz(targets[i].center)).collect();
         let n = points.len();
         let cost = |a: Vec2, b: Vec2| self.grid.plan(a, b).map_or(f32::INFINITY, |p| p.1);
         let from_start: Vec<f32> = points.iter().map(|p| cost(start, *p)).collect();
@@ -264,9 +277,17 @@ impl Expert {
                 best = (total, order);
             }
         }
-        self.order = best.1;
+        self.order = best.1.into_iter().map(|i| left[i]).collect();
         self.path.clear();
         self.path_target = None;
+    }
+
+    /// Distance from `pos` to the nearest point of the current path (infinite without one).
+    fn off_path(&self, pos: Vec2) -> f32 {
+        self.path
+            .iter()
+            .map(|p| p.distance(pos))
+            .fold(f32::INFINITY, f32::min)
     }
 
     /// The action for `env`'s current state.
@@ -283,6 +304,12 @@ impl Expert {
                 state.uav_vertical_speed_mps,
                 0.0,
             );
+        };
+        let next = if self.path_target == Some(next) && self.off_path(pos) > REPLAN_M {
+            self.plan_order(env);
+            self.order[0]
+        } else {
+            next
         };
         let target = targets[next];
         let goal = xz(target.center);
@@ -431,6 +458,8 @@ pub struct ExpertStats {
     pub episodes: u64,
     pub finished_episodes: u64,
     pub completed_episodes: u64,
+    /// Episodes stopped at `max_episode_steps` (DAgger), neither finished nor completed.
+    pub cut_episodes: u64,
     pub collisions: u64,
     /// Mean return and length of the finished episodes: the reference cost.
     pub mean_episode_return: f64,
@@ -452,22 +481,45 @@ pub struct ExpertRun {
     /// cloned policy drifts into; the demo keeps its clean choice as each step's label.
     /// 0: no noise.
     pub noise: f32,
+    /// Stop an episode after this many env steps (a DAgger policy that is stuck would
+    /// otherwise fill the demo with one place); `None`: the scene's limit.
+    pub max_episode_steps: Option<u32>,
 }
 
+/// DAgger (Ross et al. 2011): a trained policy drives and the planner labels every
+/// decision with what it would do there, so the demo covers the states the policy
+/// actually reaches. With probability `beta` a decision is the planner's own.
+#[derive(Clone, Copy)]
+pub struct Dagger<'a> {
+    pub policy: &'a LoadedPolicy,
+    pub beta: f32,
+}
+
+/// The demo header's `source` for a DAgger demo: its states are the policy's, so the
+/// discriminator does not take them for the expert's.
+pub const DAGGER_SOURCE: &str = "dagger";
+
 /// Runs the expert (episodes back to back, episode `e` seeded `derive_seed(seed, e)`),
-/// writing every step to `out` when given.
+/// writing every step to `out` when given; with `dagger`, the policy drives and the
+/// expert labels.
 pub fn run_expert(
     scene: Arc<Scene>,
     run: ExpertRun,
     seed: u64,
     out: Option<&Path>,
+    dagger: Option<Dagger>,
 ) -> std::io::Result<ExpertStats> {
     let period = run.decision_period.max(1);
     let mut env = Env::new(scene.clone());
     let mut expert = Expert::new(scene.clone());
     let mut writer = match out {
         Some(path) => {
-            let mut header = DemoHeader::new(&scene, seed, "planner");
+            let source = if dagger.is_some() {
+                DAGGER_SOURCE
+            } else {
+                "planner"
+            };
+            let mut header = DemoHeader::new(&scene, seed, source);
             header.decision_period = period;
             Some(DemoWriter::create(path, &header)?)
         }
@@ -484,8 +536,9 @@ pub fn run_expert(
     let mut action = [0.0; 3];
     let mut label = [0.0; 3];
     let mut noise_rng = Rng::new(derive_seed(seed, 0xda27));
+    let mut beta_rng = Rng::new(derive_seed(seed, 0xda66));
     let done = |stats: &ExpertStats| match run.episodes {
-        Some(n) => stats.finished_episodes >= n,
+        Some(n) => stats.finished_episodes + stats.cut_episodes >= n,
         None => stats.steps >= run.steps,
     };
     while !done(&stats) {
@@ -504,7 +557,10 @@ pub fn run_expert(
         let step_in_episode = env.episode().step;
         if step_in_episode.is_multiple_of(period) {
             label = expert.act(&mut env);
-            action = label;
+            action = match dagger {
+                Some(d) if beta_rng.range_f32(0.0, 1.0) >= d.beta => d.policy.action(&obs),
+                _ => label,
+            };
             if run.noise > 0.0 {
                 for a in &mut action {
                     *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
@@ -522,7 +578,7 @@ pub fn run_expert(
                 terms: t.info,
                 terminated: t.terminated,
                 truncated: t.truncated,
-                label: (run.noise > 0.0).then_some(label),
+                label: (run.noise > 0.0 || dagger.is_some()).then_some(label),
             })?;
         }
         stats.steps += 1;
@@ -532,6 +588,12 @@ pub fn run_expert(
             stats.completed_episodes += u64::from(t.terminated);
             returns += t.episode.episode_return;
             lengths += f64::from(t.episode.step);
+            need_reset = true;
+        } else if run
+            .max_episode_steps
+            .is_some_and(|cap| env.episode().step >= cap)
+        {
+            stats.cut_episodes += 1;
             need_reset = true;
         }
     }

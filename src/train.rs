@@ -192,7 +192,8 @@ impl Envs for WarehouseEnvs {
 pub struct TrainOptions {
     pub model: Model,
     pub scene: Arc<Scene>,
-    pub demos: Option<PathBuf>,
+    /// Demo files, pooled (none: the models that need demos refuse to start).
+    pub demos: Vec<PathBuf>,
     pub config: TrainConfig,
     pub seed: u64,
     pub rrd: Option<PathBuf>,
@@ -241,10 +242,44 @@ pub fn load_expert(path: &Path, layout: &ObsLayout) -> Result<ExpertData, String
     // One pair per decision: the steps where the driver chose the action it then held.
     let period = demo.header.decision_period.max(1);
     let decisions = || demo.steps.iter().filter(move |s| s.step % period == 0);
+    let obs: Vec<f32> = decisions().flat_map(|s| s.obs.iter().copied()).collect();
+    let actions: Vec<f32> = decisions().flat_map(|s| s.imitated_action()).collect();
+    // A DAgger demo's states are the policy's, not the expert's: BC learns from its
+    // labels, the discriminator must not take its states for demonstrations.
+    let demonstrated = if demo.header.source == crate::expert::DAGGER_SOURCE {
+        0
+    } else {
+        actions.len() / ACTION_LEN
+    };
     Ok(ExpertData {
-        obs: decisions().flat_map(|s| s.obs.iter().copied()).collect(),
-        actions: decisions().flat_map(|s| s.imitated_action()).collect(),
+        obs,
+        actions,
+        demonstrated,
     })
+}
+
+/// The pairs of several demo files pooled: the demonstrations first, then the DAgger
+/// demos, so the discriminator reads the first `demonstrated` rows.
+pub fn load_experts(paths: &[PathBuf], layout: &ObsLayout) -> Result<ExpertData, String> {
+    let mut loaded = paths
+        .iter()
+        .map(|p| load_expert(p, layout))
+        .collect::<Result<Vec<_>, _>>()?;
+    loaded.sort_by_key(|e| e.demonstrated == 0);
+    let mut pooled = ExpertData::default();
+    for e in loaded {
+        pooled.obs.extend(e.obs);
+        pooled.actions.extend(e.actions);
+        pooled.demonstrated += e.demonstrated;
+    }
+    if !paths.is_empty() && pooled.demonstrated == 0 {
+        return Err(format!(
+            "{}: only DAgger demos given; the discriminator and the observation statistics \
+             need a demo the planner drove",
+            paths[0].display()
+        ));
+    }
+    Ok(pooled)
 }
 
 fn checkpoint_meta(trainer: &Trainer, layout: &ObsLayout) -> CheckpointMeta {
@@ -346,10 +381,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         ));
     }
     let layout = ObsLayout::for_scene(&options.scene);
-    let expert = match &options.demos {
-        Some(path) => load_expert(path, &layout)?,
-        None => ExpertData::default(),
-    };
+    let expert = load_experts(&options.demos, &layout)?;
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let checkpoint = options.out.join("checkpoint");
@@ -561,6 +593,33 @@ pub struct EvalReport {
     pub std_collisions: f64,
     pub mean_return: f64,
     pub std_return: f64,
+    /// The episodes that did not collect every target, to look at (`watch` them, or
+    /// `play --seed`): what they missed and where they ended.
+    pub unfinished: Vec<UnfinishedEpisode>,
+}
+
+/// One evaluation episode that did not collect every target.
+#[derive(Clone, Debug, Serialize)]
+pub struct UnfinishedEpisode {
+    /// Its index in the evaluation and the seed it ran from.
+    pub index: usize,
+    pub seed: u64,
+    /// The targets it did not collect, by name.
+    pub missed: Vec<String>,
+    pub steps: u32,
+    pub collisions: u32,
+    /// Where the coalition was at the end: AGV (x, z) and the UAV's lift, metres.
+    pub agv_xz: [f32; 2],
+    pub uav_lift_m: f32,
+}
+
+/// One evaluation episode's figures.
+struct EpisodeFigures {
+    completion: f64,
+    steps: f64,
+    collisions: f64,
+    episode_return: f64,
+    unfinished: Option<UnfinishedEpisode>,
 }
 
 /// Who drives in an evaluation.
@@ -598,7 +657,7 @@ pub fn evaluate(
 ) -> EvalReport {
     let targets = scene.targets.len().max(1) as f64;
     let period = decision_period.max(1);
-    let results: Vec<(f64, f64, f64, f64)> = (0..episodes)
+    let results: Vec<EpisodeFigures> = (0..episodes)
         .into_par_iter()
         .map(|i| {
             let mut env = Env::new(scene.clone());
@@ -627,27 +686,46 @@ pub fn evaluate(
                 obs = r.obs;
                 if r.terminated || r.truncated {
                     let e = r.episode;
-                    return (
-                        f64::from(e.targets_collected) / targets,
-                        f64::from(e.step),
-                        f64::from(e.collisions),
-                        e.episode_return,
-                    );
+                    let unfinished = (!r.terminated).then(|| {
+                        let state = env.state();
+                        UnfinishedEpisode {
+                            index: i,
+                            seed: episode_seed,
+                            missed: env
+                                .targets()
+                                .iter()
+                                .zip(&scene.targets)
+                                .filter(|(t, _)| !t.collected)
+                                .map(|(_, spec)| spec.name.clone())
+                                .collect(),
+                            steps: e.step,
+                            collisions: e.collisions,
+                            agv_xz: [state.agv_position.x, state.agv_position.z],
+                            uav_lift_m: state.uav_lift_m,
+                        }
+                    });
+                    return EpisodeFigures {
+                        completion: f64::from(e.targets_collected) / targets,
+                        steps: f64::from(e.step),
+                        collisions: f64::from(e.collisions),
+                        episode_return: e.episode_return,
+                        unfinished,
+                    };
                 }
             }
             unreachable!("an episode ends at its step limit")
         })
         .collect();
-    let stats = |f: &dyn Fn(&(f64, f64, f64, f64)) -> f64| {
+    let stats = |f: &dyn Fn(&EpisodeFigures) -> f64| {
         let n = results.len().max(1) as f64;
         let mean = results.iter().map(f).sum::<f64>() / n;
         let var = results.iter().map(|r| (f(r) - mean).powi(2)).sum::<f64>() / n;
         (mean, var.sqrt())
     };
-    let (completion_rate, completion_std) = stats(&|r| r.0);
-    let (mean_steps, std_steps) = stats(&|r| r.1);
-    let (mean_collisions, std_collisions) = stats(&|r| r.2);
-    let (mean_return, std_return) = stats(&|r| r.3);
+    let (completion_rate, completion_std) = stats(&|r| r.completion);
+    let (mean_steps, std_steps) = stats(&|r| r.steps);
+    let (mean_collisions, std_collisions) = stats(&|r| r.collisions);
+    let (mean_return, std_return) = stats(&|r| r.episode_return);
     EvalReport {
         policy: driver.name(),
         stochastic: matches!(
@@ -662,12 +740,13 @@ pub fn evaluate(
         episodes,
         completion_rate,
         completion_std,
-        completed_episodes: stats(&|r| if r.0 >= 1.0 { 1.0 } else { 0.0 }).0,
+        completed_episodes: stats(&|r| if r.completion >= 1.0 { 1.0 } else { 0.0 }).0,
         mean_steps,
         std_steps,
         mean_collisions,
         std_collisions,
         mean_return,
         std_return,
+        unfinished: results.into_iter().filter_map(|r| r.unfinished).collect(),
     }
 }

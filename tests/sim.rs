@@ -610,8 +610,9 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
         episodes: None,
         decision_period: 1,
         noise: 0.0,
+        max_episode_steps: None,
     };
-    run_expert(s, run, 3, Some(&path)).unwrap();
+    run_expert(s, run, 3, Some(&path), None).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let header_end = bytes
         .iter()
@@ -678,8 +679,9 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
         episodes: Some(2),
         decision_period: 5,
         noise: 0.3,
+        max_episode_steps: None,
     };
-    let stats = run_expert(s.clone(), run, 4, Some(&path)).unwrap();
+    let stats = run_expert(s.clone(), run, 4, Some(&path), None).unwrap();
     assert_eq!(stats.finished_episodes, 2);
     let demo = Demo::load(&path).unwrap();
     assert_eq!(demo.header.decision_period, 5);
@@ -701,7 +703,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
     // Without noise the file has no labels and reads as before.
     let clean = temp("clean.ron");
     let run = ExpertRun { noise: 0.0, ..run };
-    run_expert(s, run, 4, Some(&clean)).unwrap();
+    run_expert(s, run, 4, Some(&clean), None).unwrap();
     let text = std::fs::read_to_string(&clean).unwrap();
     assert!(!text.contains("label"));
     let demo = Demo::load(&clean).unwrap();

@@ -223,6 +223,22 @@ fn the_baselines_act_at_the_models_decision_period_and_the_planner_finishes() {
     let every_step = eval(&["--random", "--decision-period", "1"]);
     assert_eq!(every_step["decision_period"], 1);
     assert_ne!(random["mean_return"], every_step["mean_return"]);
+    // The unfinished episodes are listed with what they missed: as many as the completed
+    // share says, each with a target name of the scene.
+    let unfinished = random["unfinished"].as_array().unwrap();
+    let completed = random["completed_episodes"].as_f64().unwrap();
+    assert_eq!(
+        unfinished.len(),
+        ((1.0 - completed) * 12.0).round() as usize
+    );
+    for u in unfinished {
+        let missed = u["missed"].as_array().unwrap();
+        assert!(
+            !missed.is_empty() && missed.iter().all(|m| m == "green" || m == "red"),
+            "{u}"
+        );
+        assert_eq!(u["steps"], 1000, "{u}");
+    }
     let planner = eval(&["--planner"]);
     assert_eq!(planner["policy"], "planner");
     assert!(
@@ -230,6 +246,7 @@ fn the_baselines_act_at_the_models_decision_period_and_the_planner_finishes() {
         "{planner}"
     );
     assert_eq!(planner["mean_collisions"].as_f64().unwrap(), 0.0);
+    assert!(planner["unfinished"].as_array().unwrap().len() <= 1);
     let err = fails(&["eval", "--random", "--decision-period", "0"]);
     assert!(err.contains("at least 1"), "{err}");
 }
@@ -463,6 +480,115 @@ fn the_shipped_small_scene_policy_loads_and_collects_the_targets() {
     assert_eq!(report["scene"], "small");
     let completion = report["completion_rate"].as_f64().unwrap();
     assert!(completion >= 0.9, "{report}");
+}
+
+#[test]
+fn dagger_demos_are_the_policys_states_with_the_planners_labels() {
+    let dir = temp("dagger");
+    std::fs::create_dir_all(&dir).unwrap();
+    let demo = |name: &str, beta: &str| {
+        let path = dir.join(name);
+        let stats = json(&ok(&[
+            "expert",
+            "--scene",
+            "scenes/small.ron",
+            "--dagger",
+            "trained/small-bc",
+            "--beta",
+            beta,
+            "--episodes",
+            "3",
+            "--max-episode-steps",
+            "60",
+            "--seed",
+            "5",
+            "--out",
+            path.to_str().unwrap(),
+            "--json",
+        ]));
+        // Every episode is stopped at 60 steps, before the policy can finish.
+        assert_eq!(stats["cut_episodes"], 3, "{stats}");
+        assert_eq!(stats["steps"], 180, "{stats}");
+        (path.clone(), std::fs::read_to_string(&path).unwrap())
+    };
+    let steps = |text: &str| -> Vec<(Vec<f64>, Vec<f64>)> {
+        text.lines()
+            .filter(|l| l.starts_with("Step("))
+            .map(|l| {
+                let field = |name: &str| -> Vec<f64> {
+                    let rest = &l[l.find(&format!("{name}:")).unwrap() + name.len() + 1..];
+                    // `action:(a,b,c)` or `label:Some((a,b,c))`: the innermost parentheses.
+                    let upto = &rest[..rest.find(')').unwrap()];
+                    let inner = &upto[upto.rfind('(').unwrap() + 1..];
+                    inner
+                        .split(',')
+                        .map(|x| x.trim().parse().unwrap())
+                        .collect()
+                };
+                (field("action"), field("label"))
+            })
+            .collect()
+    };
+    // β = 0: the policy drives, so its actions differ from the planner's labels.
+    let (policy_drives, text) = demo("policy.ron", "0");
+    assert!(text.contains("source:\"dagger\""), "{}", &text[..400]);
+    let pairs = steps(&text);
+    assert_eq!(pairs.len(), 180);
+    assert!(pairs.iter().any(|(a, l)| a != l));
+    // β = 1: the planner executes every decision itself, so action = label everywhere.
+    let (_, text) = demo("planner.ron", "1");
+    assert!(steps(&text).iter().all(|(a, l)| a == l));
+    // DAgger states alone are refused; pooled with a planner demo they train.
+    let err = fails(&[
+        "train",
+        "--algo",
+        "bc",
+        "--scene",
+        "scenes/small.ron",
+        "--no-render",
+        "--config",
+        "configs/ci/bc.ron",
+        "--demos",
+        policy_drives.to_str().unwrap(),
+        "--out",
+        dir.join("alone").to_str().unwrap(),
+    ]);
+    assert!(err.contains("only DAgger demos"), "{err}");
+    // Pooled, the planner's own pairs come first and only they count as demonstrated
+    // (what the discriminator reads), whatever the order of the files.
+    let scene = agvuav::scene::Scene::load(Path::new("scenes/small.ron")).unwrap();
+    let layout = agvuav::sim::obs::ObsLayout::for_scene(&scene);
+    let planner = PathBuf::from("demos/planner-small.ron");
+    let alone = agvuav::train::load_expert(&planner, &layout).unwrap();
+    let dagger = agvuav::train::load_expert(&policy_drives, &layout).unwrap();
+    assert_eq!(dagger.demonstrated, 0);
+    assert_eq!(
+        dagger.actions.len(),
+        3 * 36,
+        "one pair per decision: 180 steps / 5"
+    );
+    let both = agvuav::train::load_experts(&[policy_drives.clone(), planner], &layout).unwrap();
+    assert_eq!(both.demonstrated, alone.demonstrated);
+    assert_eq!(both.obs[..alone.obs.len()], alone.obs[..]);
+    assert_eq!(both.actions[alone.actions.len()..], dagger.actions[..]);
+    let pooled = format!("demos/planner-small.ron,{}", policy_drives.display());
+    ok(&[
+        "train",
+        "--algo",
+        "ppo-cma-gail",
+        "--scene",
+        "scenes/small.ron",
+        "--no-render",
+        "--config",
+        "configs/ci/ppo-cma-gail.ron",
+        "--demos",
+        &pooled,
+        "--steps",
+        "1024",
+        "--out",
+        dir.join("pooled").to_str().unwrap(),
+        "--json",
+    ]);
 }
 
 #[test]

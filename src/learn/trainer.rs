@@ -322,6 +322,22 @@ pub trait Envs {
 pub struct ExpertData {
     pub obs: Vec<f32>,
     pub actions: Vec<f32>,
+    /// The first `demonstrated` rows are states the expert drove into (what the
+    /// discriminator learns as "expert"); the rest are DAgger rows: states a policy drove
+    /// into, labelled by the expert, for behaviour cloning only.
+    pub demonstrated: usize,
+}
+
+impl ExpertData {
+    /// Pairs the expert drove itself (all rows demonstrated).
+    pub fn demonstrated(obs: Vec<f32>, actions: Vec<f32>, act_dim: usize) -> ExpertData {
+        let demonstrated = actions.len() / act_dim.max(1);
+        ExpertData {
+            obs,
+            actions,
+            demonstrated,
+        }
+    }
 }
 
 /// One iteration's outcome.
@@ -686,9 +702,10 @@ impl Trainer {
             Vec::new()
         };
         if let Some(disc) = self.discriminator.as_mut() {
+            let rows = self.expert.demonstrated;
             let expert = Pairs {
-                obs: &expert_obs,
-                actions: &self.expert.actions,
+                obs: &expert_obs[..rows * d],
+                actions: &self.expert.actions[..rows * k],
             };
             let policy_pairs = Pairs {
                 obs: &obs,
@@ -981,10 +998,11 @@ mod tests {
         // a fresh PPO-CMA policy is there; without it, at 0.
         let (d, k, n) = (4, 3, 256);
         let mut rng = Rng::new(3);
-        let expert = ExpertData {
-            obs: (0..n * d).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
-            actions: (0..n).flat_map(|_| [0.5, -0.3, 0.8]).collect(),
-        };
+        let expert = ExpertData::demonstrated(
+            (0..n * d).map(|_| rng.range_f32(-1.0, 1.0)).collect(),
+            (0..n).flat_map(|_| [0.5, -0.3, 0.8]).collect(),
+            k,
+        );
         let config = |updates| TrainConfig {
             policy_hidden: vec![16],
             value_hidden: vec![16],
