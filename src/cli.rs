@@ -123,6 +123,16 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Copies what acting needs from a checkpoint (meta, normalisation, the policy's
+    /// weights) to a small folder that `eval` and `watch` read, e.g. to ship a policy.
+    Export {
+        /// A run folder or checkpoint folder.
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// The folder to write (replaced if it exists).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Demonstration files.
     Demo {
         #[command(subcommand)]
@@ -469,6 +479,15 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }),
+        Some(Command::Export { checkpoint, out }) => (|| {
+            let dir = crate::train::checkpoint_folder(&resolve_scene_path(&checkpoint));
+            let meta = crate::learn::checkpoint::CheckpointMeta::load(&dir)?;
+            let policy = crate::train::LoadedPolicy::load(&dir, &meta.layout)?;
+            let bytes = policy.export(&dir, &out)?;
+            println!("wrote {} ({} model, {:.1} MB)", out.display(), meta.algo.name(), bytes as f64 / 1e6);
+            Ok(())
+        })()
+        .map_err(|e: String| if e.starts_with("error:") { e } else { format!("error: {e}") }),
         Some(Command::Demo { what: DemoCommand::Info { file, json } }) => {
             crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).map(|demo| {
                 let info = demo.info(&file);

@@ -349,9 +349,39 @@ impl LoadedPolicy {
         meta.check_fits(layout, &config.policy_hidden)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
         let trainer = Trainer::for_inference(config, layout.len(), meta.act_dim)?
-            .load(&dir)
+            .load_for_acting(&dir)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
         Ok(LoadedPolicy { meta, trainer })
+    }
+
+    /// Writes what acting needs (meta, normalisation, the policy's weights; no
+    /// optimizer state, value network, discriminator or PPO-CMA history) to `out`, by
+    /// way of a partial folder, and checks the result loads. Returns the bytes written.
+    pub fn export(&self, from: &Path, out: &Path) -> Result<u64, String> {
+        let from = checkpoint_folder(from);
+        let partial = out.with_extension("partial");
+        if partial.exists() {
+            std::fs::remove_dir_all(&partial)
+                .map_err(|e| format!("cannot clear {}: {e}", partial.display()))?;
+        }
+        std::fs::create_dir_all(&partial)
+            .map_err(|e| format!("cannot create {}: {e}", partial.display()))?;
+        let mut bytes = 0;
+        let mut files = vec!["meta.ron"];
+        files.extend(self.trainer.acting_files());
+        for name in files {
+            bytes += std::fs::copy(from.join(name), partial.join(name))
+                .map_err(|e| format!("cannot copy {}: {e}", from.join(name).display()))?;
+        }
+        LoadedPolicy::load(&partial, &self.meta.layout)
+            .map_err(|e| format!("the exported policy does not load: {e}"))?;
+        if out.exists() {
+            std::fs::remove_dir_all(out)
+                .map_err(|e| format!("cannot replace {}: {e}", out.display()))?;
+        }
+        std::fs::rename(&partial, out)
+            .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+        Ok(bytes)
     }
 
     /// The deterministic action (the policy's mean, clipped) for one raw observation.

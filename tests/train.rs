@@ -589,6 +589,70 @@ fn dagger_demos_are_the_policys_states_with_the_planners_labels() {
         dir.join("pooled").to_str().unwrap(),
         "--json",
     ]);
+    // `export` keeps what acting needs and acts the same: the PPO-CMA history and the
+    // optimizer states stay behind.
+    let run = dir.join("pooled");
+    let exported = dir.join("exported");
+    ok(&[
+        "export",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--out",
+        exported.to_str().unwrap(),
+    ]);
+    let mut kept: Vec<String> = std::fs::read_dir(&exported)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kept.sort();
+    assert_eq!(
+        kept,
+        [
+            "meta.ron",
+            "policy_log_var.bpk",
+            "policy_mean.bpk",
+            "trainer.ron"
+        ]
+    );
+    let eval = |dir: &Path| {
+        ok(&[
+            "eval",
+            "--checkpoint",
+            dir.to_str().unwrap(),
+            "--episodes",
+            "3",
+            "--json",
+        ])
+    };
+    assert_eq!(eval(&run), eval(&exported));
+    // An exported policy is not a checkpoint to resume from: refused with a reason.
+    let fake_run = dir.join("fake-run");
+    ok(&[
+        "export",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--out",
+        fake_run.join("checkpoint").to_str().unwrap(),
+    ]);
+    let err = fails(&[
+        "train",
+        "--algo",
+        "ppo-cma-gail",
+        "--scene",
+        "scenes/small.ron",
+        "--no-render",
+        "--config",
+        "configs/ci/ppo-cma-gail.ron",
+        "--demos",
+        &pooled,
+        "--out",
+        fake_run.to_str().unwrap(),
+        "--resume",
+    ]);
+    assert!(
+        err.contains("optimizer") || err.contains("history"),
+        "{err}"
+    );
 }
 
 #[test]

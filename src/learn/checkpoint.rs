@@ -44,6 +44,17 @@ pub fn load_trained<M: burn::module::Module>(
     Ok((net, optim))
 }
 
+/// Loads only the weights `name.bpk` into `net` (for acting: no optimizer state).
+pub fn load_weights<M: burn::module::Module>(
+    net: M,
+    dir: &Path,
+    name: &str,
+    what: &str,
+) -> Result<M, String> {
+    net.try_load_file(dir.join(format!("{name}.bpk")))
+        .map_err(|e| format!("the checkpoint's {what} does not fit: {e}"))
+}
+
 /// Version of the checkpoint folder's format: 2 since PPO-CMA's networks are soft-clipped
 /// and its history keeps raw states and advantages (a version-1 folder would load and act
 /// wrongly, so it is refused).

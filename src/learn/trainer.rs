@@ -941,18 +941,7 @@ impl Trainer {
 
     /// Loads what [`Trainer::save`] wrote into this trainer's (same-shaped) networks.
     pub fn load(mut self, dir: &Path) -> Result<Trainer, String> {
-        let path = dir.join("trainer.ron");
-        let text = std::fs::read_to_string(&path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        self.state = ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        if self.state.norm.mean.len() != self.obs_dim {
-            return Err(format!(
-                "{}: normalisation of {} entries where the observations have {}",
-                path.display(),
-                self.state.norm.mean.len(),
-                self.obs_dim
-            ));
-        }
+        self.load_state(dir)?;
         self.policy = self.policy.load(dir)?;
         (self.value, self.value_optim) =
             load_trained(self.value, self.value_optim, dir, "value", "value network")?;
@@ -967,6 +956,38 @@ impl Trainer {
             );
         }
         Ok(self)
+    }
+
+    /// What acting needs from `dir`: the normalisation and the policy's networks. Reads
+    /// a full checkpoint or an exported policy (`agvuav export`).
+    pub fn load_for_acting(mut self, dir: &Path) -> Result<Trainer, String> {
+        self.load_state(dir)?;
+        self.policy = self.policy.load_weights(dir)?;
+        Ok(self)
+    }
+
+    /// The files [`Trainer::load_for_acting`] reads.
+    pub fn acting_files(&self) -> Vec<&'static str> {
+        let mut files = vec!["trainer.ron"];
+        files.extend_from_slice(self.policy.weight_files());
+        files
+    }
+
+    /// `trainer.ron`: counters, normalisation and RNG.
+    fn load_state(&mut self, dir: &Path) -> Result<(), String> {
+        let path = dir.join("trainer.ron");
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        self.state = ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        if self.state.norm.mean.len() != self.obs_dim {
+            return Err(format!(
+                "{}: normalisation of {} entries where the observations have {}",
+                path.display(),
+                self.state.norm.mean.len(),
+                self.obs_dim
+            ));
+        }
+        Ok(())
     }
 }
 

@@ -677,6 +677,31 @@ impl Policy {
             Policy::Ppo(p) => Policy::Ppo(Box::new(p.load(dir)?)),
         })
     }
+
+    /// The weight files acting needs (what `agvuav export` keeps), by name in the folder.
+    pub fn weight_files(&self) -> &'static [&'static str] {
+        match self {
+            Policy::Cma(_) => &["policy_mean.bpk", "policy_log_var.bpk"],
+            Policy::Ppo(_) => &["policy.bpk"],
+        }
+    }
+
+    /// Loads only the networks acting needs (no optimizer state, no PPO-CMA history):
+    /// a full checkpoint or an exported policy.
+    pub fn load_weights(self, dir: &std::path::Path) -> Result<Self, String> {
+        use super::checkpoint::load_weights;
+        Ok(match self {
+            Policy::Cma(mut p) => {
+                p.mean = load_weights(p.mean, dir, "policy_mean", "mean network")?;
+                p.log_var = load_weights(p.log_var, dir, "policy_log_var", "variance network")?;
+                Policy::Cma(p)
+            }
+            Policy::Ppo(mut p) => {
+                p.policy = load_weights(p.policy, dir, "policy", "policy")?;
+                Policy::Ppo(p)
+            }
+        })
+    }
 }
 
 /// log N(a; μ, diag c).
