@@ -416,14 +416,9 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let checkpoint = options.out.join("checkpoint");
     let env_seed = derive_seed(options.seed, 0xe4);
-    let mut trainer = Trainer::new(
-        config.clone(),
-        layout.len(),
-        ACTION_LEN,
-        expert,
-        options.seed,
-    )?;
     let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
+    let mut trainer =
+        Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed)?;
     trainer.hide_from_discriminator(&names)?;
     let (mut trainer, mut envs) = if options.resume {
         let meta = CheckpointMeta::load(&checkpoint)?;

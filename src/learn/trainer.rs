@@ -121,6 +121,10 @@ pub struct TrainConfig {
     pub gail: GailConfig,
     /// Behaviour cloning (model `bc`).
     pub bc: BcConfig,
+    /// Observation entries (by layout name, e.g. `"episode/progress"`) that no network
+    /// sees: they are normalised to 0 for the policy, the critic and the discriminator.
+    /// Empty by default (the paper's agent sees everything).
+    pub hidden_observations: Vec<String>,
 }
 
 impl Default for TrainConfig {
@@ -152,6 +156,7 @@ impl TrainConfig {
             value_minibatch: minibatch,
             checkpoint_every: 10,
             bc_pretrain_updates: 0,
+            hidden_observations: Vec::new(),
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -227,6 +232,9 @@ pub struct RunningNorm {
     pub count: f64,
     pub mean: Vec<f64>,
     pub m2: Vec<f64>,
+    /// Entries no network sees (`hidden_observations`): normalised to 0.
+    #[serde(default)]
+    pub hidden: Vec<usize>,
 }
 
 impl RunningNorm {
@@ -235,6 +243,7 @@ impl RunningNorm {
             count: 0.0,
             mean: vec![0.0; dim],
             m2: vec![0.0; dim],
+            hidden: Vec::new(),
         }
     }
 
@@ -252,6 +261,9 @@ impl RunningNorm {
         x.iter()
             .enumerate()
             .map(|(i, v)| {
+                if self.hidden.contains(&i) {
+                    return 0.0;
+                }
                 let var = if self.count > 1.0 {
                     self.m2[i] / self.count
                 } else {
@@ -474,7 +486,37 @@ impl Trainer {
         expert: ExpertData,
         seed: u64,
     ) -> Result<Trainer, String> {
-        Trainer::build(config, obs_dim, act_dim, expert, seed, true)
+        if !config.hidden_observations.is_empty() {
+            return Err(
+                "hidden_observations name layout entries: build the trainer with \
+                 Trainer::for_layout"
+                    .into(),
+            );
+        }
+        Trainer::build(config, obs_dim, act_dim, expert, seed, true, Vec::new())
+    }
+
+    /// [`Trainer::new`] for observations with these entry `names`, which resolve the
+    /// config's `hidden_observations`; an unknown name is an error.
+    pub fn for_layout(
+        config: TrainConfig,
+        names: &[String],
+        act_dim: usize,
+        expert: ExpertData,
+        seed: u64,
+    ) -> Result<Trainer, String> {
+        let hidden = config
+            .hidden_observations
+            .iter()
+            .map(|hidden| {
+                names.iter().position(|n| n == hidden).ok_or_else(|| {
+                    format!(
+                        "hidden_observations names {hidden:?}, which is not an observation entry"
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Trainer::build(config, names.len(), act_dim, expert, seed, true, hidden)
     }
 
     /// A trainer to load a checkpoint into and act with: no demonstrations needed.
@@ -483,7 +525,15 @@ impl Trainer {
         obs_dim: usize,
         act_dim: usize,
     ) -> Result<Trainer, String> {
-        Trainer::build(config, obs_dim, act_dim, ExpertData::default(), 0, false)
+        Trainer::build(
+            config,
+            obs_dim,
+            act_dim,
+            ExpertData::default(),
+            0,
+            false,
+            Vec::new(),
+        )
     }
 
     fn build(
@@ -493,6 +543,7 @@ impl Trainer {
         expert: ExpertData,
         seed: u64,
         require_demos: bool,
+        hidden_entries: Vec<usize>,
     ) -> Result<Trainer, String> {
         config.validate()?;
         let model = config.model;
@@ -530,6 +581,7 @@ impl Trainer {
             .uses_gail()
             .then(|| Discriminator::new(d, k, config.gail.clone(), &mut init, &device));
         let mut norm = RunningNorm::new(d);
+        norm.hidden = hidden_entries;
         for row in expert.obs.chunks(d) {
             norm.update(row);
         }
@@ -1011,6 +1063,41 @@ mod tests {
         // V = mean(R): the advantages are R − 2.5, as spread as R.
         let adv: Vec<f32> = returns.iter().map(|r| r - 2.5).collect();
         assert!(explained_variance_of(&adv, &returns).abs() < 1e-9);
+    }
+
+    #[test]
+    fn hidden_observations_reach_no_network() {
+        // Entry 1 ("b") hidden: the networks answer the same whatever its value, and the
+        // normaliser writes 0 there; an unknown name and the layout-less constructor are
+        // refused.
+        let names: Vec<String> = ["a", "b", "c"].iter().map(|n| n.to_string()).collect();
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            hidden_observations: vec!["b".into()],
+            ..TrainConfig::for_model(Model::PpoCma)
+        };
+        let trainer =
+            Trainer::for_layout(config.clone(), &names, 2, ExpertData::default(), 1).unwrap();
+        assert_eq!(trainer.state.norm.hidden, vec![1]);
+        // The critic (randomly initialised, unlike the policy mean's zero start).
+        let v1 = trainer.value_of(&[0.3, -4.0, 0.7]);
+        assert_eq!(v1, trainer.value_of(&[0.3, 9.0, 0.7]));
+        assert_ne!(
+            v1,
+            trainer.value_of(&[0.9, -4.0, 0.7]),
+            "a seen entry still matters"
+        );
+        assert_eq!(trainer.state.norm.normalize(&[0.3, 9.0, 0.7])[1], 0.0);
+        let unknown = TrainConfig {
+            hidden_observations: vec!["nope".into()],
+            ..config.clone()
+        };
+        let err = Trainer::for_layout(unknown, &names, 2, ExpertData::default(), 1)
+            .err()
+            .unwrap();
+        assert!(err.contains("\"nope\""), "{err}");
+        assert!(Trainer::new(config, 3, 2, ExpertData::default(), 1).is_err());
     }
 
     #[test]
