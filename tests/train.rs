@@ -466,20 +466,28 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
 }
 
 #[test]
-fn the_shipped_small_scene_policy_loads_and_collects_the_targets() {
-    // trained/small-bc: BC on 2,000 noise-injected planner episodes (docs/training.md):
-    // 0.945 over 100 unseen episodes; 1.00 on these 10.
-    let report = json(&ok(&[
-        "eval",
-        "--checkpoint",
-        "trained/small-bc",
-        "--episodes",
-        "10",
-        "--json",
-    ]));
-    assert_eq!(report["scene"], "small");
-    let completion = report["completion_rate"].as_f64().unwrap();
-    assert!(completion >= 0.9, "{report}");
+fn the_shipped_small_scene_policies_load_and_collect_the_targets() {
+    // trained/small-ppo-cma-gail: the paper's model from DAgger demos
+    // (configs/small/ppo-cma-gail-dagger.ron), 0.99 over 100 unseen episodes;
+    // trained/small-bc: BC on 2,000 noise-injected planner episodes, 0.945 (docs/training.md).
+    // Both 1.00 on these 10.
+    for (dir, model) in [
+        ("trained/small-ppo-cma-gail", "ppo-cma-gail"),
+        ("trained/small-bc", "bc"),
+    ] {
+        let report = json(&ok(&[
+            "eval",
+            "--checkpoint",
+            dir,
+            "--episodes",
+            "10",
+            "--json",
+        ]));
+        assert_eq!(report["scene"], "small");
+        assert_eq!(report["policy"], model);
+        let completion = report["completion_rate"].as_f64().unwrap();
+        assert!(completion >= 0.9, "{report}");
+    }
 }
 
 #[test]
