@@ -580,23 +580,30 @@ fn dagger_demos_are_the_policys_states_with_the_planners_labels() {
     assert_eq!(both.obs[..alone.obs.len()], alone.obs[..]);
     assert_eq!(both.actions[alone.actions.len()..], dagger.actions[..]);
     let pooled = format!("demos/planner-small.ron,{}", policy_drives.display());
-    ok(&[
-        "train",
-        "--algo",
-        "ppo-cma-gail",
-        "--scene",
-        "scenes/small.ron",
-        "--no-render",
-        "--config",
-        "configs/ci/ppo-cma-gail.ron",
-        "--demos",
-        &pooled,
-        "--steps",
-        "1024",
-        "--out",
-        dir.join("pooled").to_str().unwrap(),
-        "--json",
-    ]);
+    let train_pooled = |out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--algo",
+            "ppo-cma-gail",
+            "--scene",
+            "scenes/small.ron",
+            "--no-render",
+            "--config",
+            "configs/ci/ppo-cma-gail.ron",
+            "--demos",
+            &pooled,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        agvuav(&args)
+    };
+    let trained = train_pooled(&dir.join("pooled"), &["--steps", "1024", "--json"]);
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
     // `export` keeps what acting needs and acts the same: the PPO-CMA history and the
     // optimizer states stay behind.
     let run = dir.join("pooled");
@@ -642,21 +649,9 @@ fn dagger_demos_are_the_policys_states_with_the_planners_labels() {
         "--out",
         fake_run.join("checkpoint").to_str().unwrap(),
     ]);
-    let err = fails(&[
-        "train",
-        "--algo",
-        "ppo-cma-gail",
-        "--scene",
-        "scenes/small.ron",
-        "--no-render",
-        "--config",
-        "configs/ci/ppo-cma-gail.ron",
-        "--demos",
-        &pooled,
-        "--out",
-        fake_run.to_str().unwrap(),
-        "--resume",
-    ]);
+    let resumed = train_pooled(&fake_run, &["--resume"]);
+    assert!(!resumed.status.success());
+    let err = String::from_utf8_lossy(&resumed.stderr);
     assert!(
         err.contains("optimizer") || err.contains("history"),
         "{err}"
