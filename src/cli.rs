@@ -115,6 +115,10 @@ pub enum Command {
         /// Stop each episode after this many env steps (default: the scene's limit).
         #[arg(long)]
         max_episode_steps: Option<u32>,
+        /// Write only the decision steps (a fifth of the file at period 5): enough for
+        /// training, not for `replay`.
+        #[arg(long)]
+        decisions_only: bool,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// The demo file to write (omit to only print the statistics).
@@ -410,6 +414,13 @@ pub fn run(cli: Cli) -> ExitCode {
         }
         Some(Command::Replay { file, scene, speed, view }) => {
             crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).and_then(|demo| {
+                if demo.header.decisions_only {
+                    return Err(format!(
+                        "error: {} holds only the decision steps (expert --decisions-only): it trains, \
+                         but replay needs every step; record it without --decisions-only to watch it",
+                        file.display()
+                    ));
+                }
                 let scene = scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", demo.header.scene)));
                 let mut args = WindowArgs::drive(&scene, demo.header.seed, view);
                 args.replay = Some((demo, speed));
@@ -445,8 +456,8 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Expert { scene, steps, episodes, decision_period, noise, dagger, beta, max_episode_steps, seed, out, json }) => load_scene(&scene).and_then(|scene| {
-            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps };
+        Some(Command::Expert { scene, steps, episodes, decision_period, noise, dagger, beta, max_episode_steps, decisions_only, seed, out, json }) => load_scene(&scene).and_then(|scene| {
+            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only };
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let policy = dagger
                 .map(|dir| crate::train::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))

@@ -45,6 +45,10 @@ pub struct DemoHeader {
     /// files written before this field existed and for manual driving.
     #[serde(default = "one")]
     pub decision_period: u32,
+    /// Only the decision steps (and each episode's last step) are stored: a fifth of the
+    /// file at period 5, enough for learning, not for `replay`, which repeats every step.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub decisions_only: bool,
 }
 
 fn one() -> u32 {
@@ -65,6 +69,7 @@ impl DemoHeader {
             date: utc_now_iso8601(),
             source: source.to_string(),
             decision_period: 1,
+            decisions_only: false,
         }
     }
 }

@@ -481,6 +481,9 @@ pub struct ExpertRun {
     /// cloned policy drifts into; the demo keeps its clean choice as each step's label.
     /// 0: no noise.
     pub noise: f32,
+    /// Write only the decision steps and each episode's last step (a fifth of the file
+    /// at period 5; `replay` refuses such a demo).
+    pub decisions_only: bool,
     /// Stop an episode after this many env steps (a DAgger policy that is stuck would
     /// otherwise fill the demo with one place); `None`: the scene's limit.
     pub max_episode_steps: Option<u32>,
@@ -521,6 +524,7 @@ pub fn run_expert(
             };
             let mut header = DemoHeader::new(&scene, seed, source);
             header.decision_period = period;
+            header.decisions_only = run.decisions_only;
             Some(DemoWriter::create(path, &header)?)
         }
         None => None,
@@ -568,7 +572,16 @@ pub fn run_expert(
             }
         }
         let t = env.step_in_place(action);
-        if let Some(w) = writer.as_mut() {
+        let cut = !(t.terminated || t.truncated)
+            && run
+                .max_episode_steps
+                .is_some_and(|cap| env.episode().step >= cap);
+        let kept = !run.decisions_only
+            || step_in_episode.is_multiple_of(period)
+            || t.terminated
+            || t.truncated
+            || cut;
+        if let Some(w) = writer.as_mut().filter(|_| kept) {
             w.step(&DemoStep {
                 episode: stats.episodes - 1,
                 step: step_in_episode,
@@ -589,10 +602,7 @@ pub fn run_expert(
             returns += t.episode.episode_return;
             lengths += f64::from(t.episode.step);
             need_reset = true;
-        } else if run
-            .max_episode_steps
-            .is_some_and(|cap| env.episode().step >= cap)
-        {
+        } else if cut {
             stats.cut_episodes += 1;
             need_reset = true;
         }

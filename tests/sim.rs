@@ -611,6 +611,7 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
         decision_period: 1,
         noise: 0.0,
         max_episode_steps: None,
+        decisions_only: false,
     };
     run_expert(s, run, 3, Some(&path), None).unwrap();
     let bytes = std::fs::read(&path).unwrap();
@@ -680,6 +681,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
         decision_period: 5,
         noise: 0.3,
         max_episode_steps: None,
+        decisions_only: false,
     };
     let stats = run_expert(s.clone(), run, 4, Some(&path), None).unwrap();
     assert_eq!(stats.finished_episodes, 2);
@@ -700,6 +702,27 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
     let decisions: Vec<&DemoStep> = demo.steps.iter().filter(|st| st.step % 5 == 0).collect();
     assert_eq!(expert.actions.len(), 3 * decisions.len());
     assert_eq!(&expert.actions[..3], &decisions[0].label.unwrap()[..]);
+    // Decisions only: the same pairs for the learners from a fifth of the file, every
+    // episode's last step kept.
+    let compact = temp("compact.ron");
+    let compact_run = ExpertRun {
+        decisions_only: true,
+        ..run
+    };
+    run_expert(s.clone(), compact_run, 4, Some(&compact), None).unwrap();
+    let small = Demo::load(&compact).unwrap();
+    assert!(small.header.decisions_only);
+    let layout = ObsLayout::for_scene(&s);
+    assert_eq!(
+        agvuav::train::load_expert(&compact, &layout).unwrap(),
+        expert
+    );
+    assert_eq!(
+        small.steps.iter().filter(|st| st.terminated).count(),
+        demo.steps.iter().filter(|st| st.terminated).count()
+    );
+    let sizes = [&path, &compact].map(|p| std::fs::metadata(p).unwrap().len());
+    assert!(sizes[1] * 4 < sizes[0], "{sizes:?}");
     // Without noise the file has no labels and reads as before.
     let clean = temp("clean.ron");
     let run = ExpertRun { noise: 0.0, ..run };

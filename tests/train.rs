@@ -546,6 +546,20 @@ fn dagger_demos_are_the_policys_states_with_the_planners_labels() {
     // β = 1: the planner executes every decision itself, so action = label everywhere.
     let (_, text) = demo("planner.ron", "1");
     assert!(steps(&text).iter().all(|(a, l)| a == l));
+    // A decisions-only demo trains but is refused by replay, which needs every step.
+    let compact = dir.join("compact.ron");
+    ok(&[
+        "expert",
+        "--scene",
+        "scenes/small.ron",
+        "--episodes",
+        "1",
+        "--decisions-only",
+        "--out",
+        compact.to_str().unwrap(),
+    ]);
+    let err = fails(&["replay", compact.to_str().unwrap()]);
+    assert!(err.contains("only the decision steps"), "{err}");
     // DAgger states alone are refused; pooled with a planner demo they train.
     let err = fails(&[
         "train",
