@@ -466,7 +466,7 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
 }
 
 #[test]
-fn the_shipped_small_scene_policies_load_and_collect_the_targets() {
+fn the_shipped_policies_load_and_collect_the_targets() {
     // trained/small-ppo-cma-gail: the paper's model from DAgger demos
     // (configs/small/ppo-cma-gail-dagger.ron), 0.99 over 100 unseen episodes;
     // trained/small-bc: BC on 2,000 noise-injected planner episodes, 0.945 (docs/training.md).
@@ -488,6 +488,23 @@ fn the_shipped_small_scene_policies_load_and_collect_the_targets() {
         let completion = report["completion_rate"].as_f64().unwrap();
         assert!(completion >= 0.9, "{report}");
     }
+    // trained/warehouse-bc-dagger2: the paper scene's DAgger clone, 0.733 over 20 unseen
+    // episodes from seed 1000; the first 3 complete (about 2,100 steps each).
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        "trained/warehouse-bc-dagger2",
+        "--episodes",
+        "3",
+        "--seed",
+        "1000",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "warehouse");
+    assert!(
+        report["completion_rate"].as_f64().unwrap() >= 0.6,
+        "{report}"
+    );
 }
 
 #[test]
