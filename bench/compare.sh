@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # One PPO-CMA iteration at the paper's sizes, burn (agvuav bench learn, release) against
 # PyTorch on the CPU (bench/ppo_cma_iteration.py), side by side. Needs torch:
-# PYTHON=/path/to/python-with-torch bench/compare.sh [--hidden 512 512 512]
+# PYTHON=/path/to/python-with-torch bench/compare.sh [--hidden 512 512 512] [--activation leaky-relu]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/agvuav/target}"
-cargo build --release --locked --quiet
+cargo build --release --locked --quiet --no-default-features
 burn=$("$CARGO_TARGET_DIR/release/agvuav" bench learn --json "$@")
 torch=$("${PYTHON:-python3}" bench/ppo_cma_iteration.py "$@")
 python3 - "$burn" "$torch" <<'PY'

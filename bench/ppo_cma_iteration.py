@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """One PPO-CMA iteration in PyTorch on the CPU, the same work `agvuav bench learn` times:
-policy mean and log-variance networks and a value network (tanh MLPs, 3 x 512 by default),
+policy mean and log-variance networks and a value network (tanh MLPs, 3 x 512 by default;
+`--activation leaky-relu` for ppocma's leaky ReLU, slope 0.1),
 N = 4,096 samples of 220 observations and 3 actions, minibatch 512, K = 100 Adam updates
 per network (variance first with the mean detached, then the mean with the variance
 detached and mirrored negative-advantage actions), sigmoid soft clips on the mean and the
 log-variance as in ppocma, inference on all N samples. Prints one JSON object with samples_per_s.
 
-    python3 bench/ppo_cma_iteration.py [--hidden 512 512 512] [--samples 4096]
+    python3 bench/ppo_cma_iteration.py [--hidden 512 512 512] [--samples 4096] [--activation tanh]
 
 Needs torch from PyPI (`pip install torch`); bench/compare.sh runs both sides.
 """
@@ -18,10 +19,11 @@ import time
 import torch
 
 
-def mlp(inputs, hidden, outputs):
+def mlp(inputs, hidden, outputs, activation="tanh"):
     layers, width = [], inputs
     for h in hidden:
-        layers += [torch.nn.Linear(width, h), torch.nn.Tanh()]
+        nonlinearity = torch.nn.Tanh() if activation == "tanh" else torch.nn.LeakyReLU(0.1)
+        layers += [torch.nn.Linear(width, h), nonlinearity]
         width = h
     layers.append(torch.nn.Linear(width, outputs))
     return torch.nn.Sequential(*layers)
@@ -32,11 +34,13 @@ def main():
     parser.add_argument("--hidden", type=int, nargs="+", default=[512, 512, 512])
     parser.add_argument("--samples", type=int, default=4096)
     parser.add_argument("--obs", type=int, default=220)
+    parser.add_argument("--activation", choices=["tanh", "leaky-relu"], default="tanh")
     args = parser.parse_args()
     torch.set_num_threads(os.cpu_count() or 1)
     torch.manual_seed(0)
     n, d, k, minibatch, updates = args.samples, args.obs, 3, 512, 100
-    mean, log_var, value = mlp(d, args.hidden, k), mlp(d, args.hidden, k), mlp(d, args.hidden, 1)
+    act = args.activation
+    mean, log_var, value = mlp(d, args.hidden, k, act), mlp(d, args.hidden, k, act), mlp(d, args.hidden, 1, act)
     adam = lambda net: torch.optim.Adam(net.parameters(), lr=5e-4)
     mean_opt, var_opt, value_opt = adam(mean), adam(log_var), adam(value)
     obs = torch.rand(n, d) * 2 - 1

@@ -17,16 +17,53 @@ pub struct EnvBench {
     pub single_env_steps_per_s: f64,
     pub envs: usize,
     pub threads: usize,
+    /// Env steps per action of the vectorized figures (the trainer's decision period).
+    pub period: u32,
+    /// `envs` envs stepped in parallel on all `threads`, each holding its action for
+    /// `period` steps, as the trainer steps them.
     pub vectorized_steps_per_s: f64,
+    /// The same `envs` envs on one thread: what the parallel figure scales from (16 worlds
+    /// do not fit one core's cache as one does, so this is below the single-env figure).
+    pub one_thread_same_envs_steps_per_s: f64,
+    /// `vectorized_steps_per_s / one_thread_same_envs_steps_per_s`.
+    pub parallel_scaling: f64,
+    /// One env per thread on `threads` plain threads that never synchronise: the ceiling
+    /// the vectorized figure can reach on this machine.
+    pub independent_threads_steps_per_s: f64,
 }
 
-/// Measures for about `seconds` each: one env alone, then `envs` envs in parallel.
-pub fn bench_env(scene: Arc<Scene>, envs: usize, seconds: f64) -> EnvBench {
+/// Measures for about `seconds` each: one env alone, `envs` envs in parallel, the same
+/// envs on one thread, and one env per thread without synchronisation.
+pub fn bench_env(scene: Arc<Scene>, envs: usize, period: u32, seconds: f64) -> EnvBench {
     let budget = Duration::from_secs_f64(seconds);
-    let mut actions = PolicyActions::new(Policy::Random, 1);
-
     let mut env = Env::new(scene.clone());
-    env.reset_in_place(0);
+    let single = single_env(&mut env, 1, budget);
+    let vectorized = vectorized_rate(&scene, envs, period, budget);
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("a one-thread pool")
+        .install(|| vectorized_rate(&scene, envs, period, budget));
+    let threads = rayon::current_num_threads();
+    EnvBench {
+        scene: scene.name.clone(),
+        obs_len: env.layout().len(),
+        seconds_each: seconds,
+        single_env_steps_per_s: single,
+        envs,
+        threads,
+        period,
+        vectorized_steps_per_s: vectorized,
+        one_thread_same_envs_steps_per_s: one_thread,
+        parallel_scaling: vectorized / one_thread,
+        independent_threads_steps_per_s: independent_threads(&scene, threads, budget),
+    }
+}
+
+/// Steps per second of `env` alone under random actions drawn from `seed`.
+fn single_env(env: &mut Env, seed: u64, budget: Duration) -> f64 {
+    let mut actions = PolicyActions::new(Policy::Random, seed);
+    env.reset_in_place(seed);
     let (mut steps, mut episode) = (0u64, 0u64);
     let start = Instant::now();
     while start.elapsed() < budget {
@@ -39,34 +76,50 @@ pub fn bench_env(scene: Arc<Scene>, envs: usize, seconds: f64) -> EnvBench {
         }
         steps += 100;
     }
-    let single = steps as f64 / start.elapsed().as_secs_f64();
+    steps as f64 / start.elapsed().as_secs_f64()
+}
 
+/// Steps per second of a [`VecEnv`] of `envs` on the current rayon pool.
+fn vectorized_rate(scene: &Arc<Scene>, envs: usize, period: u32, budget: Duration) -> f64 {
+    let mut actions = PolicyActions::new(Policy::Random, 1);
     let mut vec_env = VecEnv::new(scene.clone(), envs, 2);
     vec_env.reset();
     let mut batch = vec![[0.0f32; 3]; envs];
     // The loop runs on a rayon worker, as a trainer's does: each step's fork-join then
     // takes the pool's fast path instead of waking it from outside.
-    let vectorized = rayon::scope(|_| {
+    rayon::scope(|_| {
         let mut vec_steps = 0u64;
         let start = Instant::now();
         while start.elapsed() < budget {
             for _ in 0..20 {
                 batch.iter_mut().for_each(|a| *a = actions.action());
-                vec_env.step(&batch);
+                let taken: u32 = vec_env
+                    .step_repeated(&batch, period)
+                    .iter()
+                    .map(|(_, n)| n)
+                    .sum();
+                vec_steps += taken as u64;
             }
-            vec_steps += 20 * envs as u64;
         }
         vec_steps as f64 / start.elapsed().as_secs_f64()
+    })
+}
+
+/// Steps per second, summed, of `threads` threads each stepping its own env.
+fn independent_threads(scene: &Arc<Scene>, threads: usize, budget: Duration) -> f64 {
+    let totals: Vec<f64> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let scene = scene.clone();
+                s.spawn(move || single_env(&mut Env::new(scene), 7 + t as u64, budget))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("bench thread"))
+            .collect()
     });
-    EnvBench {
-        scene: scene.name.clone(),
-        obs_len: env.layout().len(),
-        seconds_each: seconds,
-        single_env_steps_per_s: single,
-        envs,
-        threads: rayon::current_num_threads(),
-        vectorized_steps_per_s: vectorized,
-    }
+    totals.iter().sum()
 }
 
 /// What one PPO-CMA iteration at the paper's sizes costs (`agvuav bench learn`).
@@ -74,6 +127,7 @@ pub fn bench_env(scene: Arc<Scene>, envs: usize, seconds: f64) -> EnvBench {
 pub struct LearnBench {
     pub obs_dim: usize,
     pub hidden: Vec<usize>,
+    pub activation: crate::learn::nets::Activation,
     pub samples: usize,
     pub minibatch: usize,
     pub updates_per_network: usize,
@@ -90,7 +144,12 @@ pub struct LearnBench {
 /// Times one PPO-CMA iteration at the paper's sizes (3 × 512 policy and value networks,
 /// N = 4,096 samples, minibatch 512, K = 100 updates per network) on random data shaped
 /// like the warehouse's (220 observations, 3 actions).
-pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBench {
+pub fn bench_learn(
+    hidden: &[usize],
+    samples: usize,
+    obs_dim: usize,
+    activation: crate::learn::nets::Activation,
+) -> LearnBench {
     use crate::learn::nets::{Mlp, regress};
     use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
     use crate::rng::Rng;
@@ -100,8 +159,9 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     let k = 3;
     let config = CmaConfig::default();
     let (minibatch, updates) = (config.minibatch, config.updates_per_iteration);
-    let mean = Mlp::new(obs_dim, hidden, k, &mut Rng::new(1), &device);
-    let log_var = Mlp::new(obs_dim, hidden, k, &mut Rng::new(2), &device);
+    let mean = Mlp::new(obs_dim, hidden, k, &mut Rng::new(1), &device).with_activation(activation);
+    let log_var =
+        Mlp::new(obs_dim, hidden, k, &mut Rng::new(2), &device).with_activation(activation);
     let mut policy =
         CmaPolicy::new(mean, log_var, 1.0, config, &device).starting_at(&[0.0; 3], 1.0);
     let mut rng = Rng::new(3);
@@ -130,7 +190,7 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     policy.update(&batch, &|rows| rows.to_vec(), &mut rng);
     let policy_update_s = start.elapsed().as_secs_f64();
 
-    let value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device);
+    let value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device).with_activation(activation);
     let mut optim = AdamConfig::new().init();
     let returns: Vec<f32> = (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let start = Instant::now();
@@ -141,6 +201,7 @@ pub fn bench_learn(hidden: &[usize], samples: usize, obs_dim: usize) -> LearnBen
     LearnBench {
         obs_dim,
         hidden: hidden.to_vec(),
+        activation,
         samples,
         minibatch,
         updates_per_network: updates,
@@ -158,6 +219,7 @@ pub struct TrainBench {
     pub model: String,
     pub scene: String,
     pub hidden: Vec<usize>,
+    pub activation: crate::learn::nets::Activation,
     pub envs: usize,
     pub decision_period: u32,
     pub samples_per_iteration: usize,
@@ -183,10 +245,12 @@ pub fn bench_train(
     hidden: &[usize],
     iterations: usize,
     decision_period: Option<u32>,
+    activation: crate::learn::nets::Activation,
     expert: crate::learn::trainer::ExpertData,
 ) -> Result<TrainBench, String> {
     use crate::learn::trainer::{TrainConfig, Trainer};
     let mut config = TrainConfig::for_model(model);
+    config.activation = activation;
     config.policy_hidden = hidden.to_vec();
     config.value_hidden = hidden.to_vec();
     if let Some(period) = decision_period {
@@ -211,6 +275,7 @@ pub fn bench_train(
         model: model.name().into(),
         scene: scene.name.clone(),
         hidden: hidden.to_vec(),
+        activation,
         envs: config.envs,
         decision_period: config.decision_period,
         samples_per_iteration: config.samples_per_iteration,

@@ -287,6 +287,9 @@ pub enum BenchCommand {
         hidden: Vec<usize>,
         #[arg(long, default_value_t = 4096)]
         samples: usize,
+        /// Hidden-layer nonlinearity (bench/ppo_cma_iteration.py takes the same flag).
+        #[arg(long, value_enum, default_value = "tanh")]
+        activation: ActivationArg,
         #[arg(long)]
         json: bool,
     },
@@ -304,6 +307,9 @@ pub enum BenchCommand {
         /// Env steps per decision (default: the config's, 5).
         #[arg(long)]
         decision_period: Option<u32>,
+        /// Hidden-layer nonlinearity of every network.
+        #[arg(long, value_enum, default_value = "tanh")]
+        activation: ActivationArg,
         #[arg(long)]
         json: bool,
     },
@@ -311,15 +317,35 @@ pub enum BenchCommand {
     Env {
         #[arg(long, default_value = DEFAULT_SCENE)]
         scene: PathBuf,
-        /// Parallel instances (default: one per core).
+        /// Parallel instances (default: the trainer's, 16).
         #[arg(long)]
         envs: Option<usize>,
+        /// Steps each action is held in the vectorized figures (default: the trainer's
+        /// decision period, 5; 1 measures a fork-join per env step).
+        #[arg(long)]
+        period: Option<u32>,
         /// Seconds to measure each figure.
         #[arg(long, default_value_t = 5.0)]
         seconds: f64,
         #[arg(long)]
         json: bool,
     },
+}
+
+/// `--activation` of the benches: the config's `activation` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ActivationArg {
+    Tanh,
+    LeakyRelu,
+}
+
+impl From<ActivationArg> for crate::learn::nets::Activation {
+    fn from(a: ActivationArg) -> Self {
+        match a {
+            ActivationArg::Tanh => Self::Tanh,
+            ActivationArg::LeakyRelu => Self::LeakyRelu,
+        }
+    }
 }
 
 /// The gym ports.
@@ -689,8 +715,8 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }
-        Some(Command::Bench { what: BenchCommand::Learn { hidden, samples, json } }) => {
-            let b = crate::bench::bench_learn(&hidden, samples, 220);
+        Some(Command::Bench { what: BenchCommand::Learn { hidden, samples, activation, json } }) => {
+            let b = crate::bench::bench_learn(&hidden, samples, 220, activation.into());
             if json {
                 println!("{}", serde_json::to_string(&b).expect("bench serialises"));
             } else {
@@ -709,7 +735,7 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }
-        Some(Command::Bench { what: BenchCommand::Train { algo, scene, hidden, iterations, decision_period, json } }) => (|| {
+        Some(Command::Bench { what: BenchCommand::Train { algo, scene, hidden, iterations, decision_period, activation, json } }) => (|| {
             let scene = load_scene(&scene)?;
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let demos = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
@@ -718,7 +744,7 @@ pub fn run(cli: Cli) -> ExitCode {
             } else {
                 crate::learn::trainer::ExpertData::default()
             };
-            let b = crate::bench::bench_train(scene, algo, &hidden, iterations, decision_period, expert).map_err(|e| format!("error: {e}"))?;
+            let b = crate::bench::bench_train(scene, algo, &hidden, iterations, decision_period, activation.into(), expert).map_err(|e| format!("error: {e}"))?;
             if json {
                 println!("{}", serde_json::to_string(&b).expect("bench serialises"));
             } else {
@@ -731,16 +757,21 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         })(),
-        Some(Command::Bench { what: BenchCommand::Env { scene, envs, seconds, json } }) => {
+        Some(Command::Bench { what: BenchCommand::Env { scene, envs, period, seconds, json } }) => {
             load_scene(&scene).map(|scene| {
-                let envs = envs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-                let b = bench_env(scene, envs.max(1), seconds);
+                let defaults = crate::learn::trainer::TrainConfig::default();
+                let envs = envs.unwrap_or(defaults.envs);
+                let period = period.unwrap_or(defaults.decision_period).max(1);
+                let b = bench_env(scene, envs.max(1), period, seconds);
                 if json {
                     println!("{}", serde_json::to_string(&b).expect("bench serialises"));
                 } else {
                     println!(
-                        "scene {} (obs {}): single env {:.0} steps/s; {} envs on {} threads {:.0} steps/s",
-                        b.scene, b.obs_len, b.single_env_steps_per_s, b.envs, b.threads, b.vectorized_steps_per_s
+                        "scene {} (obs {}): single env {:.0} steps/s; {} envs on {} threads, period {}: {:.0} steps/s \
+                         ({:.2}x the same envs on one thread, {:.0}); one env per thread, unsynchronised: {:.0} steps/s",
+                        b.scene, b.obs_len, b.single_env_steps_per_s, b.envs, b.threads, b.period,
+                        b.vectorized_steps_per_s, b.parallel_scaling, b.one_thread_same_envs_steps_per_s,
+                        b.independent_threads_steps_per_s
                     );
                 }
             })

@@ -310,6 +310,53 @@ fn the_vectorized_env_steps_each_instance_as_a_lone_env_would() {
     }
 }
 
+/// `step_repeated` skips the sensors inside a decision period: the observations it gives
+/// (at the period's end, and where an episode ends inside one) and the rewards must be those
+/// of a lone env sensing every step. Short episodes make some end mid-period.
+#[test]
+fn held_actions_skip_the_sensors_yet_observe_what_a_lone_env_does() {
+    let mut short = scene("small.ron");
+    short.episode.max_steps = 23;
+    let s = Arc::new(short);
+    let (n, period) = (2, 5);
+    let mut vec_env = VecEnv::new(s.clone(), n, 4);
+    vec_env.reset();
+    let mut lone: Vec<Env> = (0..n).map(|_| Env::new(s.clone())).collect();
+    let mut episodes = vec![0u64; n];
+    let seed =
+        |i: usize, e: u64| agvuav::rng::derive_seed(agvuav::rng::derive_seed(4, i as u64), e);
+    for (i, env) in lone.iter_mut().enumerate() {
+        env.reset(seed(i, 0));
+    }
+    let mut rng = Rng::new(2);
+    let mut ended_inside = 0;
+    for _ in 0..40 {
+        let actions: Vec<[f32; 3]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
+            .collect();
+        let out = vec_env.step_repeated(&actions, period).to_vec();
+        for i in 0..n {
+            let (mut reward, mut last) = (0.0, None);
+            for _ in 0..out[i].1 {
+                let t = lone[i].step(actions[i]);
+                reward += t.reward;
+                last = Some(t);
+            }
+            let last = last.unwrap();
+            assert!((out[i].0.reward - reward).abs() < 1e-5);
+            if last.terminated || last.truncated {
+                ended_inside += u32::from(out[i].1 < period);
+                assert_eq!(vec_env.final_observation(i), Some(&last.obs[..]));
+                episodes[i] += 1;
+                lone[i].reset(seed(i, episodes[i]));
+            }
+            let row = &vec_env.observations()[i * vec_env.obs_len()..(i + 1) * vec_env.obs_len()];
+            assert_eq!(row, lone[i].observation());
+        }
+    }
+    assert!(ended_inside > 0, "no episode ended inside a period");
+}
+
 #[test]
 fn the_observation_matches_its_documented_layout() {
     for name in ["small.ron", "warehouse.ron"] {
@@ -508,10 +555,21 @@ fn cli_rollout_and_bench_print_the_documented_json() {
         "0.2",
         "--json",
     ]);
-    for key in ["single_env_steps_per_s", "vectorized_steps_per_s", "envs"] {
+    for key in [
+        "single_env_steps_per_s",
+        "vectorized_steps_per_s",
+        "one_thread_same_envs_steps_per_s",
+        "parallel_scaling",
+        "independent_threads_steps_per_s",
+        "envs",
+    ] {
         assert!(b.get(key).is_some(), "bench env --json lacks {key}: {b}");
     }
     assert!(b["vectorized_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(
+        b["period"], 5,
+        "the trainer's decision period by default: {b}"
+    );
 
     let bad = std::process::Command::new(bin)
         .args(["rollout", "--scene", "no/such.ron"])

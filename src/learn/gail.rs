@@ -113,6 +113,12 @@ impl Discriminator {
         }
     }
 
+    /// The same discriminator with another hidden-layer nonlinearity.
+    pub fn with_activation(mut self, activation: crate::learn::nets::Activation) -> Self {
+        self.net = self.net.with_activation(activation);
+        self
+    }
+
     /// Hides observation entries `indices` from the discriminator (they read as 0).
     pub fn mask_entries(&mut self, indices: &[usize]) {
         self.masked = indices.to_vec();

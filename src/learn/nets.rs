@@ -1,16 +1,61 @@
-//! Networks: tanh MLPs, and the diagonal-Gaussian policy heads built from them.
+//! Networks: MLPs (tanh or leaky-ReLU hidden layers), and the regression helpers built
+//! on them.
 
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
-use burn::tensor::activation::tanh;
+use burn::tensor::activation::{relu, tanh};
+use serde::{Deserialize, Serialize};
 
-/// A multilayer perceptron with tanh between layers and a linear output.
+/// The hidden layers' nonlinearity. `Tanh` is this project's first choice and the default
+/// (every config and checkpoint without the field); `LeakyRelu` is ppocma's (`MLP.py`,
+/// `tf.nn.leaky_relu(h, alpha=0.1)`), and about twice as fast on the CPU here because
+/// burn's `flex` backend evaluates `tanh` one scalar at a time (docs/learning.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Activation {
+    #[default]
+    Tanh,
+    LeakyRelu,
+}
+
+/// ppocma's leaky-ReLU slope for negative inputs.
+pub const LEAKY_RELU_SLOPE: f64 = 0.1;
+
+impl Activation {
+    pub fn apply(self, x: Tensor<2>) -> Tensor<2> {
+        match self {
+            Activation::Tanh => tanh(x),
+            // `(1 − s)·relu(x) + s·x`: the same function as burn's `leaky_relu`, whose
+            // `mask_where` form took 27 % of an update here (a profile of `bench learn`);
+            // relu and scalar products are single SIMD passes forward and backward.
+            Activation::LeakyRelu => {
+                relu(x.clone()) * (1.0 - LEAKY_RELU_SLOPE) + x * LEAKY_RELU_SLOPE
+            }
+        }
+    }
+
+    /// The derivative at the pre-activation, written in terms of the layer's output `h`
+    /// (both nonlinearities are monotone, so the output determines it): `1 − h²` for
+    /// tanh, `1` or the slope for leaky ReLU (a constant, so its own gradient is zero).
+    fn derivative_from_output(self, h: &Tensor<2>) -> Tensor<2> {
+        match self {
+            Activation::Tanh => h.clone().powf_scalar(2.0).neg() + 1.0,
+            Activation::LeakyRelu => {
+                let negative = h.clone().detach().lower_elem(0.0).float();
+                negative * (LEAKY_RELU_SLOPE - 1.0) + 1.0
+            }
+        }
+    }
+}
+
+/// A multilayer perceptron with `activation` between layers and a linear output.
 #[derive(Module, Debug)]
 pub struct Mlp {
     layers: Vec<Linear>,
+    #[module(skip)]
+    activation: Activation,
 }
 
 impl Mlp {
@@ -48,7 +93,20 @@ impl Mlp {
                 layer
             })
             .collect();
-        Mlp { layers }
+        Mlp {
+            layers,
+            activation: Activation::Tanh,
+        }
+    }
+
+    /// The same network with another hidden-layer nonlinearity (the weights are kept).
+    pub fn with_activation(mut self, activation: Activation) -> Self {
+        self.activation = activation;
+        self
+    }
+
+    pub fn activation(&self) -> Activation {
+        self.activation
     }
 
     /// Sets the output layer to zero weights and the given bias, so the network starts at
@@ -75,7 +133,7 @@ impl Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(x);
             if i + 1 < n {
-                x = tanh(x);
+                x = self.activation.apply(x);
             }
         }
         x
@@ -85,8 +143,9 @@ impl Mlp {
 impl Mlp {
     /// The network's output (one column) and its gradient with respect to the input, per
     /// row, built from tensor operations so autodiff can differentiate it again (GAIL's
-    /// gradient penalty). For `h_i = tanh(h_{i−1} W_i + b_i)`, the backward pass is
-    /// `g ← (g ⊙ (1 − h_i²)) W_iᵀ`, starting from the output layer's weights.
+    /// gradient penalty). For `h_i = f(h_{i−1} W_i + b_i)`, the backward pass is
+    /// `g ← (g ⊙ f′) W_iᵀ`, starting from the output layer's weights (`f′ = 1 − h_i²` for
+    /// tanh).
     pub fn forward_with_input_gradient(&self, x: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
         let rows = x.dims()[0];
         let n = self.layers.len();
@@ -95,7 +154,7 @@ impl Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             h = layer.forward(h);
             if i + 1 < n {
-                h = tanh(h);
+                h = self.activation.apply(h);
                 hidden.push(h.clone());
             }
         }
@@ -108,8 +167,7 @@ impl Mlp {
         let device = out_weight.device();
         let mut g = Tensor::<2>::ones([rows, 1], &device).matmul(out_weight.transpose());
         for i in (0..n - 1).rev() {
-            let h = &hidden[i];
-            g = g * (h.clone().powf_scalar(2.0).neg() + 1.0);
+            g = g * self.activation.derivative_from_output(&hidden[i]);
             g = g.matmul(self.layers[i].weight.val().transpose());
         }
         (h, g)
@@ -185,22 +243,59 @@ mod tests {
     #[test]
     fn the_input_gradient_matches_finite_differences() {
         let device = crate::learn::device();
-        let net = Mlp::new(3, &[5, 4], 1, &mut Rng::new(1), &device);
-        let x = [0.3f32, -0.7, 1.1];
-        let (out, grad) = net.forward_with_input_gradient(tensor2(&x, 1, 3, &device));
-        let at = |x: &[f32]| values(net.forward(tensor2(x, 1, 3, &device)))[0];
-        assert!((values(out)[0] - at(&x)).abs() < 1e-6);
-        let grad = values(grad);
-        for j in 0..3 {
-            let (mut hi, mut lo) = (x, x);
-            hi[j] += 1e-3;
-            lo[j] -= 1e-3;
-            let numeric = (at(&hi) - at(&lo)) / 2e-3;
-            assert!(
-                (grad[j] - numeric).abs() < 1e-3,
-                "∂/∂x{j}: {} vs {numeric}",
-                grad[j]
-            );
+        for activation in [Activation::Tanh, Activation::LeakyRelu] {
+            let net =
+                Mlp::new(3, &[5, 4], 1, &mut Rng::new(1), &device).with_activation(activation);
+            let x = [0.3f32, -0.7, 1.1];
+            let (out, grad) = net.forward_with_input_gradient(tensor2(&x, 1, 3, &device));
+            let at = |x: &[f32]| values(net.forward(tensor2(x, 1, 3, &device)))[0];
+            assert!((values(out)[0] - at(&x)).abs() < 1e-6);
+            let grad = values(grad);
+            for j in 0..3 {
+                let (mut hi, mut lo) = (x, x);
+                hi[j] += 1e-3;
+                lo[j] -= 1e-3;
+                let numeric = (at(&hi) - at(&lo)) / 2e-3;
+                assert!(
+                    (grad[j] - numeric).abs() < 1e-3,
+                    "{activation:?} ∂/∂x{j}: {} vs {numeric}",
+                    grad[j]
+                );
+            }
         }
+    }
+
+    #[test]
+    fn leaky_relu_is_ppocmas_and_tanh_stays_the_default() {
+        let device = crate::learn::device();
+        let x = tensor2(&[-2.0, -0.5, 0.0, 1.5], 1, 4, &device);
+        let y = values(Activation::LeakyRelu.apply(x.clone()));
+        for (got, want) in y.iter().zip([-0.2f32, -0.05, 0.0, 1.5]) {
+            assert!((got - want).abs() < 1e-6, "{y:?}");
+        }
+        let t = values(Activation::Tanh.apply(x));
+        assert!((t[0] - (-2.0f32).tanh()).abs() < 1e-6 && (t[3] - 1.5f32.tanh()).abs() < 1e-6);
+        let net = Mlp::new(2, &[3], 1, &mut Rng::new(1), &device);
+        assert_eq!(net.activation(), Activation::Tanh);
+        // A one-hidden-unit network by hand: out = w2 · f(w1 · x + b1) + b2.
+        let net = net.with_activation(Activation::LeakyRelu);
+        let layers = &net.layers;
+        let (w1, b1) = (
+            values(layers[0].weight.val()),
+            values(layers[0].bias.clone().unwrap().val()),
+        );
+        let (w2, b2) = (
+            values(layers[1].weight.val()),
+            values(layers[1].bias.clone().unwrap().val()),
+        );
+        let input = [0.7f32, -1.3];
+        let mut expected = b2[0];
+        for u in 0..3 {
+            let pre = input[0] * w1[u] + input[1] * w1[3 + u] + b1[u];
+            let act = if pre >= 0.0 { pre } else { 0.1 * pre };
+            expected += act * w2[u];
+        }
+        let got = values(net.forward(tensor2(&input, 1, 2, &device)))[0];
+        assert!((got - expected).abs() < 1e-5, "{got} vs {expected}");
     }
 }

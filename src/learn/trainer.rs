@@ -18,7 +18,7 @@ use super::bc::BcConfig;
 use super::checkpoint::{load_trained, save_trained};
 use super::gae::{GaeStep, gae, scale_by_std};
 use super::gail::{Discriminator, DiscriminatorStats, GailConfig, Pairs, absorbing_bonus};
-use super::nets::{Mlp, regress, tensor2, values};
+use super::nets::{Activation, Mlp, regress, tensor2, values};
 use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::rng::Rng;
 use burn::optim::{AdamConfig, ModuleOptimizer};
@@ -125,6 +125,9 @@ pub struct TrainConfig {
     /// sees: they are normalised to 0 for the policy, the critic and the discriminator.
     /// Empty by default (the paper's agent sees everything).
     pub hidden_observations: Vec<String>,
+    /// Every network's hidden-layer nonlinearity (policy, critic, discriminator): `Tanh`
+    /// (default) or `LeakyRelu` (ppocma's, slope 0.1, faster here).
+    pub activation: Activation,
 }
 
 impl Default for TrainConfig {
@@ -157,6 +160,7 @@ impl TrainConfig {
             checkpoint_every: 10,
             bc_pretrain_updates: 0,
             hidden_observations: Vec::new(),
+            activation: Activation::Tanh,
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -556,10 +560,12 @@ impl Trainer {
         let device = super::device();
         let (d, k, hidden) = (obs_dim, act_dim, &config.policy_hidden);
         let mut init = Rng::new(crate::rng::derive_seed(seed, 0x1417));
-        let mean_net =
-            Mlp::new(d, hidden, k, &mut init, &device).with_output(&vec![0.0; k], &device);
+        let act = config.activation;
+        let mean_net = Mlp::new(d, hidden, k, &mut init, &device)
+            .with_activation(act)
+            .with_output(&vec![0.0; k], &device);
         let policy = if model.uses_cma() {
-            let var_net = Mlp::new(d, hidden, k, &mut init, &device);
+            let var_net = Mlp::new(d, hidden, k, &mut init, &device).with_activation(act);
             Policy::Cma(Box::new(
                 CmaPolicy::new(mean_net, var_net, 1.0, config.cma.clone(), &device)
                     .starting_at(&vec![0.0; k], config.initial_std),
@@ -577,9 +583,9 @@ impl Trainer {
                 &device,
             )))
         };
-        let discriminator = model
-            .uses_gail()
-            .then(|| Discriminator::new(d, k, config.gail.clone(), &mut init, &device));
+        let discriminator = model.uses_gail().then(|| {
+            Discriminator::new(d, k, config.gail.clone(), &mut init, &device).with_activation(act)
+        });
         let mut norm = RunningNorm::new(d);
         norm.hidden = hidden_entries;
         for row in expert.obs.chunks(d) {
@@ -599,7 +605,7 @@ impl Trainer {
             );
         }
         Ok(Trainer {
-            value: Mlp::new(d, &config.value_hidden, 1, &mut init, &device),
+            value: Mlp::new(d, &config.value_hidden, 1, &mut init, &device).with_activation(act),
             value_optim: AdamConfig::new().init(),
             bc_optim: (model == Model::Bc).then(|| AdamConfig::new().init()),
             discriminator,

@@ -7,7 +7,7 @@ use super::episode::{EpisodeState, StepInfo};
 use super::obs::ObsLayout;
 use super::sensors::Observation;
 use super::targets::Cargo;
-use super::{Control, SimCommand, SimPlugin, SimStep};
+use super::{Control, SenseNow, SimCommand, SimPlugin, SimStep, SkipSensing};
 use crate::rng::Hasher;
 use crate::scene::Scene;
 use bevy::prelude::*;
@@ -169,6 +169,21 @@ impl Env {
             info,
             episode,
         }
+    }
+
+    /// [`Env::step_in_place`] without the sensors: the same physics, pick-ups, contacts and
+    /// reward, but [`Env::observation`] is stale until a sensed step or [`Env::sense`].
+    /// For the steps inside a decision period, whose observations nobody reads.
+    pub fn step_in_place_unsensed(&mut self, action: [f32; 3]) -> Transition {
+        self.world.resource_mut::<SkipSensing>().0 = true;
+        let t = self.step_in_place(action);
+        self.world.resource_mut::<SkipSensing>().0 = false;
+        t
+    }
+
+    /// Refreshes the observation from the state as it is (after unsensed steps).
+    pub fn sense(&mut self) {
+        self.world.run_schedule(SenseNow);
     }
 
     fn run_step(&mut self) {

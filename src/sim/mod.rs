@@ -24,6 +24,17 @@ use std::sync::Arc;
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
 pub struct SimStep;
 
+/// The sensors alone, on the state as it is: the observation after steps taken with
+/// [`SkipSensing`] on (the trainer skips them inside a decision period).
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct SenseNow;
+
+/// While true, [`SimStep`] leaves [`SimSet::Sense`] out: physics, pick-ups, contacts and
+/// rewards are the same, only the observation is not refreshed (ray casts are about half
+/// of a step's cost).
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SkipSensing(pub bool);
+
 /// The order of a step, configured once.
 #[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
 pub enum SimSet {
@@ -81,10 +92,13 @@ impl Plugin for SimPlugin {
         app.insert_resource(SimScene(scene.clone()))
             .insert_resource(SimCommand::Reset { seed: 0 })
             .init_resource::<Control>();
-        app.init_schedule(SimStep);
-        app.edit_schedule(SimStep, |schedule| {
-            schedule.set_executor(SingleThreadedExecutor::new());
-        });
+        app.init_resource::<SkipSensing>();
+        for label in [SimStep.intern(), SenseNow.intern()] {
+            app.init_schedule(label);
+            app.edit_schedule(label, |schedule| {
+                schedule.set_executor(SingleThreadedExecutor::new());
+            });
+        }
         app.configure_sets(
             SimStep,
             (
@@ -95,7 +109,7 @@ impl Plugin for SimPlugin {
                 SimSet::Pickup.run_if(stepping),
                 SimSet::Contacts,
                 SimSet::Reward.run_if(stepping),
-                SimSet::Sense,
+                SimSet::Sense.run_if(sensing),
             )
                 .chain(),
         );
@@ -145,6 +159,10 @@ impl Plugin for SimPlugin {
 
 fn resetting(command: Res<SimCommand>) -> bool {
     matches!(*command, SimCommand::Reset { .. })
+}
+
+fn sensing(skip: Res<SkipSensing>) -> bool {
+    !skip.0
 }
 
 fn stepping(command: Res<SimCommand>) -> bool {

@@ -6,7 +6,7 @@ use super::coalition::{Agv, Coalition, Uav, uav_center};
 use super::episode::EpisodeState;
 use super::obs::{ObsLayout, RAY_FIELDS};
 use super::targets::Cargo;
-use super::{SimScene, SimSet, SimStep};
+use super::{SenseNow, SimScene, SimSet, SimStep};
 use crate::scene::Scene;
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
@@ -17,7 +17,8 @@ pub(super) fn plugin(app: &mut App) {
     app.insert_resource(Observation(vec![0.0; layout.len()]))
         .insert_resource(RayFans::for_scene(&scene))
         .insert_resource(ObservationLayout(layout));
-    app.add_systems(SimStep, sense.in_set(SimSet::Sense));
+    app.add_systems(SimStep, sense.in_set(SimSet::Sense))
+        .add_systems(SenseNow, sense);
 }
 
 /// The latest observation, laid out as [`ObservationLayout`] says.

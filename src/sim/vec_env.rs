@@ -44,6 +44,47 @@ impl Slot {
         self.episodes += 1;
         s
     }
+
+    /// Holds `action` for up to `period` steps (fewer when the episode ends), resets a
+    /// finished env, writes the observation to `out`; the summed reward and the steps taken.
+    /// Only the period's last observation is read, so the steps before it skip the
+    /// sensors (about half of a step's cost); an episode that ends early is sensed there.
+    fn step_held(&mut self, action: [f32; 3], period: u32, out: &mut [f32]) -> (Transition, u32) {
+        let mut reward = 0.0;
+        let mut taken = 0;
+        let mut t = loop {
+            let last = taken + 1 >= period;
+            let t = if last {
+                self.env.step_in_place(action)
+            } else {
+                self.env.step_in_place_unsensed(action)
+            };
+            reward += t.reward;
+            taken += 1;
+            if t.terminated || t.truncated {
+                if !last {
+                    self.env.sense();
+                }
+                break t;
+            }
+            if last {
+                break t;
+            }
+            self.actions.push(action);
+        };
+        t.reward = reward;
+        if t.terminated || t.truncated {
+            self.final_obs = Some(self.env.observation().to_vec());
+            let seed = self.next_episode_seed();
+            self.env.reset_in_place(seed);
+            self.actions.clear();
+        } else {
+            self.final_obs = None;
+            self.actions.push(action);
+        }
+        out.copy_from_slice(self.env.observation());
+        (t, taken)
+    }
 }
 
 impl VecEnv {
@@ -172,35 +213,12 @@ impl VecEnv {
     pub fn step_repeated(&mut self, actions: &[[f32; 3]], period: u32) -> &[(Transition, u32)] {
         assert_eq!(actions.len(), self.envs.len(), "one action per environment");
         let obs_len = self.obs_len;
+        let period = period.max(1);
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(obs_len))
             .zip(actions.par_iter())
-            .map(|((slot, out), action)| {
-                let mut reward = 0.0;
-                let mut taken = 0;
-                let mut t = loop {
-                    let t = slot.env.step_in_place(*action);
-                    reward += t.reward;
-                    taken += 1;
-                    if t.terminated || t.truncated || taken >= period.max(1) {
-                        break t;
-                    }
-                    slot.actions.push(*action);
-                };
-                t.reward = reward;
-                if t.terminated || t.truncated {
-                    slot.final_obs = Some(slot.env.observation().to_vec());
-                    let seed = slot.next_episode_seed();
-                    slot.env.reset_in_place(seed);
-                    slot.actions.clear();
-                } else {
-                    slot.final_obs = None;
-                    slot.actions.push(*action);
-                }
-                out.copy_from_slice(slot.env.observation());
-                (t, taken)
-            })
+            .map(|((slot, out), action)| slot.step_held(*action, period, out))
             .collect_into_vec(&mut self.repeated);
         &self.repeated
     }
