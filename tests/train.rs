@@ -141,6 +141,55 @@ fn each_paper_model_trains_and_writes_a_checkpoint_and_a_verified_rrd_with_the_n
     }
 }
 
+/// The losses of the first iterations of a fixed run (configs/ci/ppo-cma-gail.ron, seed 0),
+/// recorded with the release build of commit 353fe43, before the learner's speed work
+/// (AVX-512 matmul kernels, burn-flex's SIMD element-wise ops): the faster kernels sum in
+/// another order, so the figures may move in the last digits, not more.
+#[test]
+fn a_fixed_run_gives_the_losses_recorded_before_the_speed_work() {
+    let out = temp("fixed-losses");
+    train_small("ppo-cma-gail", &out, &["--steps", "3840"]);
+    let recorded: [[(&str, f64); 4]; 3] = [
+        [
+            ("discriminator", 7.2419043),
+            ("value", 0.015655804),
+            ("policy_variance", 0.12905762),
+            ("policy_mean", 0.23939136),
+        ],
+        [
+            ("discriminator", 5.2485247),
+            ("value", 0.005947781),
+            ("policy_variance", 0.09900866),
+            ("policy_mean", 0.015998226),
+        ],
+        [
+            ("discriminator", 3.3067336),
+            ("value", 0.00073316635),
+            ("policy_variance", 0.049995147),
+            ("policy_mean", 0.14381821),
+        ],
+    ];
+    let progress = std::fs::read_to_string(out.join("progress.jsonl")).unwrap();
+    let rows: Vec<serde_json::Value> = progress
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), recorded.len(), "{progress}");
+    for (row, want) in rows.iter().zip(recorded) {
+        let losses = row["losses"].as_array().unwrap();
+        assert_eq!(losses.len(), want.len(), "{row}");
+        for (got, (name, value)) in losses.iter().zip(want) {
+            assert_eq!(got[0], name, "{row}");
+            let got = got[1].as_f64().unwrap();
+            assert!(
+                (got - value).abs() <= 1e-4 * value.abs() + 1e-6,
+                "iteration {}: {name} {got} against {value} recorded",
+                row["iteration"]
+            );
+        }
+    }
+}
+
 #[test]
 fn a_run_stopped_and_resumed_equals_an_uninterrupted_one() {
     let (whole, split) = (temp("whole"), temp("split"));
@@ -423,8 +472,25 @@ fn ppo_cma_and_ppo_solve_mountain_car_at_a_five_step_decision_period() {
 }
 
 #[test]
-fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_period() {
+fn ppo_cma_gail_from_covering_demos_finishes_the_small_scene() {
     let out = temp("learn");
+    let demo = temp("learn-dart.ron");
+    let demo_arg = demo.to_str().unwrap();
+    // The demo the config names: 1,000 noise-injected planner episodes, decisions only.
+    ok(&[
+        "expert",
+        "--scene",
+        "scenes/small.ron",
+        "--episodes",
+        "1000",
+        "--noise",
+        "0.2",
+        "--seed",
+        "11",
+        "--decisions-only",
+        "--out",
+        demo_arg,
+    ]);
     let summary = json(&ok(&[
         "train",
         "--algo",
@@ -433,11 +499,14 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
         "scenes/small.ron",
         "--config",
         "configs/ci/ppo-cma-gail-learn.ron",
+        "--demos",
+        demo_arg,
         "--no-render",
         "--json",
         "--out",
         out.to_str().unwrap(),
     ]));
+    let _ = std::fs::remove_file(&demo);
     assert!(summary["env_steps"].as_u64().unwrap() >= 300_000);
     let eval = |driver: &[&str]| {
         let mut args = vec![
@@ -446,6 +515,8 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
             "scenes/small.ron",
             "--episodes",
             "40",
+            "--seed",
+            "1000",
             "--json",
         ];
         args.extend_from_slice(driver);
@@ -459,10 +530,11 @@ fn ppo_cma_gail_with_bc_pretraining_beats_random_actions_at_the_same_decision_pe
         random["completion_rate"].as_f64().unwrap(),
         trained["completion_rate"].as_f64().unwrap(),
     );
-    eprintln!("completion over 40 episodes (policy mean): ppo-cma-gail {t:.3}, random {r:.3}");
-    // Measured: 0.188 (seeds 1, 2: 0.275, 0.150) against 0.037 (docs/training.md). Far
-    // from the 0.8: the paper's model does not solve the small scene yet.
-    assert!(t >= r + 0.08 && t >= 0.12, "ppo-cma-gail {t} vs random {r}");
+    eprintln!(
+        "completion over 40 unseen episodes (policy mean): ppo-cma-gail {t:.3}, random {r:.3}"
+    );
+    // Measured (release, 100 unseen episodes): 0.93 for seed 0 (docs/training.md).
+    assert!(t >= 0.8 && t >= r + 0.5, "ppo-cma-gail {t} vs random {r}");
 }
 
 #[test]
