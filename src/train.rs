@@ -290,27 +290,85 @@ fn checkpoint_meta(trainer: &Trainer, layout: &ObsLayout) -> CheckpointMeta {
         act_dim: trainer.act_dim(),
         hidden: trainer.config.policy_hidden.clone(),
         config: trainer.config.to_ron(),
+        files: Vec::new(),
     }
 }
 
-/// Writes the checkpoint to `<out>/checkpoint` by way of a partial folder.
+/// Writes the checkpoint to `<out>/checkpoint` by way of a partial folder, `meta.ron`
+/// (with every other file's checksum) last; the checkpoint it replaces becomes
+/// `<out>/checkpoint.prev`, which `--resume` falls back to when the newest is damaged.
 fn save_checkpoint(out: &Path, trainer: &Trainer, envs: &WarehouseEnvs) -> Result<PathBuf, String> {
     let partial = out.join("checkpoint.partial");
     let done = out.join("checkpoint");
+    let prev = out.join("checkpoint.prev");
     if partial.exists() {
         std::fs::remove_dir_all(&partial)
             .map_err(|e| format!("cannot clear {}: {e}", partial.display()))?;
     }
-    checkpoint_meta(trainer, envs.layout()).save(&partial)?;
+    std::fs::create_dir_all(&partial)
+        .map_err(|e| format!("cannot create {}: {e}", partial.display()))?;
     envs.save(&partial.join("envs.bin"))?;
     trainer.save(&partial)?;
+    let mut meta = checkpoint_meta(trainer, envs.layout());
+    meta.record_files(&partial)?;
+    meta.save(&partial)?;
     if done.exists() {
-        std::fs::remove_dir_all(&done)
-            .map_err(|e| format!("cannot replace {}: {e}", done.display()))?;
+        if prev.exists() {
+            std::fs::remove_dir_all(&prev)
+                .map_err(|e| format!("cannot replace {}: {e}", prev.display()))?;
+        }
+        std::fs::rename(&done, &prev)
+            .map_err(|e| format!("cannot keep {} as {}: {e}", done.display(), prev.display()))?;
     }
     std::fs::rename(&partial, &done)
         .map_err(|e| format!("cannot write {}: {e}", done.display()))?;
     Ok(done)
+}
+
+/// The checkpoint `--resume` continues from: `checkpoint/`, or, when that one is damaged or
+/// incomplete, `checkpoint.prev/`, saying so on stderr.
+fn resumable_checkpoint(out: &Path) -> Result<(PathBuf, CheckpointMeta), String> {
+    let newest = out.join("checkpoint");
+    match CheckpointMeta::load(&newest) {
+        Ok(meta) => Ok((newest, meta)),
+        Err(newest_err) => {
+            let prev = out.join("checkpoint.prev");
+            match CheckpointMeta::load(&prev) {
+                Ok(meta) => {
+                    eprintln!(
+                        "warning: {newest_err}\n  resuming from the previous checkpoint, {}",
+                        prev.display()
+                    );
+                    Ok((prev, meta))
+                }
+                Err(_) if !prev.exists() => Err(newest_err),
+                Err(prev_err) => Err(format!("{newest_err}; and the previous one: {prev_err}")),
+            }
+        }
+    }
+}
+
+/// Keeps the lines of `progress.jsonl` for the iterations before `iteration`: those after
+/// the checkpoint a run resumes from were logged by the run that was cut, and run again.
+fn trim_progress(path: &Path, iteration: u64) -> Result<(), String> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
+    let kept: String = text
+        .lines()
+        .filter(|line| {
+            serde_json::from_str::<serde_json::Value>(line)
+                .ok()
+                .and_then(|v| v["iteration"].as_u64())
+                .is_some_and(|i| i < iteration)
+        })
+        .map(|line| format!("{line}\n"))
+        .collect();
+    if kept.len() != text.len() {
+        std::fs::write(path, kept)
+            .map_err(|e| format!("cannot rewrite {}: {e}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// `dir` itself when it is a checkpoint folder (holds `meta.ron`), else `dir/checkpoint`
@@ -367,12 +425,14 @@ impl LoadedPolicy {
         std::fs::create_dir_all(&partial)
             .map_err(|e| format!("cannot create {}: {e}", partial.display()))?;
         let mut bytes = 0;
-        let mut files = vec!["meta.ron"];
-        files.extend(self.trainer.acting_files());
-        for name in files {
+        for name in self.trainer.acting_files() {
             bytes += std::fs::copy(from.join(name), partial.join(name))
                 .map_err(|e| format!("cannot copy {}: {e}", from.join(name).display()))?;
         }
+        let mut meta = self.meta.clone();
+        meta.record_files(&partial)?;
+        meta.save(&partial)?;
+        bytes += std::fs::metadata(partial.join("meta.ron")).map_or(0, |m| m.len());
         LoadedPolicy::load(&partial, &self.meta.layout)
             .map_err(|e| format!("the exported policy does not load: {e}"))?;
         if out.exists() {
@@ -414,14 +474,13 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     let expert = load_experts(&options.demos, &layout)?;
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
-    let checkpoint = options.out.join("checkpoint");
     let env_seed = derive_seed(options.seed, 0xe4);
     let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
     let mut trainer =
         Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed)?;
     trainer.hide_from_discriminator(&names)?;
     let (mut trainer, mut envs) = if options.resume {
-        let meta = CheckpointMeta::load(&checkpoint)?;
+        let (checkpoint, meta) = resumable_checkpoint(&options.out)?;
         if meta.algo != options.model {
             return Err(format!(
                 "{}: the checkpoint is of model {}, not {}",
@@ -465,6 +524,12 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         )
     };
     envs.live = options.live.clone();
+    if options.resume {
+        trim_progress(
+            &options.out.join("progress.jsonl"),
+            trainer.state.iteration as u64,
+        )?;
+    }
     let mut log = crate::telemetry::TrainLog::open(options)?;
     let mut progress_file = std::fs::OpenOptions::new()
         .create(true)
@@ -511,6 +576,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
             break;
         }
     }
+    let checkpoint = options.out.join("checkpoint");
     if saved_at != trainer.state.iteration || !checkpoint.exists() {
         save_checkpoint(&options.out, &trainer, &envs)?;
     }

@@ -218,6 +218,77 @@ fn a_run_stopped_and_resumed_equals_an_uninterrupted_one() {
     assert_eq!(eval(&whole), eval(&split));
 }
 
+/// A flipped byte in the newest checkpoint: `eval` refuses it naming the file, and
+/// `--resume` goes on from `checkpoint.prev`, saying so; the progress lines logged after
+/// that checkpoint are dropped and run again, so the run still equals an uninterrupted one.
+#[test]
+fn a_damaged_checkpoint_is_refused_and_resume_falls_back_to_the_previous_one() {
+    let (whole, split) = (temp("whole-prev"), temp("split-prev"));
+    train_small("ppo-cma-gail", &whole, &["--steps", "7680"]);
+    train_small("ppo-cma-gail", &split, &["--steps", "5120"]);
+    let newest = split.join("checkpoint");
+    assert!(split.join("checkpoint.prev/meta.ron").exists());
+    let weights = newest.join("policy_mean.bpk");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x04;
+    std::fs::write(&weights, &bytes).unwrap();
+    let err = fails(&[
+        "eval",
+        "--checkpoint",
+        newest.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    assert!(
+        err.contains("policy_mean.bpk") && err.contains("damaged"),
+        "{err}"
+    );
+
+    let config = "configs/ci/ppo-cma-gail.ron";
+    let out = agvuav(&[
+        "train",
+        "--algo",
+        "ppo-cma-gail",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        config,
+        "--no-render",
+        "--json",
+        "--steps",
+        "7680",
+        "--resume",
+        "--out",
+        split.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("policy_mean.bpk")
+            && stderr.contains("resuming from the previous checkpoint"),
+        "{stderr}"
+    );
+    let progress = |dir: &Path| std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
+    assert_eq!(progress(&whole).lines().count(), 6);
+    assert_eq!(progress(&whole), progress(&split));
+    // The damaged one was replaced: both checkpoints verify again.
+    ok(&[
+        "eval",
+        "--checkpoint",
+        newest.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    ok(&[
+        "eval",
+        "--checkpoint",
+        split.join("checkpoint.prev").to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+}
+
 #[test]
 fn eval_reports_the_documented_fields_and_refuses_a_checkpoint_of_another_layout() {
     let out = temp("eval");
@@ -543,6 +614,14 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     // (configs/small/ppo-cma-gail-dagger.ron), 0.99 over 100 unseen episodes;
     // trained/small-bc: BC on 2,000 noise-injected planner episodes, 0.945 (docs/training.md).
     // Both 1.00 on these 10.
+    for dir in [
+        "trained/small-ppo-cma-gail",
+        "trained/small-bc",
+        "trained/warehouse-bc-dagger2",
+    ] {
+        let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
+        assert!(meta.contains("fnv1a64"), "{dir} ships without checksums");
+    }
     for (dir, model) in [
         ("trained/small-ppo-cma-gail", "ppo-cma-gail"),
         ("trained/small-bc", "bc"),

@@ -3,6 +3,9 @@
 //! config (the trainer's own state, normalisation included, is `trainer.ron`, see
 //! [`super::trainer::Trainer::save`]). Loading checks the layout and the sizes
 //! first, so a checkpoint from another scene or network size is a sentence, not a panic.
+//! `meta.ron` also lists every other file of the folder with its size and an FNV-1a-64
+//! checksum; loading verifies them, so a damaged, truncated or missing file is refused
+//! with a sentence naming it instead of acting with garbage weights.
 
 use super::trainer::Model;
 use crate::sim::obs::ObsLayout;
@@ -72,6 +75,30 @@ pub struct CheckpointMeta {
     pub hidden: Vec<usize>,
     /// The training config, as RON.
     pub config: String,
+    /// Every other file of the folder, as written (empty in checkpoints written before
+    /// checksums were recorded: those load unverified).
+    #[serde(default)]
+    pub files: Vec<FileDigest>,
+}
+
+/// A checkpoint file's name, size and FNV-1a-64 checksum (for damage, not tampering).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileDigest {
+    pub name: String,
+    pub bytes: u64,
+    pub fnv1a64: u64,
+}
+
+/// The digest of the file at `path`, recorded under `name`.
+pub fn digest_file(path: &Path, name: &str) -> Result<FileDigest, String> {
+    let data = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut hasher = crate::rng::Hasher::default();
+    hasher.write(&data);
+    Ok(FileDigest {
+        name: name.to_string(),
+        bytes: data.len() as u64,
+        fnv1a64: hasher.finish(),
+    })
 }
 
 impl CheckpointMeta {
@@ -101,7 +128,56 @@ impl CheckpointMeta {
                 meta.format_version
             ));
         }
+        meta.verify_files(dir)?;
         Ok(meta)
+    }
+
+    /// Records the digest of every file in `dir` but `meta.ron`, by name.
+    pub fn record_files(&mut self, dir: &Path) -> Result<(), String> {
+        let entries =
+            std::fs::read_dir(dir).map_err(|e| format!("cannot list {}: {e}", dir.display()))?;
+        let mut names = Vec::new();
+        for entry in entries {
+            let entry = entry.map_err(|e| format!("cannot list {}: {e}", dir.display()))?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if name != "meta.ron" && entry.path().is_file() {
+                names.push(name);
+            }
+        }
+        names.sort();
+        self.files = names
+            .iter()
+            .map(|name| digest_file(&dir.join(name), name))
+            .collect::<Result<_, _>>()?;
+        Ok(())
+    }
+
+    /// Checks every file `meta.ron` lists: present, of its size, with its checksum.
+    pub fn verify_files(&self, dir: &Path) -> Result<(), String> {
+        for want in &self.files {
+            let path = dir.join(&want.name);
+            let Ok(stat) = std::fs::metadata(&path) else {
+                return Err(format!(
+                    "{}: missing (meta.ron lists it); the checkpoint is incomplete",
+                    path.display()
+                ));
+            };
+            if stat.len() != want.bytes {
+                return Err(format!(
+                    "{}: {} bytes where meta.ron records {}; the file is damaged or cut",
+                    path.display(),
+                    stat.len(),
+                    want.bytes
+                ));
+            }
+            if digest_file(&path, &want.name)?.fnv1a64 != want.fnv1a64 {
+                return Err(format!(
+                    "{}: damaged (its checksum differs from the one meta.ron records)",
+                    path.display()
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Ok when the checkpoint fits `layout` and networks of `hidden` sizes.
@@ -181,16 +257,25 @@ mod tests {
             old_var: vec![1.0; 16],
         };
         trained.update(&batch, &|rows| rows.to_vec(), &mut rng);
-        let meta = CheckpointMeta {
+        let mut meta = CheckpointMeta {
             format_version: CHECKPOINT_FORMAT_VERSION,
             algo: Model::PpoCma,
             layout: layout(),
             act_dim: 1,
             hidden: vec![16],
             config: ron::to_string(&trained.config).unwrap(),
+            files: Vec::new(),
         };
-        meta.save(&dir).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
         trained.save(&dir).unwrap();
+        meta.record_files(&dir).unwrap();
+        assert!(
+            meta.files.iter().any(|f| f.name == "policy_mean.bpk"),
+            "{:?}",
+            meta.files
+        );
+        meta.save(&dir).unwrap();
 
         let loaded_meta = CheckpointMeta::load(&dir).unwrap();
         assert_eq!(loaded_meta, meta);
@@ -214,5 +299,53 @@ mod tests {
         assert!(err.contains("does not fit"), "{err}");
         let err = CheckpointMeta::load(&dir.join("nowhere")).unwrap_err();
         assert!(err.contains("not a checkpoint folder"), "{err}");
+    }
+
+    #[test]
+    fn a_damaged_cut_or_missing_checkpoint_file_is_refused_naming_it() {
+        let dir = std::env::temp_dir().join(format!("agvuav-ckpt-damage-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        policy(&[8]).save(&dir).unwrap();
+        let mut meta = CheckpointMeta {
+            format_version: CHECKPOINT_FORMAT_VERSION,
+            algo: Model::PpoCma,
+            layout: layout(),
+            act_dim: 1,
+            hidden: vec![8],
+            config: String::new(),
+            files: Vec::new(),
+        };
+        meta.record_files(&dir).unwrap();
+        meta.save(&dir).unwrap();
+        CheckpointMeta::load(&dir).unwrap();
+        let file = dir.join("policy_mean.bpk");
+        let good = std::fs::read(&file).unwrap();
+        // One flipped bit anywhere in the file: every position a few bytes apart.
+        for at in (0..good.len()).step_by(good.len() / 16 + 1) {
+            let mut bad = good.clone();
+            bad[at] ^= 0x10;
+            std::fs::write(&file, &bad).unwrap();
+            let err = CheckpointMeta::load(&dir).unwrap_err();
+            assert!(
+                err.contains("policy_mean.bpk") && err.contains("damaged"),
+                "{err}"
+            );
+        }
+        std::fs::write(&file, &good[..good.len() - 3]).unwrap();
+        let err = CheckpointMeta::load(&dir).unwrap_err();
+        assert!(
+            err.contains("policy_mean.bpk") && err.contains("bytes where"),
+            "{err}"
+        );
+        std::fs::remove_file(&file).unwrap();
+        let err = CheckpointMeta::load(&dir).unwrap_err();
+        assert!(
+            err.contains("policy_mean.bpk") && err.contains("missing"),
+            "{err}"
+        );
+        std::fs::write(&file, &good).unwrap();
+        CheckpointMeta::load(&dir).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
