@@ -289,6 +289,145 @@ fn a_damaged_checkpoint_is_refused_and_resume_falls_back_to_the_previous_one() {
     ]);
 }
 
+/// SIGKILL at seeded random moments (during iterations, during checkpoint writes), each
+/// time started again with `--resume` from whatever checkpoint is complete: the run ends
+/// with a valid checkpoint and the same progress, line for line, as an uninterrupted run.
+#[test]
+fn a_training_run_killed_at_random_moments_resumes_to_the_same_result() {
+    let (whole, cut) = (temp("whole-kill"), temp("cut-kill"));
+    let steps = "10240"; // 8 iterations, a checkpoint every 2
+    train_small("ppo-cma-gail", &whole, &["--steps", steps]);
+    let args = |resume: bool| {
+        let mut a: Vec<String> = [
+            "train",
+            "--algo",
+            "ppo-cma-gail",
+            "--scene",
+            "scenes/small.ron",
+            "--config",
+            "configs/ci/ppo-cma-gail.ron",
+            "--no-render",
+            "--json",
+            "--steps",
+            steps,
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        a.push(cut.to_str().unwrap().into());
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    };
+    let resumable = || cut.join("checkpoint").exists() || cut.join("checkpoint.prev").exists();
+    let mut seed = 0x9e3779b97f4a7c15u64;
+    let mut kills = 0;
+    for _ in 0..5 {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        let delay_ms = 800 + seed % 2500;
+        let mut child = Command::new(env!("CARGO_BIN_EXE_agvuav"))
+            .args(args(resumable()))
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap(); // SIGKILL
+            kills += 1;
+        }
+        child.wait().unwrap();
+    }
+    assert!(
+        kills >= 3,
+        "only {kills} of 5 runs were still going when killed"
+    );
+    let out = agvuav(
+        &args(resumable())
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let progress = |dir: &Path| std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
+    assert_eq!(progress(&whole).lines().count(), 8);
+    assert_eq!(progress(&whole), progress(&cut));
+    ok(&[
+        "eval",
+        "--checkpoint",
+        cut.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+}
+
+/// A full disk (`/dev/full`) under a demo, a run folder or a Rerun log: a sentence and a
+/// non-zero exit, never a panic.
+#[test]
+fn writes_to_a_full_disk_end_with_a_clear_error() {
+    let err = fails(&[
+        "expert",
+        "--scene",
+        "scenes/small.ron",
+        "--episodes",
+        "2",
+        "--out",
+        "/dev/full",
+    ]);
+    assert!(
+        err.contains("cannot write the demo file") && err.contains("No space left"),
+        "{err}"
+    );
+    let err = fails(&[
+        "train",
+        "--algo",
+        "bc",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/bc.ron",
+        "--no-render",
+        "--steps",
+        "1280",
+        "--out",
+        "/dev/full/run",
+    ]);
+    assert!(err.contains("cannot create /dev/full/run"), "{err}");
+    let out = temp("rrd-full");
+    let err = fails(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/ppo.ron",
+        "--no-render",
+        "--steps",
+        "1280",
+        "--rrd",
+        "/dev/full",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("cannot write /dev/full") && err.contains("No space left"),
+        "{err}"
+    );
+    for e in [&err] {
+        assert!(!e.contains("panicked"), "{e}");
+    }
+}
+
 #[test]
 fn eval_reports_the_documented_fields_and_refuses_a_checkpoint_of_another_layout() {
     let out = temp("eval");
