@@ -423,9 +423,7 @@ fn writes_to_a_full_disk_end_with_a_clear_error() {
         err.contains("cannot write /dev/full") && err.contains("No space left"),
         "{err}"
     );
-    for e in [&err] {
-        assert!(!e.contains("panicked"), "{e}");
-    }
+    assert!(!err.contains("panicked"), "{err}");
 }
 
 #[test]
