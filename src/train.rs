@@ -477,7 +477,8 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     let env_seed = derive_seed(options.seed, 0xe4);
     let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
     let mut trainer =
-        Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed)?;
+        // A resumed run loads its cloned networks from the checkpoint: no second clone.
+        Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed, !options.resume)?;
     trainer.hide_from_discriminator(&names)?;
     let (mut trainer, mut envs) = if options.resume {
         let (checkpoint, meta) = resumable_checkpoint(&options.out)?;

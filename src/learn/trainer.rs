@@ -497,17 +497,29 @@ impl Trainer {
                     .into(),
             );
         }
-        Trainer::build(config, obs_dim, act_dim, expert, seed, true, Vec::new())
+        Trainer::build(
+            config,
+            obs_dim,
+            act_dim,
+            expert,
+            seed,
+            true,
+            Vec::new(),
+            true,
+        )
     }
 
     /// [`Trainer::new`] for observations with these entry `names`, which resolve the
     /// config's `hidden_observations`; an unknown name is an error.
+    /// `pretrain`: run `bc_pretrain_updates` of behaviour cloning now (a new run); false
+    /// for a trainer that a checkpoint is about to be loaded into (`--resume`).
     pub fn for_layout(
         config: TrainConfig,
         names: &[String],
         act_dim: usize,
         expert: ExpertData,
         seed: u64,
+        pretrain: bool,
     ) -> Result<Trainer, String> {
         let hidden = config
             .hidden_observations
@@ -520,7 +532,16 @@ impl Trainer {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        Trainer::build(config, names.len(), act_dim, expert, seed, true, hidden)
+        Trainer::build(
+            config,
+            names.len(),
+            act_dim,
+            expert,
+            seed,
+            true,
+            hidden,
+            pretrain,
+        )
     }
 
     /// A trainer to load a checkpoint into and act with: no demonstrations needed.
@@ -537,9 +558,11 @@ impl Trainer {
             0,
             false,
             Vec::new(),
+            false,
         )
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn build(
         config: TrainConfig,
         obs_dim: usize,
@@ -548,6 +571,7 @@ impl Trainer {
         seed: u64,
         require_demos: bool,
         hidden_entries: Vec<usize>,
+        pretrain: bool,
     ) -> Result<Trainer, String> {
         config.validate()?;
         let model = config.model;
@@ -593,7 +617,7 @@ impl Trainer {
         }
         let mut rng = Rng::new(seed);
         let mut policy = policy;
-        if require_demos && model.needs_demos() && config.bc_pretrain_updates > 0 {
+        if pretrain && require_demos && model.needs_demos() && config.bc_pretrain_updates > 0 {
             let x = norm.normalize_rows(&expert.obs);
             policy.clone_behaviour(
                 &x,
@@ -1084,7 +1108,7 @@ mod tests {
             ..TrainConfig::for_model(Model::PpoCma)
         };
         let trainer =
-            Trainer::for_layout(config.clone(), &names, 2, ExpertData::default(), 1).unwrap();
+            Trainer::for_layout(config.clone(), &names, 2, ExpertData::default(), 1, true).unwrap();
         assert_eq!(trainer.state.norm.hidden, vec![1]);
         // The critic (randomly initialised, unlike the policy mean's zero start).
         let v1 = trainer.value_of(&[0.3, -4.0, 0.7]);
@@ -1099,7 +1123,7 @@ mod tests {
             hidden_observations: vec!["nope".into()],
             ..config.clone()
         };
-        let err = Trainer::for_layout(unknown, &names, 2, ExpertData::default(), 1)
+        let err = Trainer::for_layout(unknown, &names, 2, ExpertData::default(), 1, true)
             .err()
             .unwrap();
         assert!(err.contains("\"nope\""), "{err}");
