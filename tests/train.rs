@@ -42,6 +42,22 @@ fn json(text: &str) -> serde_json::Value {
     serde_json::from_str(text.trim().lines().last().unwrap_or("")).unwrap()
 }
 
+/// A run folder's `progress.jsonl`, as text.
+fn progress(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("progress.jsonl")).unwrap()
+}
+
+/// Evaluates the checkpoint in `dir` for one episode: it must load and act.
+fn eval_once(dir: &Path) {
+    ok(&[
+        "eval",
+        "--checkpoint",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+}
+
 /// `rerun ARGS` (from `pip install rerun-sdk==0.36.3`, which scripts/deps.sh installs).
 fn rerun(args: &[&str]) -> String {
     let out = Command::new("rerun")
@@ -199,7 +215,6 @@ fn a_run_stopped_and_resumed_equals_an_uninterrupted_one() {
     let resumed = train_small("ppo-cma-gail", &split, &["--steps", "6400", "--resume"]);
     assert_eq!(resumed["iterations"], 5);
     // Every iteration's losses, stds, accuracies and episodes, to the last bit.
-    let progress = |dir: &Path| std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
     assert_eq!(progress(&whole).lines().count(), 5);
     assert_eq!(progress(&whole), progress(&split));
     // And the networks act alike.
@@ -269,24 +284,11 @@ fn a_damaged_checkpoint_is_refused_and_resume_falls_back_to_the_previous_one() {
             && stderr.contains("resuming from the previous checkpoint"),
         "{stderr}"
     );
-    let progress = |dir: &Path| std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
     assert_eq!(progress(&whole).lines().count(), 6);
     assert_eq!(progress(&whole), progress(&split));
     // The damaged one was replaced: both checkpoints verify again.
-    ok(&[
-        "eval",
-        "--checkpoint",
-        newest.to_str().unwrap(),
-        "--episodes",
-        "1",
-    ]);
-    ok(&[
-        "eval",
-        "--checkpoint",
-        split.join("checkpoint.prev").to_str().unwrap(),
-        "--episodes",
-        "1",
-    ]);
+    eval_once(&newest);
+    eval_once(&split.join("checkpoint.prev"));
 }
 
 /// SIGKILL at seeded random moments (during iterations, during checkpoint writes), each
@@ -358,16 +360,9 @@ fn a_training_run_killed_at_random_moments_resumes_to_the_same_result() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let progress = |dir: &Path| std::fs::read_to_string(dir.join("progress.jsonl")).unwrap();
     assert_eq!(progress(&whole).lines().count(), 8);
     assert_eq!(progress(&whole), progress(&cut));
-    ok(&[
-        "eval",
-        "--checkpoint",
-        cut.to_str().unwrap(),
-        "--episodes",
-        "1",
-    ]);
+    eval_once(&cut);
 }
 
 /// A full disk (`/dev/full`) under a demo, a run folder or a Rerun log: a sentence and a
