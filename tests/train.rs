@@ -750,6 +750,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "trained/small-ppo-cma-gail",
         "trained/small-bc",
         "trained/warehouse-bc-dagger2",
+        "trained/warehouse-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
         assert!(meta.contains("fnv1a64"), "{dir} ships without checksums");
@@ -771,23 +772,31 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         let completion = report["completion_rate"].as_f64().unwrap();
         assert!(completion >= 0.9, "{report}");
     }
-    // trained/warehouse-bc-dagger2: the paper scene's DAgger clone, 0.733 over 20 unseen
-    // episodes from seed 1000; the first 3 complete (about 2,100 steps each).
-    let report = json(&ok(&[
-        "eval",
-        "--checkpoint",
-        "trained/warehouse-bc-dagger2",
-        "--episodes",
-        "3",
-        "--seed",
-        "1000",
-        "--json",
-    ]));
-    assert_eq!(report["scene"], "warehouse");
-    assert!(
-        report["completion_rate"].as_f64().unwrap() >= 0.6,
-        "{report}"
-    );
+    // The paper scene: trained/warehouse-bc-dagger2, the DAgger clone, 0.733 over 20 unseen
+    // episodes from seed 1000 (the first 3 complete, about 2,100 steps each), and
+    // trained/warehouse-ppo-cma-gail, the paper's model fine-tuned from it for 2M steps
+    // (configs/warehouse/ppo-cma-gail-dagger.ron), 0.80 over those 20 (0.667 on the first 3).
+    for (dir, model) in [
+        ("trained/warehouse-bc-dagger2", "bc"),
+        ("trained/warehouse-ppo-cma-gail", "ppo-cma-gail"),
+    ] {
+        let report = json(&ok(&[
+            "eval",
+            "--checkpoint",
+            dir,
+            "--episodes",
+            "3",
+            "--seed",
+            "1000",
+            "--json",
+        ]));
+        assert_eq!(report["scene"], "warehouse");
+        assert_eq!(report["policy"], model);
+        assert!(
+            report["completion_rate"].as_f64().unwrap() >= 0.6,
+            "{report}"
+        );
+    }
 }
 
 #[test]
