@@ -239,6 +239,19 @@ mod tests {
         )
     }
 
+    /// A PPO-CMA checkpoint's meta for [`layout`], with no files recorded yet.
+    fn meta(hidden: &[usize], config: String) -> CheckpointMeta {
+        CheckpointMeta {
+            format_version: CHECKPOINT_FORMAT_VERSION,
+            algo: Model::PpoCma,
+            layout: layout(),
+            act_dim: 1,
+            hidden: hidden.to_vec(),
+            config,
+            files: Vec::new(),
+        }
+    }
+
     #[test]
     fn a_checkpoint_round_trips_and_refuses_other_layouts_and_sizes() {
         let dir = std::env::temp_dir().join(format!("agvuav-ckpt-{}", std::process::id()));
@@ -257,15 +270,7 @@ mod tests {
             old_var: vec![1.0; 16],
         };
         trained.update(&batch, &|rows| rows.to_vec(), &mut rng);
-        let mut meta = CheckpointMeta {
-            format_version: CHECKPOINT_FORMAT_VERSION,
-            algo: Model::PpoCma,
-            layout: layout(),
-            act_dim: 1,
-            hidden: vec![16],
-            config: ron::to_string(&trained.config).unwrap(),
-            files: Vec::new(),
-        };
+        let mut meta = meta(&[16], ron::to_string(&trained.config).unwrap());
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         trained.save(&dir).unwrap();
@@ -307,15 +312,7 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         policy(&[8]).save(&dir).unwrap();
-        let mut meta = CheckpointMeta {
-            format_version: CHECKPOINT_FORMAT_VERSION,
-            algo: Model::PpoCma,
-            layout: layout(),
-            act_dim: 1,
-            hidden: vec![8],
-            config: String::new(),
-            files: Vec::new(),
-        };
+        let mut meta = meta(&[8], String::new());
         meta.record_files(&dir).unwrap();
         meta.save(&dir).unwrap();
         CheckpointMeta::load(&dir).unwrap();
