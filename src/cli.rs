@@ -182,6 +182,17 @@ pub enum Command {
         /// Continue from <out>/checkpoint.
         #[arg(long)]
         resume: bool,
+        /// Start from this trained policy (a checkpoint or an exported policy): its
+        /// networks and normalisation, no behaviour-cloning pretraining.
+        #[arg(long, value_name = "DIR", conflicts_with = "resume")]
+        init_from: Option<PathBuf>,
+        /// Use only the first N env steps of the demos (in the order given).
+        #[arg(long, value_name = "N")]
+        demo_steps: Option<usize>,
+        /// The Rerun recording id, so the .rrd files of a run's resumed segments open as
+        /// one recording (default: a new id per invocation).
+        #[arg(long, value_name = "ID")]
+        recording: Option<String>,
         /// Log one of env 0's trajectories in 3D every this many of its episodes.
         #[arg(long, default_value_t = 5)]
         trajectory_every: u64,
@@ -190,6 +201,49 @@ pub enum Command {
         json: bool,
         #[command(flatten)]
         view: View,
+    },
+    /// The paper's experiment in one command: trains every (model, seed) run with the
+    /// scene's shipped configs, evaluates each on unseen seeds, and writes `report.md`
+    /// and the paper's figures (PNG). Resumable: run it again to go on.
+    Experiment {
+        #[arg(long, default_value = "scenes/small.ron")]
+        scene: PathBuf,
+        /// Comma-separated models, or `all` (the paper's five: ppo, bc, gail, iadrl,
+        /// ppo-cma-gail).
+        #[arg(long, default_value = "all")]
+        models: String,
+        /// Training seeds 0..N per model.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Env steps per run (default: each config's total_steps).
+        #[arg(long)]
+        steps: Option<u64>,
+        /// Study folder (default: runs/study-<scene>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Runs trained side by side (each already uses every core for its envs and
+        /// updates).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Demo sizes (env steps) for the proposed model's Fig. 7 runs, comma-separated,
+        /// or `none`. Sizes at or above the demo's length are the main runs.
+        #[arg(long, default_value = "1000,5000,10000")]
+        demo_sizes: String,
+        /// Folder of `<model>.ron` configs (default: configs/<scene name>).
+        #[arg(long)]
+        configs: Option<PathBuf>,
+        /// Demo files for the models that need them (default: demos/planner-<scene>.ron).
+        #[arg(long, value_delimiter = ',')]
+        demos: Vec<PathBuf>,
+        /// Evaluation episodes per run (and for the reference rows).
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// First evaluation seed (episode i runs from derive_seed(seed, i)).
+        #[arg(long, default_value_t = 1000)]
+        eval_seed: u64,
+        /// Pendulum iterations per seed for Figs. 2–3 (PPO-CMA vs PPO); 0 for none.
+        #[arg(long, default_value_t = 50)]
+        gym_iterations: usize,
     },
     /// Prints a model's default config (the paper's setup) as RON, to copy and edit.
     Config {
@@ -570,6 +624,9 @@ pub fn run(cli: Cli) -> ExitCode {
             rerun,
             out,
             resume,
+            init_from,
+            demo_steps,
+            recording,
             trajectory_every,
             json,
             view,
@@ -604,6 +661,10 @@ pub fn run(cli: Cli) -> ExitCode {
                 trajectory_every,
                 progress: !json,
                 live: None,
+                demo_steps,
+                recording,
+                steps_done: None,
+                init_from: init_from.map(|d| resolve_scene_path(&d)),
             };
             let stop = crate::train::stop_on_ctrl_c();
             let summary = if no_render {
@@ -627,6 +688,39 @@ pub fn run(cli: Cli) -> ExitCode {
                     if summary.interrupted { " (interrupted)" } else { "" }
                 );
             }
+            Ok(())
+        })(),
+        Some(Command::Experiment { scene, models, seeds, steps, out, jobs, demo_sizes, configs, demos, episodes, eval_seed, gym_iterations }) => (|| {
+            let scene_path = resolve_scene_path(&scene);
+            let scene = load_scene(&scene_path)?;
+            let models = parse_models(&models)?;
+            let demo_sizes = parse_sizes(&demo_sizes)?;
+            let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
+            if demos.is_empty() {
+                demos.push(resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name))));
+            }
+            if seeds == 0 {
+                return Err("error: --seeds must be at least 1".to_string());
+            }
+            let options = crate::experiment::StudyOptions {
+                scene_path: scene_path.clone(),
+                configs: configs.unwrap_or_else(|| resolve_scene_path(Path::new(&format!("configs/{}", scene.name)))),
+                out: out.unwrap_or_else(|| PathBuf::from(format!("runs/study-{}", scene.name))),
+                scene,
+                models,
+                seeds,
+                steps,
+                jobs,
+                demo_sizes,
+                demos,
+                eval_episodes: episodes,
+                eval_seed,
+                gym_iterations,
+                command_line: std::env::args().collect::<Vec<_>>().join(" "),
+            };
+            let stop = crate::train::stop_on_ctrl_c();
+            let report = crate::experiment::run_study(&options, stop).map_err(|e| format!("error: {e}"))?;
+            println!("wrote {}", report.display());
             Ok(())
         })(),
         Some(Command::Config { algo }) => {
@@ -792,34 +886,18 @@ fn run_gym(
     seed: u64,
     json: bool,
 ) -> Result<(), String> {
-    use crate::learn::gym_train::{gym_config, train_gym};
-    use crate::learn::trainer::Model;
-    if !matches!(algo, Model::Ppo | Model::PpoCma) {
-        return Err(format!(
-            "the gym tasks have no demonstrations: --algo ppo or ppo-cma, not {}",
-            algo.name()
-        ));
-    }
-    let mut config = gym_config(algo, iterations, samples, initial_std);
-    config.decision_period = decision_period.max(1);
-    config.total_steps *= u64::from(config.decision_period);
-    if let Some(lr) = lr {
-        config.cma.learning_rate = lr;
-        config.ppo.learning_rate = lr;
-    }
-    if env == GymTask::MountainCar {
-        config.reward_scale = 1.0;
-    }
-    let tasks: Vec<Box<dyn crate::gym::GymEnv>> = (0..config.envs)
-        .map(|_| -> Box<dyn crate::gym::GymEnv> {
-            match env {
-                GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
-                GymTask::MountainCar => Box::new(crate::gym::MountainCarContinuous::default()),
-            }
-        })
-        .collect();
+    let task = GymRun {
+        env,
+        algo,
+        iterations,
+        samples,
+        lr,
+        initial_std,
+        decision_period,
+        seed,
+    };
     let reports = rayon::scope(|_| {
-        train_gym(tasks, &config, seed, |r| {
+        train_gym_task(&task, |r| {
             if !json {
                 println!(
                     "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  losses {:?}",
@@ -840,6 +918,90 @@ fn run_gym(
         );
     }
     Ok(())
+}
+
+/// One `agvuav gym` run's settings.
+pub(crate) struct GymRun {
+    pub env: GymTask,
+    pub algo: crate::learn::trainer::Model,
+    pub iterations: usize,
+    pub samples: usize,
+    pub lr: Option<f64>,
+    pub initial_std: f32,
+    pub decision_period: u32,
+    pub seed: u64,
+}
+
+/// Trains PPO-CMA or PPO on a gym port; every iteration's report.
+pub(crate) fn train_gym_task(
+    task: &GymRun,
+    on_iteration: impl FnMut(&crate::learn::trainer::IterationReport),
+) -> Result<Vec<crate::learn::trainer::IterationReport>, String> {
+    use crate::learn::gym_train::{gym_config, train_gym};
+    use crate::learn::trainer::Model;
+    if !matches!(task.algo, Model::Ppo | Model::PpoCma) {
+        return Err(format!(
+            "the gym tasks have no demonstrations: --algo ppo or ppo-cma, not {}",
+            task.algo.name()
+        ));
+    }
+    let mut config = gym_config(task.algo, task.iterations, task.samples, task.initial_std);
+    config.decision_period = task.decision_period.max(1);
+    config.total_steps *= u64::from(config.decision_period);
+    if let Some(lr) = task.lr {
+        config.cma.learning_rate = lr;
+        config.ppo.learning_rate = lr;
+    }
+    if task.env == GymTask::MountainCar {
+        config.reward_scale = 1.0;
+    }
+    let tasks: Vec<Box<dyn crate::gym::GymEnv>> = (0..config.envs)
+        .map(|_| -> Box<dyn crate::gym::GymEnv> {
+            match task.env {
+                GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
+                GymTask::MountainCar => Box::new(crate::gym::MountainCarContinuous::default()),
+            }
+        })
+        .collect();
+    train_gym(tasks, &config, task.seed, on_iteration)
+}
+
+/// `all` (the paper's five models) or a comma-separated list of model names.
+fn parse_models(text: &str) -> Result<Vec<crate::learn::trainer::Model>, String> {
+    use crate::learn::trainer::Model;
+    use clap::ValueEnum;
+    if text.trim() == "all" {
+        return Ok(vec![
+            Model::Ppo,
+            Model::Bc,
+            Model::Gail,
+            Model::Iadrl,
+            Model::PpoCmaGail,
+        ]);
+    }
+    text.split(',')
+        .map(|name| {
+            Model::from_str(name.trim(), true).map_err(|_| {
+                format!("error: --models: unknown model {name:?} (ppo, ppo-cma, bc, gail, iadrl, ppo-cma-gail or all)")
+            })
+        })
+        .collect()
+}
+
+/// `none` or a comma-separated list of env step counts.
+fn parse_sizes(text: &str) -> Result<Vec<usize>, String> {
+    if matches!(text.trim(), "" | "none") {
+        return Ok(Vec::new());
+    }
+    text.split(',')
+        .map(|n| {
+            n.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n > 0)
+                .ok_or_else(|| format!("error: --demo-sizes: {n:?} is not a positive step count"))
+        })
+        .collect()
 }
 
 fn finish(result: Result<(), String>) -> ExitCode {

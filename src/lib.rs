@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod cli;
 pub mod demo;
+pub mod experiment;
 pub mod expert;
 pub mod gym;
 pub mod learn;

@@ -84,9 +84,19 @@ pub struct TrainLog {
 
 impl TrainLog {
     pub fn open(options: &crate::train::TrainOptions) -> Result<TrainLog, String> {
-        let builder = || RecordingStreamBuilder::new("agvuav-train");
+        let builder = || {
+            let builder = RecordingStreamBuilder::new("agvuav-train");
+            match &options.recording {
+                Some(id) => builder.recording_id(id.clone()).recording_name(id.clone()),
+                None => builder,
+            }
+        };
         let rec = match (&options.rrd, &options.rerun) {
-            (Some(path), _) => Some(to_file("agvuav-train", path)?),
+            (Some(path), _) => Some(
+                builder()
+                    .save(path)
+                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?,
+            ),
             (None, Some(Some(url))) => Some(
                 builder()
                     .connect_grpc_opts(url.clone())
@@ -99,6 +109,9 @@ impl TrainLog {
         };
         if let Some(rec) = &rec {
             log_scene(rec, &options.scene).map_err(|e| e.to_string())?;
+            paper_blueprint()
+                .send(rec, rerun::blueprint::BlueprintActivation::default())
+                .map_err(|e| e.to_string())?;
         }
         Ok(TrainLog {
             rec,
@@ -196,6 +209,29 @@ impl TrainLog {
         }
         Ok(())
     }
+}
+
+/// The viewer's layout for a training run, panels as the paper's figures: reward
+/// (Fig. 5), steps (Figs. 6, 9b), collisions (Fig. 8), completion (Fig. 9a), exploration
+/// std (Fig. 3), then the learner's health and env 0's paths. With several runs open
+/// (`rerun runs/*/train-*.rrd`) each recording uses it.
+pub fn paper_blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::{Blueprint, Grid, Spatial3DView, TimeSeriesView};
+    let series = |name: &str, origin: &str| TimeSeriesView::new(name).with_origin(origin).into();
+    Blueprint::new(
+        Grid::new([
+            series("Fig. 5 accumulated reward per episode", "episode/reward"),
+            series("Figs. 6, 9b steps per episode", "episode/steps"),
+            series("Fig. 8 collisions per episode", "episode/collisions"),
+            series("Fig. 9a completion rate", "episode/completion"),
+            series("Fig. 3 exploration std", "policy/std"),
+            series("losses", "loss"),
+            series("discriminator", "discriminator"),
+            series("diagnostics", "diagnostics"),
+            Spatial3DView::new("env 0").with_origin("world").into(),
+        ])
+        .with_grid_columns(3),
+    )
 }
 
 /// The room's floor outline and the racks as boxes (static).

@@ -207,6 +207,18 @@ pub struct TrainOptions {
     pub progress: bool,
     /// A window showing env 0 and the progress (train without `--no-render`).
     pub live: Option<SharedLiveView>,
+    /// Use only the first N env steps of the pooled demos (`--demo-steps`; the study's
+    /// demo sizes, the paper's Fig. 7).
+    pub demo_steps: Option<usize>,
+    /// The Rerun recording id (`--recording`): the segments of a resumed run, written to
+    /// several `.rrd` files, open as one recording.
+    pub recording: Option<String>,
+    /// Where the run's env step count goes after every iteration (the study's progress).
+    pub steps_done: Option<Arc<std::sync::atomic::AtomicU64>>,
+    /// Start a new run from this trained policy (a checkpoint or an exported policy):
+    /// its policy networks and normalisation, no behaviour-cloning pretraining
+    /// (`--init-from`). Ignored by `--resume`, which has its own checkpoint.
+    pub init_from: Option<PathBuf>,
 }
 
 /// What a finished (or interrupted) run reports.
@@ -226,7 +238,17 @@ pub struct TrainSummary {
 
 /// The demonstration pairs of `path`, checked against the scene's layout.
 pub fn load_expert(path: &Path, layout: &ObsLayout) -> Result<ExpertData, String> {
-    let demo = Demo::load(path).map_err(|e| e.to_string())?;
+    load_expert_steps(path, layout, usize::MAX).map(|(expert, _)| expert)
+}
+
+/// The pairs of the first `limit` env steps of `path`, and how many steps that took.
+fn load_expert_steps(
+    path: &Path,
+    layout: &ObsLayout,
+    limit: usize,
+) -> Result<(ExpertData, usize), String> {
+    let mut demo = Demo::load(path).map_err(|e| e.to_string())?;
+    demo.steps.truncate(limit);
     demo.check_layout(layout)
         .map_err(|e| format!("{}: {e}", path.display()))?;
     if demo.steps.is_empty() {
@@ -251,20 +273,39 @@ pub fn load_expert(path: &Path, layout: &ObsLayout) -> Result<ExpertData, String
     } else {
         actions.len() / ACTION_LEN
     };
-    Ok(ExpertData {
-        obs,
-        actions,
-        demonstrated,
-    })
+    Ok((
+        ExpertData {
+            obs,
+            actions,
+            demonstrated,
+        },
+        demo.steps.len(),
+    ))
 }
 
 /// The pairs of several demo files pooled: the demonstrations first, then the DAgger
 /// demos, so the discriminator reads the first `demonstrated` rows.
 pub fn load_experts(paths: &[PathBuf], layout: &ObsLayout) -> Result<ExpertData, String> {
-    let mut loaded = paths
-        .iter()
-        .map(|p| load_expert(p, layout))
-        .collect::<Result<Vec<_>, _>>()?;
+    load_experts_limited(paths, layout, None)
+}
+
+/// [`load_experts`], keeping only the first `limit` env steps of the files in the order
+/// given (`None`: all of them).
+pub fn load_experts_limited(
+    paths: &[PathBuf],
+    layout: &ObsLayout,
+    limit: Option<usize>,
+) -> Result<ExpertData, String> {
+    let mut left = limit.unwrap_or(usize::MAX);
+    let mut loaded = Vec::new();
+    for path in paths {
+        if left == 0 {
+            break;
+        }
+        loaded.push(load_expert_steps(path, layout, left)?);
+        left -= loaded.last().map_or(0, |(_, steps)| *steps);
+    }
+    let mut loaded: Vec<ExpertData> = loaded.into_iter().map(|(e, _)| e).collect();
     loaded.sort_by_key(|e| e.demonstrated == 0);
     let mut pooled = ExpertData::default();
     for e in loaded {
@@ -471,15 +512,32 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         ));
     }
     let layout = ObsLayout::for_scene(&options.scene);
-    let expert = load_experts(&options.demos, &layout)?;
+    let expert = load_experts_limited(&options.demos, &layout, options.demo_steps)?;
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let env_seed = derive_seed(options.seed, 0xe4);
     let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
     let mut trainer =
         // A resumed run loads its cloned networks from the checkpoint: no second clone.
-        Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed, !options.resume)?;
+        Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed, !options.resume && options.init_from.is_none())?;
     trainer.hide_from_discriminator(&names)?;
+    if let Some(from) = options.init_from.as_ref().filter(|_| !options.resume) {
+        let dir = checkpoint_folder(from);
+        let meta = CheckpointMeta::load(&dir)?;
+        meta.check_fits(&layout, &config.policy_hidden)
+            .map_err(|e| format!("--init-from {}: {e}", dir.display()))?;
+        if meta.algo.uses_cma() != config.model.uses_cma() {
+            return Err(format!(
+                "--init-from {}: a {} policy cannot start a {} run (PPO-CMA and PPO policies differ)",
+                dir.display(),
+                meta.algo.name(),
+                config.model.name()
+            ));
+        }
+        trainer = trainer
+            .start_from_policy(&dir)
+            .map_err(|e| format!("--init-from {}: {e}", dir.display()))?;
+    }
     let (mut trainer, mut envs) = if options.resume {
         let (checkpoint, meta) = resumable_checkpoint(&options.out)?;
         if meta.algo != options.model {
@@ -547,6 +605,9 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     let mut saved_at = trainer.state.iteration;
     while trainer.state.iteration < iterations {
         let report = trainer.iterate(&mut envs);
+        if let Some(done) = &options.steps_done {
+            done.store(report.env_steps, Ordering::Relaxed);
+        }
         if let Some(e) = report.episodes.last() {
             last_return = e.env_return as f32;
         }
@@ -635,7 +696,7 @@ fn progress_line(
     )
 }
 
-fn print_progress(line: &str) {
+pub(crate) fn print_progress(line: &str) {
     use std::io::IsTerminal;
     if std::io::stderr().is_terminal() {
         eprint!("\r{line}\x1b[K");
@@ -644,7 +705,7 @@ fn print_progress(line: &str) {
     }
 }
 
-fn format_duration(seconds: f64) -> String {
+pub(crate) fn format_duration(seconds: f64) -> String {
     let s = seconds.round() as u64;
     if s >= 3600 {
         format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
@@ -666,7 +727,7 @@ pub fn stop_on_ctrl_c() -> &'static AtomicBool {
 }
 
 /// `agvuav eval`'s answer.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct EvalReport {
     pub policy: String,
     /// Actions sampled from the policy rather than its mean.
@@ -691,7 +752,7 @@ pub struct EvalReport {
 }
 
 /// One evaluation episode that did not collect every target.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct UnfinishedEpisode {
     /// Its index in the evaluation and the seed it ran from.
     pub index: usize,

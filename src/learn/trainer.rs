@@ -1048,6 +1048,20 @@ impl Trainer {
         Ok(self)
     }
 
+    /// A new run that starts from a trained policy (`train --init-from`): the policy's
+    /// networks and the observation normalisation from `dir` (a checkpoint or an exported
+    /// policy); counters, RNG, critic, discriminator and optimizers are this trainer's own,
+    /// fresh.
+    pub fn start_from_policy(mut self, dir: &Path) -> Result<Trainer, String> {
+        let fresh = self.state.clone();
+        self.load_state(dir)?;
+        let norm = self.state.norm.clone();
+        self.state = fresh;
+        self.state.norm = norm;
+        self.policy = self.policy.load_weights(dir)?;
+        Ok(self)
+    }
+
     /// The files [`Trainer::load_for_acting`] reads.
     pub fn acting_files(&self) -> Vec<&'static str> {
         let mut files = vec!["trainer.ron"];

@@ -1,0 +1,884 @@
+//! The study's report: the table (mean ± std over seeds, with random actions at the same
+//! decision period and the planner as references), the paper's claims checked against
+//! ours, the figures (one PNG per paper figure) and how everything was made.
+
+use super::figures::{Curve, Dots, Panel, across_runs, mean_std, model_color, smooth, write_png};
+use super::{GymCurve, RunRecord, RunSpec, StudyOptions, read_json};
+use crate::learn::trainer::Model;
+use crate::train::EvalReport;
+use plotters::style::RGBColor;
+use serde::Deserialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Curves are smoothed like TensorBoard's slider, at this weight (≈ 20 episodes).
+pub const SMOOTHING: f64 = 0.95;
+/// Size of a one-panel and a two-panel figure, pixels.
+pub const ONE_PANEL: (u32, u32) = (900, 560);
+pub const TWO_PANELS: (u32, u32) = (1500, 560);
+pub const THREE_PANELS: (u32, u32) = (1800, 560);
+
+/// The figures a study writes, with their size.
+pub fn figure_files() -> Vec<(&'static str, (u32, u32))> {
+    vec![
+        ("fig1-toy.png", THREE_PANELS),
+        ("fig2-gym-reward.png", ONE_PANEL),
+        ("fig3-gym-std.png", ONE_PANEL),
+        ("fig5-reward.png", ONE_PANEL),
+        ("fig6-steps-gail-bc.png", TWO_PANELS),
+        ("fig7-data-size.png", TWO_PANELS),
+        ("fig8-collisions.png", ONE_PANEL),
+        ("fig9-iadrl-vs-proposed.png", TWO_PANELS),
+    ]
+}
+
+/// An episode as `progress.jsonl` lists it.
+#[derive(Clone, Debug, Deserialize)]
+struct EpisodeRow {
+    index: u64,
+    env_return: f64,
+    steps: u32,
+    collisions: u32,
+    completion: f32,
+}
+
+#[derive(Deserialize)]
+struct ProgressLine {
+    episodes: Vec<EpisodeRow>,
+}
+
+/// One run's training episodes, in order, as series.
+#[derive(Clone, Debug, Default)]
+struct Episodes {
+    returns: Vec<f64>,
+    steps: Vec<f64>,
+    collisions: Vec<f64>,
+    completion: Vec<f64>,
+}
+
+fn read_episodes(dir: &Path) -> Result<Episodes, String> {
+    let path = dir.join("progress.jsonl");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let mut rows: Vec<EpisodeRow> = Vec::new();
+    for (n, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let parsed: ProgressLine = serde_json::from_str(line)
+            .map_err(|e| format!("{}, line {}: {e}", path.display(), n + 1))?;
+        rows.extend(parsed.episodes);
+    }
+    rows.sort_by_key(|r| r.index);
+    Ok(Episodes {
+        returns: rows.iter().map(|r| r.env_return).collect(),
+        steps: rows.iter().map(|r| f64::from(r.steps)).collect(),
+        collisions: rows.iter().map(|r| f64::from(r.collisions)).collect(),
+        completion: rows.iter().map(|r| f64::from(r.completion)).collect(),
+    })
+}
+
+/// A finished run as the report reads it.
+struct RunResult {
+    spec: RunSpec,
+    record: RunRecord,
+    eval: EvalReport,
+    episodes: Episodes,
+}
+
+fn load_runs(out: &Path, runs: &[RunSpec]) -> Result<Vec<RunResult>, String> {
+    runs.iter()
+        .map(|spec| {
+            let dir = out.join("runs").join(&spec.name);
+            Ok(RunResult {
+                spec: spec.clone(),
+                record: read_json(&dir.join("run.json"))?,
+                eval: read_json(&dir.join("eval.json"))?,
+                episodes: read_episodes(&dir)?,
+            })
+        })
+        .collect()
+}
+
+/// A table cell: mean ± std over the seeds' values.
+fn cell(values: &[f64], digits: usize) -> String {
+    let (m, s) = mean_std(values);
+    if !m.is_finite() {
+        return "—".into();
+    }
+    if values.len() < 2 {
+        format!("{m:.digits$}")
+    } else {
+        format!("{m:.digits$} ± {s:.digits$}")
+    }
+}
+
+/// One model's row over its seeds.
+struct ModelRow {
+    model: Model,
+    runs: Vec<usize>,
+}
+
+fn model_rows(results: &[RunResult], models: &[Model]) -> Vec<ModelRow> {
+    models
+        .iter()
+        .map(|&model| ModelRow {
+            model,
+            runs: (0..results.len())
+                .filter(|i| {
+                    results[*i].spec.model == model && results[*i].spec.demo_steps.is_none()
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// The best of a run's smoothed training returns (the paper's "best accumulated reward").
+fn best_training_reward(e: &Episodes) -> f64 {
+    smooth(&e.returns, SMOOTHING)
+        .into_iter()
+        .fold(f64::NAN, f64::max)
+}
+
+/// The first training episode (1-based) from which the smoothed completion stays ≥ 0.99.
+fn completes_from(e: &Episodes) -> Option<usize> {
+    let s = smooth(&e.completion, SMOOTHING);
+    let last_below = s.iter().rposition(|c| *c < 0.99);
+    match last_below {
+        None if !s.is_empty() => Some(1),
+        Some(i) if i + 1 < s.len() => Some(i + 2),
+        _ => None,
+    }
+}
+
+/// Writes `report.md` and the figures; returns the report's path.
+pub fn write_report(
+    options: &StudyOptions,
+    runs: &[RunSpec],
+    demo_len: usize,
+) -> Result<PathBuf, String> {
+    let out = &options.out;
+    let results = load_runs(out, runs)?;
+    let random: EvalReport = read_json(&out.join("reference").join("random.json"))?;
+    let planner: EvalReport = read_json(&out.join("reference").join("planner.json"))?;
+    let rows = model_rows(&results, &options.models);
+    draw_figures(options, &results)?;
+    let mut md = String::new();
+    header(&mut md, options, &results);
+    results_table(&mut md, options, &results, &rows, &random, &planner);
+    paper_claims(&mut md, &results, &rows);
+    demo_size_table(&mut md, &results, demo_len);
+    figures_section(&mut md, options);
+    runs_section(&mut md, &results);
+    let path = out.join("report.md");
+    std::fs::write(&path, md).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    Ok(path)
+}
+
+fn header(md: &mut String, options: &StudyOptions, results: &[RunResult]) {
+    let wall: f64 = results
+        .iter()
+        .map(|r| r.record.train_seconds + r.record.eval_seconds)
+        .sum();
+    let _ = writeln!(
+        md,
+        "# Study: {} on `{}`\n\n\
+         Made by `{}` on {} with agvuav {}{}; {}.\n\n\
+         Models {}, training seeds 0–{}, each evaluated with its policy's mean action on \
+         {} episodes from seed {} (episode seeds `derive_seed({}, i)`, never trained on). \
+         Training wall time of all runs: {} (summed; runs went {} side by side).\n",
+        study_title(options),
+        options.scene_path.display(),
+        options.command_line,
+        crate::demo::utc_now_iso8601(),
+        env!("CARGO_PKG_VERSION"),
+        git_commit()
+            .map(|c| format!(" (commit {c})"))
+            .unwrap_or_default(),
+        machine(),
+        options
+            .models
+            .iter()
+            .map(|m| format!("`{}`", m.name()))
+            .collect::<Vec<_>>()
+            .join(", "),
+        options.seeds.saturating_sub(1),
+        options.eval_episodes,
+        options.eval_seed,
+        options.eval_seed,
+        crate::train::format_duration(wall),
+        options.jobs,
+    );
+}
+
+fn study_title(options: &StudyOptions) -> String {
+    format!("{}, {} seeds", options.scene.name, options.seeds)
+}
+
+fn results_table(
+    md: &mut String,
+    options: &StudyOptions,
+    results: &[RunResult],
+    rows: &[ModelRow],
+    random: &EvalReport,
+    planner: &EvalReport,
+) {
+    let _ = writeln!(
+        md,
+        "## Results\n\n\
+         Mean ± std over training seeds of each run's evaluation; for the two reference rows, \
+         ± is the spread over episodes. Steps / planner: mean episode length over the \
+         planner's on the same seeds. Best training reward: the highest smoothed return of \
+         a training episode (the paper's Fig. 5 figure).\n\n\
+         | model | seeds | completion | episodes completed | steps | steps / planner | collisions | return | best training reward | wall time per run |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for (name, r) in [
+        (
+            format!("random actions, decision period {}", random.decision_period),
+            random,
+        ),
+        ("planner (A*, privileged)".to_string(), planner),
+    ] {
+        let _ = writeln!(
+            md,
+            "| {name} | — | {:.3} ± {:.3} | {:.2} | {:.0} ± {:.0} | {:.2} | {:.2} ± {:.2} | {:.1} ± {:.1} | | |",
+            r.completion_rate,
+            r.completion_std,
+            r.completed_episodes,
+            r.mean_steps,
+            r.std_steps,
+            r.mean_steps / planner.mean_steps.max(1.0),
+            r.mean_collisions,
+            r.std_collisions,
+            r.mean_return,
+            r.std_return,
+        );
+    }
+    for row in rows.iter().filter(|r| !r.runs.is_empty()) {
+        let of = |f: &dyn Fn(&RunResult) -> f64| -> Vec<f64> {
+            row.runs.iter().map(|i| f(&results[*i])).collect()
+        };
+        let ratio: Vec<f64> = of(&|r| r.eval.mean_steps / planner.mean_steps.max(1.0));
+        let _ = writeln!(
+            md,
+            "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            row.model.name(),
+            row.runs.len(),
+            cell(&of(&|r| r.eval.completion_rate), 3),
+            cell(&of(&|r| r.eval.completed_episodes), 2),
+            cell(&of(&|r| r.eval.mean_steps), 0),
+            cell(&ratio, 2),
+            cell(&of(&|r| r.eval.mean_collisions), 2),
+            cell(&of(&|r| r.eval.mean_return), 1),
+            cell(&of(&|r| best_training_reward(&r.episodes)), 1),
+            crate::train::format_duration(mean_std(&of(&|r| r.record.train_seconds)).0),
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nConfigs: `{}/<model>.ron`{}.\n",
+        options.configs.display(),
+        options
+            .steps
+            .map(|s| format!(", each cut to {s} env steps (`--steps`)"))
+            .unwrap_or_default()
+    );
+}
+
+/// The paper's claims (SPEC.md, the paper's §4.2), each with what this study measured.
+fn paper_claims(md: &mut String, results: &[RunResult], rows: &[ModelRow]) {
+    let mean_of = |model: Model, f: &dyn Fn(&RunResult) -> f64| -> Option<f64> {
+        let row = rows
+            .iter()
+            .find(|r| r.model == model && !r.runs.is_empty())?;
+        Some(mean_std(&row.runs.iter().map(|i| f(&results[*i])).collect::<Vec<_>>()).0)
+    };
+    let _ = writeln!(
+        md,
+        "## The paper's claims, here\n\n| the paper (Guo & Li 2023, §4.2) | this study |\n| --- | --- |"
+    );
+    let best = |m| mean_of(m, &|r| best_training_reward(&r.episodes));
+    let claim = match (best(Model::PpoCmaGail), best(Model::Iadrl)) {
+        (Some(p), Some(i)) => format!(
+            "best training reward {p:.1} (proposed) vs {i:.1} (IADRL): {} ({:+.0} %)",
+            if p > i * 1.1 {
+                "holds"
+            } else {
+                "does not hold"
+            },
+            100.0 * (p - i) / i.abs().max(1e-9)
+        ),
+        _ => "needs both `ppo-cma-gail` and `iadrl` in the study".into(),
+    };
+    let _ = writeln!(
+        md,
+        "| best accumulated training reward ≈ 4,400 for the proposed model vs < 4,000 for IADRL (> 10 %) | {claim} |"
+    );
+    let mut order: Vec<(Model, f64)> = rows
+        .iter()
+        .filter_map(|r| mean_of(r.model, &|x| x.eval.mean_return).map(|v| (r.model, v)))
+        .collect();
+    order.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let ordering = order
+        .iter()
+        .map(|(m, v)| format!("{} ({v:.1})", m.name()))
+        .collect::<Vec<_>>()
+        .join(" > ");
+    let _ = writeln!(
+        md,
+        "| evaluation return: proposed > IADRL > PPO > GAIL, BC | {ordering} |"
+    );
+    for model in [Model::Bc, Model::Gail] {
+        if let Some(c) = mean_of(model, &|r| r.eval.completed_episodes) {
+            let _ = writeln!(
+                md,
+                "| {} never finishes an episode (always the step limit) | {:.0} % of evaluation episodes completed |",
+                model.name(),
+                100.0 * c
+            );
+        }
+    }
+    if let Some(row) = rows
+        .iter()
+        .find(|r| r.model == Model::PpoCmaGail && !r.runs.is_empty())
+    {
+        let from: Vec<String> = row
+            .runs
+            .iter()
+            .map(|i| {
+                completes_from(&results[*i].episodes)
+                    .map_or("never".into(), |e| format!("episode {e}"))
+            })
+            .collect();
+        let _ = writeln!(
+            md,
+            "| the proposed model's completion rate reaches 1.0 after ≈ 250 episodes and stays | smoothed training completion ≥ 0.99 from then on, per seed: {} |",
+            from.join(", ")
+        );
+    }
+    let collisions: Vec<String> = order
+        .iter()
+        .filter_map(|(m, _)| {
+            mean_of(*m, &|r| r.eval.mean_collisions).map(|c| format!("{} {c:.2}", m.name()))
+        })
+        .collect();
+    let _ = writeln!(
+        md,
+        "| PPO, IADRL and the proposed model drive collisions to a minimum; BC and GAIL keep colliding | evaluation collisions per episode: {} |\n",
+        collisions.join(", ")
+    );
+}
+
+fn demo_size_table(md: &mut String, results: &[RunResult], demo_len: usize) {
+    let mut sizes: Vec<usize> = results.iter().filter_map(|r| r.spec.demo_steps).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    if sizes.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Demo size (Fig. 7)\n\n`ppo-cma-gail` trained on the first N env steps of the demo \
+         (the whole demo: {demo_len} steps).\n\n\
+         | demo steps | seeds | completion | collisions | return | best training reward |\n| --- | --- | --- | --- | --- | --- |"
+    );
+    let size_rows = sizes
+        .iter()
+        .map(|s| (Some(*s), *s))
+        .chain([(None, demo_len)]);
+    for (size, steps) in size_rows {
+        let runs: Vec<&RunResult> = results
+            .iter()
+            .filter(|r| r.spec.model == Model::PpoCmaGail && r.spec.demo_steps == size)
+            .collect();
+        if runs.is_empty() {
+            continue;
+        }
+        let of = |f: &dyn Fn(&RunResult) -> f64| runs.iter().map(|r| f(r)).collect::<Vec<_>>();
+        let _ = writeln!(
+            md,
+            "| {steps} | {} | {} | {} | {} | {} |",
+            runs.len(),
+            cell(&of(&|r| r.eval.completion_rate), 3),
+            cell(&of(&|r| r.eval.mean_collisions), 2),
+            cell(&of(&|r| r.eval.mean_return), 1),
+            cell(&of(&|r| best_training_reward(&r.episodes)), 1),
+        );
+    }
+    let _ = writeln!(md);
+}
+
+fn figures_section(md: &mut String, options: &StudyOptions) {
+    let _ = writeln!(
+        md,
+        "## Figures\n\nMean over seeds, the band ± one standard deviation; training curves \
+         smoothed as TensorBoard's slider at {SMOOTHING}, by training episode.\n"
+    );
+    let captions = [
+        (
+            "fig1-toy.png",
+            "Fig. 1: the toy task (reward −‖a‖²): sampled actions of every 4th iteration, green where the advantage is positive, and the mean's path, for PPO-CMA, PPO and the unclipped policy gradient.",
+        ),
+        (
+            "fig2-gym-reward.png",
+            "Fig. 2: Pendulum, PPO-CMA vs PPO, mean episode return per iteration.",
+        ),
+        (
+            "fig3-gym-std.png",
+            "Fig. 3: Pendulum, the policies' exploration std per iteration.",
+        ),
+        (
+            "fig5-reward.png",
+            "Fig. 5: accumulated (environment) reward per training episode, the five models.",
+        ),
+        (
+            "fig6-steps-gail-bc.png",
+            "Fig. 6: steps per training episode of GAIL (a) and BC (b).",
+        ),
+        (
+            "fig7-data-size.png",
+            "Fig. 7: (a) the proposed model's reward by demo size (green small, orange medium, red large); (b) the proposed model, IADRL and PPO over the first third of training (the small-data period).",
+        ),
+        (
+            "fig8-collisions.png",
+            "Fig. 8: collisions per training episode (log scale).",
+        ),
+        (
+            "fig9-iadrl-vs-proposed.png",
+            "Fig. 9: IADRL vs the proposed model: (a) completion rate per episode, (b) steps per episode.",
+        ),
+    ];
+    for (file, caption) in captions {
+        if options.out.join(file).exists() {
+            let _ = writeln!(md, "![{file}]({file})\n\n{caption}\n");
+        }
+    }
+    let _ = writeln!(
+        md,
+        "The same series are in Rerun, one recording per run: `rerun {}/runs/*/train-*.rrd`.\n",
+        options.out.display()
+    );
+}
+
+fn runs_section(md: &mut String, results: &[RunResult]) {
+    let _ = writeln!(
+        md,
+        "## Runs\n\nEach run alone, the same way (add `--resume` to continue one):\n\n\
+         | run | env steps | invocations | train | eval | completion | command |\n| --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for r in results {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {:.3} | `{}` |",
+            r.spec.name,
+            r.record.env_steps,
+            r.record.segments,
+            crate::train::format_duration(r.record.train_seconds),
+            crate::train::format_duration(r.record.eval_seconds),
+            r.eval.completion_rate,
+            r.record.command
+        );
+    }
+}
+
+fn git_commit() -> Option<String> {
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// `2 cores, Intel(R) Xeon(R) …, 24 GiB`.
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.into());
+    let memory = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map(|kb| format!(", {:.0} GiB", kb / 1024.0 / 1024.0))
+        .unwrap_or_default();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{cores} cores, {cpu}{memory}, {}", std::env::consts::OS)
+}
+
+// ---- figures -------------------------------------------------------------------------
+
+/// The smoothed mean ± std over the runs of `model` (main runs), of one series.
+fn model_curve(
+    results: &[RunResult],
+    pick: impl Fn(&RunResult) -> bool,
+    series: Series,
+    label: &str,
+    color: RGBColor,
+    share: f64,
+) -> Option<Curve> {
+    let runs: Vec<Vec<f64>> = results
+        .iter()
+        .filter(|r| pick(r))
+        .map(|r| smooth(series(&r.episodes), SMOOTHING))
+        .collect();
+    if runs.is_empty() {
+        return None;
+    }
+    let (mut mean, mut lo, mut hi) = across_runs(&runs);
+    let keep = ((mean.len() as f64 * share).ceil() as usize).min(mean.len());
+    mean.truncate(keep);
+    lo.truncate(keep);
+    hi.truncate(keep);
+    Some(Curve {
+        label: label.into(),
+        color,
+        x: (1..=mean.len()).map(|i| i as f64).collect(),
+        y: mean,
+        band: Some((lo, hi)),
+    })
+}
+
+/// Which series of a run's episodes a curve shows.
+type Series = fn(&Episodes) -> &Vec<f64>;
+
+fn returns(e: &Episodes) -> &Vec<f64> {
+    &e.returns
+}
+
+fn steps(e: &Episodes) -> &Vec<f64> {
+    &e.steps
+}
+
+fn collisions_of(e: &Episodes) -> &Vec<f64> {
+    &e.collisions
+}
+
+fn completion_of(e: &Episodes) -> &Vec<f64> {
+    &e.completion
+}
+
+fn main_run(model: Model) -> impl Fn(&RunResult) -> bool {
+    move |r| r.spec.model == model && r.spec.demo_steps.is_none()
+}
+
+fn curves_of(results: &[RunResult], models: &[Model], series: Series, share: f64) -> Vec<Curve> {
+    models
+        .iter()
+        .filter_map(|&m| {
+            model_curve(
+                results,
+                main_run(m),
+                series,
+                display_name(m),
+                model_color(m.name()),
+                share,
+            )
+        })
+        .collect()
+}
+
+/// The paper's names for the models.
+fn display_name(model: Model) -> &'static str {
+    match model {
+        Model::Ppo => "PPO",
+        Model::PpoCma => "PPO-CMA",
+        Model::Bc => "BC",
+        Model::Gail => "GAIL",
+        Model::Iadrl => "IADRL",
+        Model::PpoCmaGail => "proposed (PPO-CMA + GAIL)",
+    }
+}
+
+fn panel(title: &str, y_label: &str, curves: Vec<Curve>) -> Panel {
+    Panel {
+        title: title.into(),
+        x_label: "training episode".into(),
+        y_label: y_label.into(),
+        curves,
+        ..Panel::default()
+    }
+}
+
+fn draw_figures(options: &StudyOptions, results: &[RunResult]) -> Result<(), String> {
+    let out = &options.out;
+    let fig = |file: &str, size: (u32, u32), panels: &[Panel]| {
+        write_png(&out.join(file), size.0, size.1, panels)
+    };
+    let five = [
+        Model::Ppo,
+        Model::Bc,
+        Model::Gail,
+        Model::Iadrl,
+        Model::PpoCmaGail,
+        Model::PpoCma,
+    ];
+    fig(
+        "fig5-reward.png",
+        ONE_PANEL,
+        &[panel(
+            "Accumulated reward per episode",
+            "episode return",
+            curves_of(results, &five, returns, 1.0),
+        )],
+    )?;
+    fig(
+        "fig6-steps-gail-bc.png",
+        TWO_PANELS,
+        &[
+            panel(
+                "(a) GAIL",
+                "steps per episode",
+                curves_of(results, &[Model::Gail], steps, 1.0),
+            ),
+            panel(
+                "(b) BC",
+                "steps per episode",
+                curves_of(results, &[Model::Bc], steps, 1.0),
+            ),
+        ],
+    )?;
+    fig("fig7-data-size.png", TWO_PANELS, &fig7_panels(results))?;
+    let mut collisions = panel(
+        "Collisions per episode",
+        "collisions (log scale)",
+        curves_of(results, &five, collisions_of, 1.0),
+    );
+    collisions.log_y = true;
+    fig("fig8-collisions.png", ONE_PANEL, &[collisions])?;
+    let pair = [Model::Iadrl, Model::PpoCmaGail];
+    let mut completion = panel(
+        "(a) Task completion rate",
+        "completion",
+        curves_of(results, &pair, completion_of, 1.0),
+    );
+    completion.y_range = Some((0.0, 1.05));
+    fig(
+        "fig9-iadrl-vs-proposed.png",
+        TWO_PANELS,
+        &[
+            completion,
+            panel(
+                "(b) Steps per episode",
+                "steps",
+                curves_of(results, &pair, steps, 1.0),
+            ),
+        ],
+    )?;
+    draw_toy(out)?;
+    draw_gym(out, options)
+}
+
+/// Fig. 7: (a) the proposed model by demo size, (b) the small-data period.
+fn fig7_panels(results: &[RunResult]) -> [Panel; 2] {
+    let mut sizes: Vec<usize> = results.iter().filter_map(|r| r.spec.demo_steps).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    let palette = [
+        RGBColor(44, 160, 44),
+        RGBColor(255, 127, 14),
+        RGBColor(214, 39, 40),
+    ];
+    let color = |i: usize, n: usize| palette[(i * palette.len() / n.max(1)).min(palette.len() - 1)];
+    let n = sizes.len() + 1;
+    let mut by_size: Vec<Curve> = sizes
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| {
+            let size = *s;
+            model_curve(
+                results,
+                move |r| r.spec.model == Model::PpoCmaGail && r.spec.demo_steps == Some(size),
+                returns,
+                &format!("{size} demo steps"),
+                color(i, n),
+                1.0,
+            )
+        })
+        .collect();
+    by_size.extend(model_curve(
+        results,
+        main_run(Model::PpoCmaGail),
+        returns,
+        "the whole demo",
+        color(n - 1, n),
+        1.0,
+    ));
+    let small = curves_of(
+        results,
+        &[Model::PpoCmaGail, Model::Iadrl, Model::Ppo],
+        returns,
+        1.0 / 3.0,
+    );
+    [
+        panel("(a) Reward by demo size", "episode return", by_size),
+        panel(
+            "(b) Small data: the first third of training",
+            "episode return",
+            small,
+        ),
+    ]
+}
+
+/// Fig. 1: the toy's three methods.
+fn draw_toy(out: &Path) -> Result<(), String> {
+    use crate::learn::toy::{ToyConfig, ToyMethod, run_toy};
+    let config = ToyConfig::default();
+    let panels: Vec<Panel> = [
+        (ToyMethod::PpoCma, "PPO-CMA"),
+        (ToyMethod::Ppo, "PPO"),
+        (ToyMethod::PolicyGradient, "policy gradient (unclipped)"),
+    ]
+    .into_iter()
+    .map(|(method, title)| {
+        let (history, _) = run_toy(method, &config, 0);
+        let shown = history.iter().step_by(4);
+        let mut positive = Vec::new();
+        let mut negative = Vec::new();
+        for it in shown {
+            for (a, adv) in it.actions.iter().zip(&it.advantages) {
+                let p = (f64::from(a[0]), f64::from(a[1]));
+                if *adv > 0.0 {
+                    positive.push(p)
+                } else {
+                    negative.push(p)
+                }
+            }
+        }
+        let path = Curve {
+            label: "mean".into(),
+            color: RGBColor(20, 20, 20),
+            x: history.iter().map(|h| f64::from(h.mean[0])).collect(),
+            y: history.iter().map(|h| f64::from(h.mean[1])).collect(),
+            band: None,
+        };
+        Panel {
+            title: title.into(),
+            x_label: "a1".into(),
+            y_label: "a2".into(),
+            curves: vec![path],
+            dots: vec![
+                Dots {
+                    label: "advantage > 0".into(),
+                    color: RGBColor(40, 180, 70),
+                    points: positive,
+                },
+                Dots {
+                    label: "advantage ≤ 0".into(),
+                    color: RGBColor(220, 50, 50),
+                    points: negative,
+                },
+            ],
+            ..Panel::default()
+        }
+    })
+    .collect();
+    write_png(
+        &out.join("fig1-toy.png"),
+        THREE_PANELS.0,
+        THREE_PANELS.1,
+        &panels,
+    )
+}
+
+/// Figs. 2–3: PPO-CMA vs PPO on Pendulum, from the cached gym runs.
+fn draw_gym(out: &Path, options: &StudyOptions) -> Result<(), String> {
+    let mut reward = Vec::new();
+    let mut std = Vec::new();
+    for (algo, label) in [("ppo-cma", "PPO-CMA"), ("ppo", "PPO")] {
+        let curves: Vec<GymCurve> = (0..options.seeds)
+            .map(|s| out.join("gym").join(format!("{algo}-s{s}.json")))
+            .filter(|p| p.exists())
+            .map(|p| read_json(&p))
+            .collect::<Result<_, _>>()?;
+        if curves.is_empty() {
+            continue;
+        }
+        let iterations = |c: &[f64]| (1..=c.len()).map(|i| i as f64).collect::<Vec<_>>();
+        for (into, pick) in [
+            (
+                &mut reward,
+                (|c: &GymCurve| c.mean_return.clone()) as fn(&GymCurve) -> Vec<f64>,
+            ),
+            (&mut std, |c: &GymCurve| c.std.clone()),
+        ] {
+            let runs: Vec<Vec<f64>> = curves.iter().map(pick).collect();
+            let (mean, lo, hi) = across_runs(&runs);
+            into.push(Curve {
+                label: label.into(),
+                color: model_color(algo),
+                x: iterations(&mean),
+                y: mean,
+                band: Some((lo, hi)),
+            });
+        }
+    }
+    let iteration_panel = |title: &str, y: &str, curves| Panel {
+        title: title.into(),
+        x_label: "iteration".into(),
+        y_label: y.into(),
+        curves,
+        ..Panel::default()
+    };
+    write_png(
+        &out.join("fig2-gym-reward.png"),
+        ONE_PANEL.0,
+        ONE_PANEL.1,
+        &[iteration_panel(
+            "Pendulum: mean episode return",
+            "return",
+            reward,
+        )],
+    )?;
+    write_png(
+        &out.join("fig3-gym-std.png"),
+        ONE_PANEL.0,
+        ONE_PANEL.1,
+        &[iteration_panel(
+            "Pendulum: exploration std",
+            "policy std",
+            std,
+        )],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episodes(completion: &[f64]) -> Episodes {
+        Episodes {
+            completion: completion.to_vec(),
+            ..Episodes::default()
+        }
+    }
+
+    #[test]
+    fn completion_counts_from_the_episode_after_the_last_dip() {
+        assert_eq!(completes_from(&episodes(&[1.0; 5])), Some(1));
+        assert_eq!(completes_from(&episodes(&[0.0, 0.0, 0.0])), None);
+        // The smoothed curve climbs slowly: with a dip early, it stays below until late.
+        let mut c = vec![0.0; 3];
+        c.extend([1.0; 200]);
+        let from = completes_from(&episodes(&c)).unwrap();
+        assert!(from > 3 && from < 203, "{from}");
+    }
+
+    #[test]
+    fn a_cell_gives_the_spread_only_over_several_seeds() {
+        assert_eq!(cell(&[0.5], 2), "0.50");
+        assert_eq!(cell(&[0.0, 1.0], 1), "0.5 ± 0.5");
+    }
+}
