@@ -903,3 +903,26 @@ pub fn evaluate(
         unfinished: results.into_iter().filter_map(|r| r.unfinished).collect(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_demo_limit_keeps_the_decisions_of_the_first_steps_only() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let scene = Scene::load(&root.join("scenes/small.ron")).unwrap();
+        let layout = ObsLayout::for_scene(&scene);
+        let demo = [root.join("demos/planner-small.ron")];
+        let all = load_experts(&demo, &layout).unwrap();
+        let first = load_experts_limited(&demo, &layout, Some(1000)).unwrap();
+        // The decisions among the first 1,000 steps (about 200 at period 5), in order.
+        let steps = Demo::load(&demo[0]).unwrap().steps;
+        let decisions = steps[..1000].iter().filter(|s| s.step % 5 == 0).count();
+        assert!((195..=205).contains(&decisions), "{decisions}");
+        assert_eq!(first.actions.len(), decisions * ACTION_LEN);
+        assert_eq!(first.demonstrated, decisions);
+        assert_eq!(first.obs[..], all.obs[..first.obs.len()]);
+        assert!(all.actions.len() > first.actions.len());
+    }
+}

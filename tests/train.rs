@@ -1045,7 +1045,7 @@ fn a_tiny_study_writes_its_report_and_figures_and_resumes_without_redoing_a_run(
         "--configs",
         "configs/ci",
         "--steps",
-        "1280",
+        "5120",
         "--demo-sizes",
         "1000",
         "--episodes",
@@ -1115,14 +1115,17 @@ fn a_tiny_study_writes_its_report_and_figures_and_resumes_without_redoing_a_run(
         );
         let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
         reader.next_frame(&mut pixels).unwrap();
+        // Fig. 6 shows GAIL and BC, which this study does not train.
         let coloured = pixels
             .chunks(3)
             .filter(|p| p[0] != p[1] || p[1] != p[2])
             .count();
-        assert!(
-            coloured > 100,
-            "{file} has almost no coloured pixels: nothing drawn"
-        );
+        if !file.starts_with("fig6") {
+            assert!(
+                coloured > 1000,
+                "{file} has almost no coloured pixels: nothing drawn"
+            );
+        }
     }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     for needle in [
@@ -1143,4 +1146,63 @@ fn a_tiny_study_writes_its_report_and_figures_and_resumes_without_redoing_a_run(
     let third = String::from_utf8_lossy(&agvuav(&args).stderr).into_owned();
     assert!(third.contains("6 of 6 runs already finished"), "{third}");
     std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_run_started_from_an_exported_policy_acts_as_that_policy_and_a_mismatch_is_refused() {
+    let first = temp("init-first");
+    let exported = temp("init-exported");
+    let second = temp("init-second");
+    train_small("ppo-cma-gail", &first, &["--steps", "1280"]);
+    ok(&[
+        "export",
+        "--checkpoint",
+        first.to_str().unwrap(),
+        "--out",
+        exported.to_str().unwrap(),
+    ]);
+    // No iteration: the new run's checkpoint holds the policy it started from.
+    let summary = train_small(
+        "ppo-cma-gail",
+        &second,
+        &["--steps", "0", "--init-from", exported.to_str().unwrap()],
+    );
+    assert_eq!(summary["env_steps"], 0, "{summary}");
+    let eval = |dir: &Path| {
+        let out = ok(&[
+            "eval",
+            "--checkpoint",
+            dir.to_str().unwrap(),
+            "--episodes",
+            "3",
+            "--json",
+        ]);
+        let mut report = json(&out);
+        report["policy"] = serde_json::Value::Null;
+        report
+    };
+    assert_eq!(
+        eval(&second),
+        eval(&exported),
+        "the started run does not act as its policy"
+    );
+    let config = "configs/ci/ppo.ron";
+    let refused = fails(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        config,
+        "--no-render",
+        "--out",
+        temp("init-ppo").to_str().unwrap(),
+        "--init-from",
+        exported.to_str().unwrap(),
+    ]);
+    assert!(refused.contains("cannot start a ppo run"), "{refused}");
+    for dir in [first, exported, second] {
+        std::fs::remove_dir_all(dir).ok();
+    }
 }

@@ -125,7 +125,8 @@ fn extent(panel: &Panel) -> ((f64, f64), (f64, f64)) {
         if !lo.is_finite() {
             (0.0, 1.0)
         } else if hi - lo < 1e-9 {
-            (lo - 0.5, hi + 0.5)
+            let pad = (0.05 * lo.abs()).max(0.5);
+            (lo - pad, hi + pad)
         } else {
             let pad = 0.05 * (hi - lo);
             (lo - pad, hi + pad)
@@ -143,7 +144,13 @@ fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     area: &DrawingArea<DB, plotters::coord::Shift>,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let ((x0, x1), (y0, y1)) = extent(panel);
+    let ((x0, x1), (mut y0, mut y1)) = extent(panel);
+    // A log panel spans whole decades and puts one tick on each.
+    let mut y_ticks_count = 10;
+    if panel.log_y {
+        (y0, y1) = (y0.floor(), y1.ceil().max(y0.floor() + 1.0));
+        y_ticks_count = ((y1 - y0) as usize + 1).min(10);
+    }
     let mut chart = ChartBuilder::on(area)
         .caption(&panel.title, ("sans-serif", 20))
         .margin(12)
@@ -162,12 +169,21 @@ fn draw_panel<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
+        .y_labels(y_ticks_count)
         .x_label_formatter(&|v| format_number(*v))
         .y_label_formatter(&y_ticks)
         .label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 15))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
+    if panel.curves.iter().all(|c| c.y.is_empty()) && panel.dots.iter().all(|d| d.points.is_empty())
+    {
+        chart.draw_series(std::iter::once(Text::new(
+            "no data: the study has no run (or no finished episode) of this model",
+            (x0 + 0.04 * (x1 - x0), 0.5 * (y0 + y1)),
+            ("sans-serif", 17),
+        )))?;
+    }
     for curve in &panel.curves {
         if let Some((lo, hi)) = &curve.band {
             let mut outline: Vec<(f64, f64)> = curve
@@ -293,9 +309,11 @@ mod tests {
 
     #[test]
     fn smoothing_is_debiased_and_follows_a_constant_exactly() {
-        assert_eq!(smooth(&[3.0, 3.0, 3.0], 0.9), vec![3.0, 3.0, 3.0]);
+        for v in smooth(&[3.0, 3.0, 3.0], 0.9) {
+            assert!((v - 3.0).abs() < 1e-12, "{v}");
+        }
         let s = smooth(&[0.0, 10.0], 0.5);
-        // (0.5·0 + 0.5·10·… ) debiased: (0.25·0 + 0.5·10) / 0.75.
+        // Debiased: (0.25·0 + 0.5·10) / (0.25 + 0.5).
         assert!((s[1] - 5.0 / 0.75).abs() < 1e-12, "{s:?}");
     }
 

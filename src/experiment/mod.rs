@@ -472,7 +472,7 @@ fn train_and_evaluate(
         },
         config: config.clone(),
         seed: spec.seed,
-        rrd: Some(dir.join(format!("train-{}.rrd", record.segments))),
+        rrd: Some(next_segment_rrd(&dir)),
         rerun: None,
         out: dir.clone(),
         resume,
@@ -510,6 +510,14 @@ fn train_and_evaluate(
     // Last: its presence marks the run finished.
     write_json(&dir.join("eval.json"), &report)?;
     Ok(true)
+}
+
+/// `train-<k>.rrd` for the first k not written yet: a killed invocation's file stays.
+fn next_segment_rrd(dir: &Path) -> PathBuf {
+    (0..)
+        .map(|k| dir.join(format!("train-{k}.rrd")))
+        .find(|p| !p.exists())
+        .expect("some segment number is free")
 }
 
 /// The study's name in Rerun: the output folder's name.

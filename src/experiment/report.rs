@@ -691,7 +691,14 @@ fn fig7_panels(results: &[RunResult]) -> [Panel; 2] {
         RGBColor(255, 127, 14),
         RGBColor(214, 39, 40),
     ];
-    let color = |i: usize, n: usize| palette[(i * palette.len() / n.max(1)).min(palette.len() - 1)];
+    // Smallest green, largest red, orange between (as the paper colours its periods).
+    let color = |i: usize, n: usize| {
+        if n <= 1 {
+            palette[2]
+        } else {
+            palette[((2 * i) as f64 / (n - 1) as f64).round() as usize]
+        }
+    };
     let n = sizes.len() + 1;
     let mut by_size: Vec<Curve> = sizes
         .iter()
