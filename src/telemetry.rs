@@ -5,6 +5,8 @@
 use crate::learn::toy::{ToyIteration, mean_norm};
 use rerun::{Color, Points2D, RecordingStream, RecordingStreamBuilder, Scalars};
 use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
 
 /// A recording that writes `path`.
 pub fn to_file(app: &'static str, path: &Path) -> Result<RecordingStream, String> {
@@ -80,6 +82,45 @@ pub struct TrainLog {
     rec: Option<RecordingStream>,
     trajectory_every: u64,
     env0_episodes: u64,
+    /// The live stream's connection, watched so that its loss is said once.
+    live: Option<(String, Arc<rerun::sink::GrpcSink>)>,
+    lost: bool,
+}
+
+/// A gRPC sink the log keeps a handle on, to ask whether the viewer is still there.
+struct WatchedSink(Arc<rerun::sink::GrpcSink>);
+
+impl rerun::sink::LogSink for WatchedSink {
+    fn send(&self, msg: rerun::log::LogMsg) {
+        self.0.send(msg);
+    }
+
+    fn flush_blocking(&self, timeout: Duration) -> Result<(), rerun::sink::SinkFlushError> {
+        self.0.flush_blocking(timeout)
+    }
+}
+
+/// A recording streaming to the viewer or server at `url`, and the sink to watch.
+fn connect_watched(
+    builder: RecordingStreamBuilder,
+    url: &str,
+) -> Result<(RecordingStream, Arc<rerun::sink::GrpcSink>), String> {
+    use rerun::external::re_uri::RedapUri;
+    let cannot =
+        |e: &dyn std::fmt::Display| format!("cannot connect to the Rerun viewer at {url}: {e}");
+    let uri = match url.parse::<RedapUri>() {
+        Ok(RedapUri::Proxy(uri)) => uri,
+        Ok(_) => {
+            return Err(cannot(
+                &"not a proxy address (rerun+http://HOST:PORT/proxy)",
+            ));
+        }
+        Err(e) => return Err(cannot(&e)),
+    };
+    let sink = Arc::new(rerun::sink::GrpcSink::new(uri));
+    let rec = builder.buffered().map_err(|e| cannot(&e))?;
+    rec.set_sink(Box::new(WatchedSink(sink.clone())));
+    Ok((rec, sink))
 }
 
 impl TrainLog {
@@ -91,17 +132,18 @@ impl TrainLog {
                 None => builder,
             }
         };
+        let mut live = None;
         let rec = match (&options.rrd, &options.rerun) {
             (Some(path), _) => Some(
                 builder()
                     .save(path)
                     .map_err(|e| format!("cannot write {}: {e}", path.display()))?,
             ),
-            (None, Some(Some(url))) => Some(
-                builder()
-                    .connect_grpc_opts(url.clone())
-                    .map_err(|e| format!("cannot connect to the Rerun viewer at {url}: {e}"))?,
-            ),
+            (None, Some(Some(url))) => {
+                let (rec, sink) = connect_watched(builder(), url)?;
+                live = Some((url.clone(), sink));
+                Some(rec)
+            }
             (None, Some(None)) => Some(builder().spawn().map_err(|e| {
                 format!("cannot start the Rerun viewer (pip install rerun-sdk==0.36.3): {e}")
             })?),
@@ -117,6 +159,8 @@ impl TrainLog {
             rec,
             trajectory_every: options.trajectory_every.max(1),
             env0_episodes: 0,
+            live,
+            lost: false,
         })
     }
 
@@ -125,6 +169,7 @@ impl TrainLog {
         &mut self,
         report: &crate::learn::trainer::IterationReport,
     ) -> Result<(), String> {
+        self.say_if_the_stream_was_lost();
         let Some(rec) = &self.rec else {
             return Ok(());
         };
@@ -203,9 +248,42 @@ impl TrainLog {
         Ok(())
     }
 
-    pub fn finish(&self) -> Result<(), String> {
+    /// Once: a live viewer that went away is a warning, not an error; training goes on
+    /// and its series stay in `progress.jsonl` (and the checkpoint is written as usual).
+    fn say_if_the_stream_was_lost(&mut self) {
+        use rerun::sink::GrpcSinkConnectionState;
+        let Some((url, sink)) = &self.live else {
+            return;
+        };
+        if let GrpcSinkConnectionState::Disconnected(why) = sink.status() {
+            if !self.lost {
+                let why = why.err().map(|e| format!(" ({e})")).unwrap_or_default();
+                eprintln!(
+                    "\nwarning: the Rerun stream to {url} was lost{why}; training goes on without it \
+                     (the series stay in progress.jsonl)"
+                );
+            }
+            self.lost = true;
+        }
+    }
+
+    pub fn finish(&mut self) -> Result<(), String> {
+        self.say_if_the_stream_was_lost();
         if let Some(rec) = &self.rec {
-            rec.flush_blocking().map_err(|e| e.to_string())?;
+            // A lost viewer is not waited for.
+            let timeout = if self.live.is_some() {
+                Duration::from_secs(5)
+            } else {
+                Duration::MAX
+            };
+            match rec.flush_with_timeout(timeout) {
+                Err(_) if self.lost => {}
+                Err(e) if self.live.is_some() => {
+                    eprintln!("warning: not every series reached the Rerun viewer: {e}")
+                }
+                Err(e) => return Err(e.to_string()),
+                Ok(()) => {}
+            }
         }
         Ok(())
     }

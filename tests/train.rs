@@ -1206,3 +1206,84 @@ fn a_run_started_from_an_exported_policy_acts_as_that_policy_and_a_mismatch_is_r
         std::fs::remove_dir_all(dir).ok();
     }
 }
+
+#[test]
+fn a_viewer_that_goes_away_mid_run_is_said_once_and_training_goes_on_to_its_checkpoint() {
+    use std::os::unix::process::CommandExt;
+    let out = temp("viewer-gone");
+    std::fs::create_dir_all(&out).unwrap();
+    let port = 20_000 + (std::process::id() + 7) % 20_000;
+    // Its own process group: `rerun` is a Python launcher around the native viewer.
+    let mut receiver = Command::new("rerun")
+        .args([
+            "--port",
+            &port.to_string(),
+            "--save",
+            out.join("received.rrd").to_str().unwrap(),
+        ])
+        .env("RERUN_ANALYTICS", "0")
+        .process_group(0)
+        .spawn()
+        .expect("the rerun CLI is missing: run scripts/deps.sh (pip install rerun-sdk==0.36.3)");
+    let listening = (0..100).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        std::net::TcpStream::connect(("127.0.0.1", port as u16)).is_ok()
+    });
+    assert!(listening, "rerun did not listen on {port}");
+    let run = out.join("run");
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let train = Command::new(env!("CARGO_BIN_EXE_agvuav"))
+        .args([
+            "train",
+            "--algo",
+            "ppo",
+            "--scene",
+            "scenes/small.ron",
+            "--config",
+            "configs/ci/ppo.ron",
+        ])
+        .args([
+            "--steps",
+            "128000",
+            "--no-render",
+            "--json",
+            "--rerun",
+            &url,
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The viewer goes away once the run is under way.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    while std::fs::read_to_string(run.join("progress.jsonl")).map_or(0, |t| t.lines().count()) < 2 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run never got under way"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let killed = Command::new("kill")
+        .args(["-s", "KILL", "--", &format!("-{}", receiver.id())])
+        .status()
+        .unwrap();
+    assert!(
+        killed.success(),
+        "could not kill the receiver's process group"
+    );
+    receiver.wait().unwrap();
+    let done = train.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert!(done.status.success(), "training stopped: {stderr}");
+    assert_eq!(stderr.matches("was lost").count(), 1, "{stderr}");
+    let summary = json(&String::from_utf8_lossy(&done.stdout));
+    assert!(
+        summary["env_steps"].as_u64().unwrap() >= 128000,
+        "{summary}"
+    );
+    eval_once(&run);
+    std::fs::remove_dir_all(&out).ok();
+}
