@@ -348,7 +348,7 @@ fn train_all(
             };
             let mut tick = 0u64;
             while !all_done.load(Ordering::SeqCst) {
-                if tick % every == 0
+                if tick.is_multiple_of(every)
                     && let Ok(b) = board.lock()
                 {
                     crate::train::print_progress(&progress_line(&b, runs, start));
