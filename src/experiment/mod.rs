@@ -152,11 +152,18 @@ pub fn run_study(options: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf, S
     let period = configs.first().map_or(5, |c| c.decision_period);
     references(options, period)?;
     gym_runs(options, stop)?;
-    train_all(options, &runs, &configs, stop)?;
+    let trained = train_all(options, &runs, &configs, stop);
+    // The report of what has finished, even when a run failed or the study was stopped.
+    let report = report::write_report(options, &runs, demo_len);
+    trained?;
+    let report = report?;
     if stop.load(Ordering::SeqCst) {
-        return Err("interrupted: run the same command again to go on".into());
+        return Err(format!(
+            "interrupted: {} holds the finished runs; run the same command again to go on",
+            report.display()
+        ));
     }
-    report::write_report(options, &runs, demo_len)
+    Ok(report)
 }
 
 /// Env steps in the demo files (what the demo sizes are measured against).

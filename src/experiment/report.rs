@@ -87,8 +87,10 @@ struct RunResult {
     episodes: Episodes,
 }
 
+/// The finished runs (those with an `eval.json`).
 fn load_runs(out: &Path, runs: &[RunSpec]) -> Result<Vec<RunResult>, String> {
     runs.iter()
+        .filter(|spec| out.join("runs").join(&spec.name).join("eval.json").exists())
         .map(|spec| {
             let dir = out.join("runs").join(&spec.name);
             Ok(RunResult {
@@ -166,6 +168,21 @@ pub fn write_report(
     draw_figures(options, &results)?;
     let mut md = String::new();
     header(&mut md, options, &results);
+    if results.len() < runs.len() {
+        let missing: Vec<&str> = runs
+            .iter()
+            .filter(|r| !results.iter().any(|f| f.spec.name == r.name))
+            .map(|r| r.name.as_str())
+            .collect();
+        let _ = writeln!(
+            md,
+            "**A partial report: {} of {} runs finished.** Not in the tables and figures yet: {}. \
+             Run the same command again to go on.\n",
+            results.len(),
+            runs.len(),
+            missing.join(", ")
+        );
+    }
     results_table(&mut md, options, &results, &rows, &random, &planner);
     paper_claims(&mut md, &results, &rows);
     demo_size_table(&mut md, &results, demo_len);
