@@ -981,13 +981,12 @@ fn dagger_demos_are_the_policys_states_with_the_planners_labels() {
     );
 }
 
-#[test]
-fn rerun_streams_the_series_live_to_a_receiver() {
-    let out = temp("live");
-    std::fs::create_dir_all(&out).unwrap();
-    let saved = out.join("received.rrd");
-    let port = 20_000 + std::process::id() % 20_000;
-    let mut receiver = Command::new("rerun")
+/// A Rerun receiver saving what arrives to `saved`, listening on `port`, and its URL. It
+/// runs in its own process group: `rerun` is a Python launcher around the native viewer,
+/// so killing the group is what takes the viewer away.
+fn start_receiver(port: u32, saved: &Path) -> (std::process::Child, String) {
+    use std::os::unix::process::CommandExt;
+    let receiver = Command::new("rerun")
         .args([
             "--port",
             &port.to_string(),
@@ -995,6 +994,7 @@ fn rerun_streams_the_series_live_to_a_receiver() {
             saved.to_str().unwrap(),
         ])
         .env("RERUN_ANALYTICS", "0")
+        .process_group(0)
         .spawn()
         .expect("the rerun CLI is missing: run scripts/deps.sh (pip install rerun-sdk==0.36.3)");
     let listening = (0..100).any(|_| {
@@ -1002,7 +1002,16 @@ fn rerun_streams_the_series_live_to_a_receiver() {
         std::net::TcpStream::connect(("127.0.0.1", port as u16)).is_ok()
     });
     assert!(listening, "rerun did not listen on {port}");
-    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    (receiver, format!("rerun+http://127.0.0.1:{port}/proxy"))
+}
+
+#[test]
+fn rerun_streams_the_series_live_to_a_receiver() {
+    let out = temp("live");
+    std::fs::create_dir_all(&out).unwrap();
+    let saved = out.join("received.rrd");
+    let port = 20_000 + std::process::id() % 20_000;
+    let (mut receiver, url) = start_receiver(port, &saved);
     let run = out.join("run");
     train_small("ppo", &run, &["--rerun", &url]);
     std::thread::sleep(std::time::Duration::from_secs(1));
@@ -1209,29 +1218,11 @@ fn a_run_started_from_an_exported_policy_acts_as_that_policy_and_a_mismatch_is_r
 
 #[test]
 fn a_viewer_that_goes_away_mid_run_is_said_once_and_training_goes_on_to_its_checkpoint() {
-    use std::os::unix::process::CommandExt;
     let out = temp("viewer-gone");
     std::fs::create_dir_all(&out).unwrap();
     let port = 20_000 + (std::process::id() + 7) % 20_000;
-    // Its own process group: `rerun` is a Python launcher around the native viewer.
-    let mut receiver = Command::new("rerun")
-        .args([
-            "--port",
-            &port.to_string(),
-            "--save",
-            out.join("received.rrd").to_str().unwrap(),
-        ])
-        .env("RERUN_ANALYTICS", "0")
-        .process_group(0)
-        .spawn()
-        .expect("the rerun CLI is missing: run scripts/deps.sh (pip install rerun-sdk==0.36.3)");
-    let listening = (0..100).any(|_| {
-        std::thread::sleep(std::time::Duration::from_millis(100));
-        std::net::TcpStream::connect(("127.0.0.1", port as u16)).is_ok()
-    });
-    assert!(listening, "rerun did not listen on {port}");
+    let (mut receiver, url) = start_receiver(port, &out.join("received.rrd"));
     let run = out.join("run");
-    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let train = Command::new(env!("CARGO_BIN_EXE_agvuav"))
         .args([
             "train",

@@ -317,34 +317,38 @@ fn train_all(
     let all_done = AtomicBool::new(false);
     let start = Instant::now();
     std::thread::scope(|scope| {
-        for _ in 0..options.jobs.max(1) {
-            scope.spawn(|| {
-                loop {
-                    if stop.load(Ordering::SeqCst) || first_error.lock().is_ok_and(|e| e.is_some())
-                    {
-                        return;
+        let workers: Vec<_> = (0..options.jobs.max(1))
+            .map(|_| {
+                scope.spawn(|| {
+                    loop {
+                        if stop.load(Ordering::SeqCst)
+                            || first_error.lock().is_ok_and(|e| e.is_some())
+                        {
+                            return;
+                        }
+                        let Some(i) = queue.lock().ok().and_then(|mut q| q.pop_front()) else {
+                            return;
+                        };
+                        let counter = board.lock().map(|mut b| {
+                            b.running[i] = true;
+                            b.now[i].clone()
+                        });
+                        let Ok(counter) = counter else { return };
+                        let result =
+                            train_and_evaluate(options, &runs[i], &configs[i], counter, stop);
+                        if let Ok(mut b) = board.lock() {
+                            b.running[i] = false;
+                            b.finished[i] = matches!(result, Ok(true));
+                        }
+                        if let Err(e) = result
+                            && let Ok(mut first) = first_error.lock()
+                        {
+                            first.get_or_insert(format!("run {}: {e}", runs[i].name));
+                        }
                     }
-                    let Some(i) = queue.lock().ok().and_then(|mut q| q.pop_front()) else {
-                        return;
-                    };
-                    let counter = board.lock().map(|mut b| {
-                        b.running[i] = true;
-                        b.now[i].clone()
-                    });
-                    let Ok(counter) = counter else { return };
-                    let result = train_and_evaluate(options, &runs[i], &configs[i], counter, stop);
-                    if let Ok(mut b) = board.lock() {
-                        b.running[i] = false;
-                        b.finished[i] = matches!(result, Ok(true));
-                    }
-                    if let Err(e) = result
-                        && let Ok(mut first) = first_error.lock()
-                    {
-                        first.get_or_insert(format!("run {}: {e}", runs[i].name));
-                    }
-                }
-            });
-        }
+                })
+            })
+            .collect();
         scope.spawn(|| {
             // On a terminal the line is redrawn every second; in a log, once a minute.
             use std::io::IsTerminal;
@@ -364,16 +368,13 @@ fn train_all(
                 std::thread::sleep(Duration::from_millis(1000));
             }
         });
-        // The workers end when the queue is empty; then the progress line stops.
-        while queue.lock().is_ok_and(|q| !q.is_empty())
-            || board.lock().is_ok_and(|b| b.running.iter().any(|r| *r))
-        {
-            std::thread::sleep(Duration::from_millis(200));
-            if stop.load(Ordering::SeqCst) || first_error.lock().is_ok_and(|e| e.is_some()) {
-                break;
-            }
-        }
+        // The workers end when the queue is empty (or on a stop or an error); then the
+        // progress line stops.
+        let panicked = workers.into_iter().filter_map(|w| w.join().err()).next();
         all_done.store(true, Ordering::SeqCst);
+        if let Some(panic) = panicked {
+            std::panic::resume_unwind(panic);
+        }
     });
     eprintln!();
     match first_error.into_inner().ok().flatten() {

@@ -128,12 +128,18 @@ fn model_rows(results: &[RunResult], models: &[Model]) -> Vec<ModelRow> {
         .map(|&model| ModelRow {
             model,
             runs: (0..results.len())
-                .filter(|i| {
-                    results[*i].spec.model == model && results[*i].spec.demo_steps.is_none()
-                })
+                .filter(|i| main_run(model)(&results[*i]))
                 .collect(),
         })
         .collect()
+}
+
+/// The demo sizes of the study's Fig. 7 runs, smallest first.
+fn demo_sizes(results: &[RunResult]) -> Vec<usize> {
+    let mut sizes: Vec<usize> = results.iter().filter_map(|r| r.spec.demo_steps).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    sizes
 }
 
 /// The best of a run's smoothed training returns (the paper's "best accumulated reward").
@@ -389,9 +395,7 @@ fn paper_claims(md: &mut String, results: &[RunResult], rows: &[ModelRow]) {
 }
 
 fn demo_size_table(md: &mut String, results: &[RunResult], demo_len: usize) {
-    let mut sizes: Vec<usize> = results.iter().filter_map(|r| r.spec.demo_steps).collect();
-    sizes.sort_unstable();
-    sizes.dedup();
+    let sizes = demo_sizes(results);
     if sizes.is_empty() {
         return;
     }
@@ -700,9 +704,7 @@ fn draw_figures(options: &StudyOptions, results: &[RunResult]) -> Result<(), Str
 
 /// Fig. 7: (a) the proposed model by demo size, (b) the small-data period.
 fn fig7_panels(results: &[RunResult]) -> [Panel; 2] {
-    let mut sizes: Vec<usize> = results.iter().filter_map(|r| r.spec.demo_steps).collect();
-    sizes.sort_unstable();
-    sizes.dedup();
+    let sizes = demo_sizes(results);
     let palette = [
         RGBColor(44, 160, 44),
         RGBColor(255, 127, 14),
