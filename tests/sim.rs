@@ -195,7 +195,7 @@ fn full_throttle_random_driving_never_ends_inside_a_rack_or_outside_the_walls() 
     let agv_half = s.agv.half_extents_m;
     let uav_half = s.uav.half_extents_m;
     let racks: Vec<_> = s.racks.iter().map(rack_box).collect();
-    let tolerance = 0.02;
+    let tolerance = 0.005;
     let mut env = Env::new(s.clone());
     let mut worst = 0.0f32;
     let mut collisions = 0;
@@ -996,4 +996,102 @@ fn an_episode_replayed_in_a_fresh_env_from_its_seed_and_actions_ends_in_the_same
     }
     assert_eq!(last, again);
     assert_eq!(used.state(), fresh.state());
+}
+
+/// How deep the coalition's boxes sink into any rack, and whether they left the hall or the
+/// ceiling, at the env's current state.
+fn worst_penetration(env: &Env, s: &Scene) -> f32 {
+    let st = env.state();
+    let mut worst = 0.0f32;
+    for (c, h) in [
+        (st.agv_position.to_array(), s.agv.half_extents_m),
+        (st.uav_position.to_array(), s.uav.half_extents_m),
+    ] {
+        for rack in &s.racks {
+            let (rc, rh) = rack_box(rack);
+            worst = worst.max(penetration(c, h, rc, rh));
+        }
+        let (hx, hz) = (s.room.size_x_m / 2.0, s.room.size_z_m / 2.0);
+        worst = worst
+            .max(c[0].abs() + h[0] - hx)
+            .max(c[2].abs() + h[2] - hz)
+            .max(c[1] + h[1] - s.room.height_m)
+            .max(h[1] - c[1]);
+    }
+    worst
+}
+
+#[test]
+fn full_throttle_into_rack_corners_and_walls_never_tunnels_and_charges_each_contact_once() {
+    // Every corner of every rack of the paper scene, approached on the diagonal at full
+    // throttle from 3 m out with the UAV rising at full power, then pushed into for 4 s.
+    let base = scene("warehouse.ron");
+    let mut runs = 0;
+    let mut worst = 0.0f32;
+    for (r, rack) in base.racks.iter().enumerate() {
+        let (c, h) = rack_box(rack);
+        for (sx, sz) in [(1.0f32, 1.0f32), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
+            let out = 3.0 + base.agv.half_extents_m[0].max(base.agv.half_extents_m[2]);
+            let start = (c[0] + sx * (h[0] + out), c[2] + sz * (h[2] + out));
+            let mut s = base.clone();
+            s.spawn.agv = Placement::Fixed(start.0, start.1);
+            if agvuav::scene::validate(&s, "").is_err() {
+                continue; // the start is in another rack or outside the hall
+            }
+            let mut env = Env::new(s.clone());
+            env.reset(r as u64);
+            let toward = [-sx, -sz];
+            let mut began = Vec::new();
+            for step in 0..250u32 {
+                let t = env.step([toward[0], toward[1], 1.0]);
+                assert!(
+                    t.obs.iter().all(|v| v.is_finite()) && t.reward.is_finite(),
+                    "rack {r} corner ({sx}, {sz}) step {step}: a non-finite observation or reward"
+                );
+                if t.info.new_collisions > 0 {
+                    assert_eq!(t.info.collision, s.rewards.collision * t.info.new_collisions as f32);
+                    began.push(step);
+                }
+                worst = worst.max(worst_penetration(&env, &s));
+            }
+            // Pushing on for the last 3 s is one lasting contact (or none when the drive
+            // slid past the corner into the open): nothing is charged again.
+            assert!(
+                began.iter().all(|&step| step < 100),
+                "rack {r} corner ({sx}, {sz}): contacts charged at steps {began:?}"
+            );
+            assert!(began.len() <= 3, "rack {r} corner ({sx}, {sz}): {began:?}");
+            runs += 1;
+        }
+    }
+    println!("{runs} corners, deepest {worst} m");
+    assert!(runs >= 8, "only {runs} corners could be approached");
+    assert!(
+        worst <= 0.005,
+        "a body sank {worst} m into a rack, a wall, the floor or the ceiling"
+    );
+}
+
+#[test]
+fn non_finite_and_huge_actions_act_as_documented() {
+    // Non-finite entries count as 0; finite ones are clipped to [-1, 1].
+    let s = scene("warehouse.ron");
+    let mut abused = Env::new(s.clone());
+    let mut plain = Env::new(s);
+    abused.reset(3);
+    plain.reset(3);
+    let pairs = [
+        ([f32::NAN, f32::INFINITY, f32::NEG_INFINITY], [0.0, 0.0, 0.0]),
+        ([1e30, -1e30, f32::MAX], [1.0, -1.0, 1.0]),
+        ([f32::MIN_POSITIVE, -2.0, f32::NAN], [f32::MIN_POSITIVE, -1.0, 0.0]),
+    ];
+    for (bad, good) in pairs {
+        for _ in 0..200 {
+            let a = abused.step(bad);
+            let b = plain.step(good);
+            assert_eq!(a, b, "{bad:?} acts as {good:?}");
+        }
+        assert!(abused.observation().iter().all(|v| v.is_finite()));
+    }
+    assert_eq!(abused.state(), plain.state());
 }

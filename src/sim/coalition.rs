@@ -48,6 +48,9 @@ pub fn uav_center(scene: &crate::scene::Scene, agv_translation: Vec3, uav: &Uav)
     agv_translation + Vec3::Y * (docked_offset_m(scene) + uav.lift_m)
 }
 
+/// Radius of the AGV collider's rounded edges and corners, metres.
+const AGV_EDGE_RADIUS_M: f32 = 0.005;
+
 fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
     let agv_half = Vec3::from_array(scene.agv.half_extents_m);
     let uav_half = Vec3::from_array(scene.uav.half_extents_m);
@@ -64,7 +67,15 @@ fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
             Velocity::zero(),
             Sleeping::disabled(),
             SoftCcd { prediction },
-            Collider::cuboid(agv_half.x, agv_half.y, agv_half.z),
+            // Rounded vertical edges: two sharp boxes meeting corner to corner give rapier
+            // no speculative contact points (the face-axis clip is empty), so the AGV sank
+            // 5 cm into a rack corner for a step; a round box gets a diagonal normal.
+            Collider::round_cuboid(
+                agv_half.x - AGV_EDGE_RADIUS_M,
+                agv_half.y - AGV_EDGE_RADIUS_M,
+                agv_half.z - AGV_EDGE_RADIUS_M,
+                AGV_EDGE_RADIUS_M,
+            ),
             Friction::coefficient(0.0),
             Restitution::coefficient(0.0),
             Solid {
