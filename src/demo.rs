@@ -261,6 +261,19 @@ impl Demo {
                             ),
                         ));
                     }
+                    let finite = step
+                        .obs
+                        .iter()
+                        .chain(&step.action)
+                        .chain(step.label.iter().flatten())
+                        .chain(std::iter::once(&step.reward))
+                        .all(|v| v.is_finite());
+                    if !finite {
+                        return Err(err(
+                            i + 1,
+                            "a step holds a number that is not finite (NaN or infinity)".into(),
+                        ));
+                    }
                     demo.steps.push(step);
                 }
                 Ok(DemoLine::Discard { index }) => {

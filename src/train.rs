@@ -446,7 +446,7 @@ impl LoadedPolicy {
         let config: TrainConfig = ron::from_str(&meta.config)
             .map_err(|e| format!("{}/meta.ron: its config does not parse: {e}", dir.display()))?;
         meta.check_fits(layout, &config.policy_hidden)
-            .map_err(|e| format!("{}: {e}", dir.display()))?;
+            .map_err(|e| format!("{}: {e}", dir.join("meta.ron").display()))?;
         let trainer = Trainer::for_inference(config, layout.len(), meta.act_dim)?
             .load_for_acting(&dir)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -525,7 +525,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         let dir = checkpoint_folder(from);
         let meta = CheckpointMeta::load(&dir)?;
         meta.check_fits(&layout, &config.policy_hidden)
-            .map_err(|e| format!("--init-from {}: {e}", dir.display()))?;
+            .map_err(|e| format!("--init-from {}: {e}", dir.join("meta.ron").display()))?;
         if meta.algo.uses_cma() != config.model.uses_cma() {
             return Err(format!(
                 "--init-from {}: a {} policy cannot start a {} run (PPO-CMA and PPO policies differ)",
@@ -540,17 +540,19 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     }
     let (mut trainer, mut envs) = if options.resume {
         let (checkpoint, meta) = resumable_checkpoint(&options.out)?;
+        let meta_file = checkpoint.join("meta.ron");
         if meta.algo != options.model {
             return Err(format!(
                 "{}: the checkpoint is of model {}, not {}",
-                checkpoint.display(),
+                meta_file.display(),
                 meta.algo.name(),
                 options.model.name()
             ));
         }
         meta.check_fits(&layout, &config.policy_hidden)
-            .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-        let saved: TrainConfig = ron::from_str(&meta.config).map_err(|e| e.to_string())?;
+            .map_err(|e| format!("{}: {e}", meta_file.display()))?;
+        let saved: TrainConfig = ron::from_str(&meta.config)
+            .map_err(|e| format!("{}: its config does not parse: {e}", meta_file.display()))?;
         // Only the length of the run may change on resume.
         let mut same = saved.clone();
         same.total_steps = config.total_steps;

@@ -1049,7 +1049,10 @@ fn full_throttle_into_rack_corners_and_walls_never_tunnels_and_charges_each_cont
                     "rack {r} corner ({sx}, {sz}) step {step}: a non-finite observation or reward"
                 );
                 if t.info.new_collisions > 0 {
-                    assert_eq!(t.info.collision, s.rewards.collision * t.info.new_collisions as f32);
+                    assert_eq!(
+                        t.info.collision,
+                        s.rewards.collision * t.info.new_collisions as f32
+                    );
                     began.push(step);
                 }
                 worst = worst.max(worst_penetration(&env, &s));
@@ -1081,9 +1084,15 @@ fn non_finite_and_huge_actions_act_as_documented() {
     abused.reset(3);
     plain.reset(3);
     let pairs = [
-        ([f32::NAN, f32::INFINITY, f32::NEG_INFINITY], [0.0, 0.0, 0.0]),
+        (
+            [f32::NAN, f32::INFINITY, f32::NEG_INFINITY],
+            [0.0, 0.0, 0.0],
+        ),
         ([1e30, -1e30, f32::MAX], [1.0, -1.0, 1.0]),
-        ([f32::MIN_POSITIVE, -2.0, f32::NAN], [f32::MIN_POSITIVE, -1.0, 0.0]),
+        (
+            [f32::MIN_POSITIVE, -2.0, f32::NAN],
+            [f32::MIN_POSITIVE, -1.0, 0.0],
+        ),
     ];
     for (bad, good) in pairs {
         for _ in 0..200 {
@@ -1094,4 +1103,34 @@ fn non_finite_and_huge_actions_act_as_documented() {
         assert!(abused.observation().iter().all(|v| v.is_finite()));
     }
     assert_eq!(abused.state(), plain.state());
+}
+
+#[test]
+fn a_demo_step_holding_nan_or_infinity_is_refused_naming_its_line() {
+    let path = temp("nan-demo.ron");
+    let s = scene("small.ron");
+    let mut w = DemoWriter::create(&path, &DemoHeader::new(&s, 0, "test")).unwrap();
+    let n = ObsLayout::for_scene(&s).len();
+    w.begin_episode(0, 7).unwrap();
+    for k in 0..3 {
+        w.step(&demo_step(0, k, n, 0.5)).unwrap();
+    }
+    drop(w);
+    let good = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(Demo::load(&path).unwrap().steps.len(), 3);
+    for bad in ["NaN", "inf", "-inf"] {
+        // The first step's line gets a non-finite reward.
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        let at = lines.iter().position(|l| l.contains("reward:")).unwrap() + 1;
+        let l = &lines[at];
+        let start = l.find("reward:").unwrap() + "reward:".len();
+        let end = start + l[start..].find(',').unwrap();
+        lines[at] = format!("{}{bad}{}", &l[..start], &l[end..]);
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let err = Demo::load(&path).unwrap_err().to_string();
+        assert!(
+            err.contains(&format!("nan-demo.ron:{}:", at + 1)) && err.contains("not finite"),
+            "{bad}: {err}"
+        );
+    }
 }

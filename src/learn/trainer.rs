@@ -180,8 +180,12 @@ impl TrainConfig {
     pub fn load(path: &Path) -> Result<TrainConfig, String> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        ron::from_str(&text)
-            .map_err(|e| format!("{}:{}: {}", path.display(), e.span.start.line, e.code))
+        let config: TrainConfig = ron::from_str(&text)
+            .map_err(|e| format!("{}:{}: {}", path.display(), e.span.start.line, e.code))?;
+        config
+            .validate()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(config)
     }
 
     pub fn to_ron(&self) -> String {
@@ -196,23 +200,64 @@ impl TrainConfig {
         (self.total_steps as usize).div_ceil(per_iteration)
     }
 
-    /// Sanity of the numbers, as sentences.
+    /// Sanity of the numbers, as sentences: counts at least 1 and below limits that keep
+    /// a damaged or mistyped file from asking for terabytes, rates and scales finite and
+    /// in range.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = [
-            ("samples_per_iteration", self.samples_per_iteration),
-            ("envs", self.envs),
-            ("decision_period", self.decision_period as usize),
-            ("value_minibatch", self.value_minibatch),
-            ("checkpoint_every", self.checkpoint_every),
-            ("cma.minibatch", self.cma.minibatch),
-            ("ppo.minibatch", self.ppo.minibatch),
-            ("gail.minibatch", self.gail.minibatch),
-            ("bc.minibatch", self.bc.minibatch),
+        const MANY: usize = 1 << 24;
+        let counts = [
+            ("samples_per_iteration", self.samples_per_iteration, MANY),
+            ("envs", self.envs, 4096),
+            ("decision_period", self.decision_period as usize, 10_000),
+            ("value_minibatch", self.value_minibatch, MANY),
+            ("value_rounds", self.value_rounds, 1000),
+            ("checkpoint_every", self.checkpoint_every, MANY),
+            ("cma.minibatch", self.cma.minibatch, MANY),
+            ("cma.history", self.cma.history, 1000),
+            ("ppo.minibatch", self.ppo.minibatch, MANY),
+            ("gail.minibatch", self.gail.minibatch, MANY),
+            ("bc.minibatch", self.bc.minibatch, MANY),
         ];
-        for (name, v) in positive {
-            if v == 0 {
-                return Err(format!("{name} must be at least 1"));
+        for (name, v, most) in counts {
+            if v == 0 || v > most {
+                return Err(format!("{name} must be between 1 and {most}, not {v}"));
             }
+        }
+        let updates = [
+            (
+                "value_updates_per_iteration",
+                self.value_updates_per_iteration,
+            ),
+            ("bc_pretrain_updates", self.bc_pretrain_updates),
+            ("cma.updates_per_iteration", self.cma.updates_per_iteration),
+            ("ppo.updates_per_iteration", self.ppo.updates_per_iteration),
+            (
+                "gail.updates_per_iteration",
+                self.gail.updates_per_iteration,
+            ),
+            ("bc.updates", self.bc.updates),
+        ];
+        for (name, v) in updates {
+            if v > 100 * MANY {
+                return Err(format!("{name} must be at most {}, not {v}", 100 * MANY));
+            }
+        }
+        for (name, layers) in [
+            ("policy_hidden", &self.policy_hidden),
+            ("value_hidden", &self.value_hidden),
+            ("gail.hidden", &self.gail.hidden),
+        ] {
+            if layers.len() > 16 || layers.iter().any(|&n| n == 0 || n > 65_536) {
+                return Err(format!(
+                    "{name} must be at most 16 layers of 1 to 65,536 units, not {layers:?}"
+                ));
+            }
+        }
+        if self.total_steps > 1 << 50 {
+            return Err(format!(
+                "total_steps must be at most 2^50, not {}",
+                self.total_steps
+            ));
         }
         if !(0.0..1.0).contains(&self.gamma) {
             return Err(format!("gamma must be in [0, 1), not {}", self.gamma));
@@ -223,8 +268,44 @@ impl TrainConfig {
                 self.gae_lambda
             ));
         }
-        if self.initial_std <= 0.0 {
-            return Err("initial_std must be positive".into());
+        let rates = [
+            ("value_learning_rate", self.value_learning_rate),
+            ("cma.learning_rate", self.cma.learning_rate),
+            ("ppo.learning_rate", self.ppo.learning_rate),
+            ("gail.learning_rate", self.gail.learning_rate),
+            ("bc.learning_rate", self.bc.learning_rate),
+        ];
+        for (name, v) in rates {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(format!("{name} must be in (0, 1], not {v}"));
+            }
+        }
+        let positive = [
+            ("reward_scale", self.reward_scale),
+            ("initial_std", self.initial_std),
+            ("cma.min_std", self.cma.min_std),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a positive number, not {v}"));
+            }
+        }
+        let not_negative = [
+            ("gail.strength", self.gail.strength),
+            ("gail.gradient_penalty", self.gail.gradient_penalty),
+            ("bc.rollout_std", self.bc.rollout_std),
+            ("bc.auxiliary_strength", self.bc.auxiliary_strength),
+            ("ppo.entropy", self.ppo.entropy),
+        ];
+        for (name, v) in not_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be zero or positive, not {v}"));
+            }
+        }
+        if let Some(clip) = self.ppo.clip
+            && !(clip.is_finite() && clip > 0.0)
+        {
+            return Err(format!("ppo.clip must be a positive number, not {clip}"));
         }
         Ok(())
     }

@@ -106,10 +106,18 @@ impl ObsLayout {
             let i = (0..self.len())
                 .find(|&i| self.entries[i] != other.entries[i])
                 .unwrap_or(0);
-            format!(
-                "entry {i} is {:?} where scene {:?} has {:?}",
-                other.entries[i].name, self.scene, self.entries[i].name
-            )
+            let (mine, theirs) = (&self.entries[i], &other.entries[i]);
+            if mine.name != theirs.name {
+                format!(
+                    "entry {i} is {:?} where scene {:?} has {:?}",
+                    theirs.name, self.scene, mine.name
+                )
+            } else {
+                format!(
+                    "entry {i} ({:?}) in [{}, {}] where scene {:?} has [{}, {}]",
+                    theirs.name, theirs.low, theirs.high, self.scene, mine.low, mine.high
+                )
+            }
         };
         Err(format!(
             "observation layout mismatch: the file was made for scene {:?} with {what}; \
