@@ -422,3 +422,79 @@ fn training_with_the_window_open_shows_env_0_and_writes_a_checkpoint() {
     assert!(stdout.contains("(interrupted)"), "{stdout}");
     assert!(run.join("checkpoint").join("meta.ron").exists());
 }
+
+#[test]
+fn a_recorder_killed_at_random_moments_leaves_a_file_that_loads_to_its_last_flushed_step() {
+    use agvuav::demo::Demo;
+    use std::os::unix::process::CommandExt;
+    use std::time::{Duration, Instant};
+
+    let mut rng = agvuav::rng::Rng::new(31);
+    for round in 0..3 {
+        let out = std::env::temp_dir().join(format!(
+            "agvuav-killed-record-{}-{round}.ron",
+            std::process::id()
+        ));
+        let _ = std::fs::remove_file(&out);
+        // Its own process group, so one SIGKILL takes xvfb-run, Xvfb and agvuav at once.
+        let mut child = Command::new("xvfb-run")
+            .args([
+                "-a",
+                "-s",
+                "-screen 0 1280x720x24",
+                env!("CARGO_BIN_EXE_agvuav"),
+            ])
+            .args([
+                "record",
+                "--scene",
+                "scenes/small.ron",
+                "--steps",
+                "1000000",
+                "--out",
+            ])
+            .arg(&out)
+            .env(
+                "VK_ICD_FILENAMES",
+                "/usr/share/vulkan/icd.d/lvp_icd.x86_64.json",
+            )
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .process_group(0)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // Wait until the first flush is on disk, then kill at a seeded moment 0–2 s later,
+        // wherever the recorder is (between flushes, inside one, mid-line).
+        let started = Instant::now();
+        while Demo::load(&out).map_or(true, |d| d.steps.is_empty()) {
+            assert!(
+                started.elapsed() < Duration::from_secs(120),
+                "the recorder wrote no step in 2 minutes"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let before = Demo::load(&out).unwrap().steps.len();
+        std::thread::sleep(Duration::from_millis((rng.unit_f32() * 2000.0) as u64));
+        Command::new("kill")
+            .args(["-s", "KILL", "--", &format!("-{}", child.id())])
+            .status()
+            .unwrap();
+        child.wait().unwrap();
+
+        let demo = Demo::load(&out).unwrap_or_else(|e| panic!("round {round}: {e}"));
+        let n = demo.steps.len();
+        assert!(
+            n >= before,
+            "round {round}: {n} steps after the kill, {before} before"
+        );
+        // The steps that loaded are whole and in order: one episode, counted from 0.
+        for (i, s) in demo.steps.iter().enumerate() {
+            assert_eq!(
+                s.step as usize, i,
+                "round {round}: step {i} is out of order"
+            );
+            assert_eq!(s.obs.len(), demo.header.layout.len());
+        }
+        let _ = std::fs::remove_file(&out);
+    }
+}
