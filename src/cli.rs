@@ -315,6 +315,30 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Millions of env steps, then a long training run, with resident memory sampled:
+    /// fails when either grows more than --max-growth-pct past its warm-up.
+    Soak {
+        /// The scene the envs step on.
+        #[arg(long, default_value = DEFAULT_SCENE)]
+        scene: PathBuf,
+        #[arg(long, default_value_t = 10_000_000)]
+        env_steps: u64,
+        /// Parallel envs (default: the trainer's, 16).
+        #[arg(long)]
+        envs: Option<usize>,
+        /// The training run: scene, config (its demos are the scene's planner demo) and
+        /// length.
+        #[arg(long, default_value = "scenes/small.ron")]
+        train_scene: PathBuf,
+        #[arg(long, default_value = "configs/ci/ppo-cma-gail.ron")]
+        train_config: PathBuf,
+        #[arg(long, default_value_t = 1_000_000)]
+        train_steps: u64,
+        #[arg(long, default_value_t = 5.0)]
+        max_growth_pct: f64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Throughput benchmarks.
     Bench {
         #[command(subcommand)]
@@ -809,6 +833,79 @@ pub fn run(cli: Cli) -> ExitCode {
             }
             Ok(())
         }
+        Some(Command::Soak { scene, env_steps, envs, train_scene, train_config, train_steps, max_growth_pct, json }) => (|| {
+            let scene = load_scene(&resolve_scene_path(&scene))?;
+            let train_scene = load_scene(&resolve_scene_path(&train_scene))?;
+            let mut config = crate::learn::trainer::TrainConfig::load(&resolve_scene_path(&train_config))
+                .map_err(|e| format!("error: {e}"))?;
+            config.total_steps = train_steps;
+            let defaults = crate::learn::trainer::TrainConfig::default();
+            let envs = envs.unwrap_or(defaults.envs).max(1);
+            eprintln!("soak: {env_steps} env steps on {} ({envs} envs, period {})…", scene.name, defaults.decision_period);
+            let (env_memory, env_seconds, env_episodes) =
+                crate::soak::soak_envs(scene.clone(), envs, defaults.decision_period, env_steps);
+            let out = std::env::temp_dir().join(format!("agvuav-soak-{}", std::process::id()));
+            let demos = vec![resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", train_scene.name)))];
+            let model = config.model;
+            let options = crate::train::TrainOptions {
+                model,
+                scene: train_scene.clone(),
+                demos: if model.needs_demos() { demos } else { Vec::new() },
+                config,
+                seed: 0,
+                rrd: None,
+                rerun: None,
+                out: out.clone(),
+                resume: false,
+                trajectory_every: 1_000_000,
+                progress: false,
+                live: None,
+                demo_steps: None,
+                recording: None,
+                steps_done: None,
+                init_from: None,
+            };
+            eprintln!("soak: a {} run of {train_steps} env steps on {}…", model.name(), train_scene.name);
+            let trained = crate::soak::soak_training(options);
+            let _ = std::fs::remove_dir_all(&out);
+            let (train_memory, train_seconds) = trained.map_err(|e| format!("error: {e}"))?;
+            let flat = env_memory.growth_pct <= max_growth_pct && train_memory.growth_pct <= max_growth_pct;
+            let report = crate::soak::SoakReport {
+                env_scene: scene.name.clone(),
+                envs,
+                decision_period: defaults.decision_period,
+                env_steps,
+                env_seconds,
+                env_episodes,
+                env_memory,
+                train_scene: train_scene.name.clone(),
+                train_model: model.name().to_string(),
+                train_steps,
+                train_seconds,
+                train_memory,
+                max_growth_pct,
+                flat,
+            };
+            if json {
+                println!("{}", serde_json::to_string(&report).expect("the report serialises"));
+            } else {
+                for (what, m, steps, secs) in [
+                    ("envs", &report.env_memory, env_steps, env_seconds),
+                    ("training", &report.train_memory, train_steps, train_seconds),
+                ] {
+                    println!(
+                        "{what}: {steps} env steps in {secs:.0} s; resident {:.1} MiB at step {} (warm), {:.1} MiB at the end, \
+                         peak {:.1} MiB: {:+.2} %",
+                        m.warm_mib, m.warm_at_steps, m.end_mib, m.peak_mib, m.growth_pct
+                    );
+                }
+            }
+            if flat {
+                Ok(())
+            } else {
+                Err(format!("error: resident memory grew more than {max_growth_pct} % after warm-up"))
+            }
+        })(),
         Some(Command::Bench { what: BenchCommand::Learn { hidden, samples, activation, json } }) => {
             let b = crate::bench::bench_learn(&hidden, samples, 220, activation.into());
             if json {

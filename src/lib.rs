@@ -14,6 +14,7 @@ pub mod rng;
 pub mod rollout;
 pub mod scene;
 pub mod sim;
+pub mod soak;
 pub mod telemetry;
 pub mod train;
 #[cfg(feature = "window")]
