@@ -186,6 +186,10 @@ pub enum Command {
         /// networks and normalisation, no behaviour-cloning pretraining.
         #[arg(long, value_name = "DIR", conflicts_with = "resume")]
         init_from: Option<PathBuf>,
+        /// With --init-from: this many behaviour-cloning minibatch steps on the demos
+        /// (bc.minibatch, bc.learning_rate) before the first iteration, from that policy.
+        #[arg(long, value_name = "N", default_value_t = 0, requires = "init_from")]
+        finetune_updates: usize,
         /// Use only the first N env steps of the demos (in the order given).
         #[arg(long, value_name = "N")]
         demo_steps: Option<usize>,
@@ -649,6 +653,7 @@ pub fn run(cli: Cli) -> ExitCode {
             out,
             resume,
             init_from,
+            finetune_updates,
             demo_steps,
             recording,
             trajectory_every,
@@ -689,6 +694,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 recording,
                 steps_done: None,
                 init_from: init_from.map(|d| resolve_scene_path(&d)),
+                finetune_updates,
             };
             let stop = crate::train::stop_on_ctrl_c();
             let summary = if no_render {
@@ -864,6 +870,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 recording: None,
                 steps_done: None,
                 init_from: None,
+                finetune_updates: 0,
             };
             eprintln!("soak: a {} run of {train_steps} env steps on {}…", model.name(), train_scene.name);
             let trained = crate::soak::soak_training(options);

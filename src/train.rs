@@ -219,6 +219,10 @@ pub struct TrainOptions {
     /// its policy networks and normalisation, no behaviour-cloning pretraining
     /// (`--init-from`). Ignored by `--resume`, which has its own checkpoint.
     pub init_from: Option<PathBuf>,
+    /// Behaviour-cloning minibatch steps on the demos applied to the `init_from` policy
+    /// before the first iteration (`--finetune-updates`; a DAgger step on a trained
+    /// policy). 0: none.
+    pub finetune_updates: usize,
 }
 
 /// What a finished (or interrupted) run reports.
@@ -537,6 +541,11 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         trainer = trainer
             .start_from_policy(&dir)
             .map_err(|e| format!("--init-from {}: {e}", dir.display()))?;
+        if options.finetune_updates > 0 {
+            trainer.clone_demos(options.finetune_updates)?;
+        }
+    } else if options.finetune_updates > 0 && !options.resume {
+        return Err("--finetune-updates fine-tunes the policy of --init-from; give one".into());
     }
     let (mut trainer, mut envs) = if options.resume {
         let (checkpoint, meta) = resumable_checkpoint(&options.out)?;

@@ -1537,6 +1537,7 @@ fn every_file_the_cli_reads_survives_seeded_damage_without_a_panic() {
         recording: None,
         steps_done: None,
         init_from: None,
+        finetune_updates: 0,
     };
     let stop = std::sync::atomic::AtomicBool::new(false);
     let read_for_resume =
@@ -1612,4 +1613,50 @@ fn soak_reports_resident_memory_for_the_envs_and_a_training_run() {
         "--max-growth-pct=-1",
     ]);
     assert!(err.contains("resident memory grew"), "{err}");
+}
+
+#[test]
+fn a_disk_that_fills_during_a_checkpoint_write_ends_the_run_with_a_sentence_and_keeps_the_last_checkpoint()
+ {
+    // A finished short run, then a resume whose files may not grow past 16 KiB
+    // (RLIMIT_FSIZE: writes past it fail with EFBIG, as on a full disk).
+    let out = temp("fsize");
+    train_small("ppo-cma-gail", &out, &["--seed", "3"]);
+    let before = std::fs::read(out.join("checkpoint/meta.ron")).unwrap();
+    let bin = env!("CARGO_BIN_EXE_agvuav");
+    let limited = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "trap '' XFSZ; ulimit -f 16; exec {bin} train --algo ppo-cma-gail --scene scenes/small.ron \
+             --config configs/ci/ppo-cma-gail.ron --no-render --seed 3 --resume --steps 8192 --out {}",
+            out.display()
+        ))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&limited.stderr);
+    assert_eq!(limited.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("File too large") && err.contains("cannot write"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    // What was written before stays valid: the last complete checkpoint loads and acts,
+    // and the run resumes from it once the disk has room.
+    let after = std::fs::read(out.join("checkpoint/meta.ron")).unwrap();
+    println!(
+        "the checkpoint was {}",
+        if after == before {
+            "left as it was"
+        } else {
+            "replaced by a complete newer one"
+        }
+    );
+    eval_once(&out);
+    let resumed = train_small(
+        "ppo-cma-gail",
+        &out,
+        &["--seed", "3", "--resume", "--steps", "8192"],
+    );
+    assert!(resumed["env_steps"].as_u64().unwrap() >= 8192, "{resumed}");
 }

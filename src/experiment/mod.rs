@@ -491,6 +491,7 @@ fn train_and_evaluate(
         recording: Some(format!("{}/{}", study_name(options), spec.name)),
         steps_done: Some(steps_done),
         init_from: None,
+        finetune_updates: 0,
     };
     let summary = crate::train::train(&train_options, stop)?;
     record.segments += 1;

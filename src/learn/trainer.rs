@@ -730,6 +730,24 @@ impl Trainer {
         })
     }
 
+    /// `updates` minibatch steps of behaviour cloning on the demos, from the policy as it
+    /// is (`bc.minibatch`, `bc.learning_rate`, the current normalisation).
+    pub fn clone_demos(&mut self, updates: usize) -> Result<(), String> {
+        if self.expert.actions.is_empty() {
+            return Err("behaviour cloning needs demos (--demos)".into());
+        }
+        let x = self.state.norm.normalize_rows(&self.expert.obs);
+        self.policy.clone_behaviour(
+            &x,
+            &self.expert.actions,
+            self.config.bc.minibatch,
+            updates,
+            self.config.bc.learning_rate,
+            &mut self.state.rng,
+        );
+        Ok(())
+    }
+
     pub fn obs_dim(&self) -> usize {
         self.obs_dim
     }
