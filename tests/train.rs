@@ -1356,7 +1356,7 @@ fn damage(bytes: &[u8], rng: &mut agvuav::rng::Rng, text: bool) -> (String, Vec<
             let lines: Vec<&[u8]> = bytes.split_inclusive(|&c| c == b'\n').collect();
             let k = at(rng, lines.len());
             let mut out = Vec::new();
-            let twice = rng.next_u64() % 2 == 0;
+            let twice = rng.next_u64().is_multiple_of(2);
             for (i, l) in lines.iter().enumerate() {
                 if i != k || twice {
                     out.extend_from_slice(l);
