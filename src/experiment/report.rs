@@ -310,6 +310,12 @@ fn results_table(
     );
 }
 
+/// Whether `proposed` exceeds `baseline` by more than a tenth of the baseline's size (the
+/// paper's "> 10 %"), for returns of either sign.
+fn beats_by_a_tenth(proposed: f64, baseline: f64) -> bool {
+    proposed - baseline > 0.1 * baseline.abs()
+}
+
 /// The paper's claims (SPEC.md, the paper's §4.2), each with what this study measured.
 fn paper_claims(md: &mut String, results: &[RunResult], rows: &[ModelRow]) {
     let mean_of = |model: Model, f: &dyn Fn(&RunResult) -> f64| -> Option<f64> {
@@ -326,7 +332,7 @@ fn paper_claims(md: &mut String, results: &[RunResult], rows: &[ModelRow]) {
     let claim = match (best(Model::PpoCmaGail), best(Model::Iadrl)) {
         (Some(p), Some(i)) => format!(
             "best training reward {p:.1} (proposed) vs {i:.1} (IADRL): {} ({:+.0} %)",
-            if p > i * 1.1 {
+            if beats_by_a_tenth(p, i) {
                 "holds"
             } else {
                 "does not hold"
@@ -882,6 +888,16 @@ fn draw_gym(out: &Path, options: &StudyOptions) -> Result<(), String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_ten_percent_claim_holds_only_for_a_larger_return_of_either_sign() {
+        assert!(beats_by_a_tenth(4400.0, 3900.0));
+        assert!(!beats_by_a_tenth(4200.0, 3900.0));
+        // Negative returns: -208 is worse than -207.3, and -180 is better by 13 %.
+        assert!(!beats_by_a_tenth(-208.0, -207.3));
+        assert!(beats_by_a_tenth(-180.0, -207.3));
+        assert!(!beats_by_a_tenth(-200.0, -207.3));
+    }
+
     use super::*;
 
     fn episodes(completion: &[f64]) -> Episodes {
