@@ -160,29 +160,32 @@ fn each_paper_model_trains_and_writes_a_checkpoint_and_a_verified_rrd_with_the_n
 /// The losses of the first iterations of a fixed run (configs/ci/ppo-cma-gail.ron, seed 0),
 /// recorded with the release build of commit 353fe43, before the learner's speed work
 /// (AVX-512 matmul kernels, burn-flex's SIMD element-wise ops): the faster kernels sum in
-/// another order, so the figures may move in the last digits, not more.
+/// another order, so the figures may move in the last digits, not more. Recorded again
+/// when the AGV's collider got rounded edges (a physics change: the rollouts differ where
+/// the AGV touches a wall); the build before that change still gave the old figures to
+/// 1e-6, so the learner itself did not move.
 #[test]
 fn a_fixed_run_gives_the_losses_recorded_before_the_speed_work() {
     let out = temp("fixed-losses");
     train_small("ppo-cma-gail", &out, &["--steps", "3840"]);
     let recorded: [[(&str, f64); 4]; 3] = [
         [
-            ("discriminator", 7.2419043),
-            ("value", 0.015655804),
-            ("policy_variance", 0.12905762),
-            ("policy_mean", 0.23939136),
+            ("discriminator", 7.2345862),
+            ("value", 0.01382487),
+            ("policy_variance", 0.1266153),
+            ("policy_mean", 0.2660616),
         ],
         [
-            ("discriminator", 5.2485247),
-            ("value", 0.005947781),
-            ("policy_variance", 0.09900866),
-            ("policy_mean", 0.015998226),
+            ("discriminator", 5.284461),
+            ("value", 0.003531181),
+            ("policy_variance", 0.1086261),
+            ("policy_mean", -0.012210462),
         ],
         [
-            ("discriminator", 3.3067336),
-            ("value", 0.00073316635),
-            ("policy_variance", 0.049995147),
-            ("policy_mean", 0.14381821),
+            ("discriminator", 3.3940778),
+            ("value", 0.008057563),
+            ("policy_variance", 0.03421591),
+            ("policy_mean", 0.05129906),
         ],
     ];
     let progress = std::fs::read_to_string(out.join("progress.jsonl")).unwrap();
@@ -1015,11 +1018,25 @@ fn rerun_streams_the_series_live_to_a_receiver() {
     let run = out.join("run");
     train_small("ppo", &run, &["--rerun", &url]);
     std::thread::sleep(std::time::Duration::from_secs(1));
-    // SIGINT lets the receiver finish the file.
+    // SIGINT to the receiver's group (the Python launcher and the rerun binary, as Ctrl-C
+    // in a terminal) lets it finish the file; a receiver still there after 20 s (seen
+    // under load: the launcher ignores SIGINT and the binary may wait on its server) is
+    // stopped with SIGTERM; the file is written as the data arrives, either way.
+    let group = format!("-{}", receiver.id());
     Command::new("kill")
-        .args(["-INT", &receiver.id().to_string()])
+        .args(["-s", "INT", "--", &group])
         .status()
         .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while receiver.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    if receiver.try_wait().unwrap().is_none() {
+        Command::new("kill")
+            .args(["-s", "TERM", "--", &group])
+            .status()
+            .unwrap();
+    }
     receiver.wait().unwrap();
     let printed = rerun(&["rrd", "print", saved.to_str().unwrap()]);
     for series in ["/episode/reward", "/loss/value", "/perf/sps"] {
@@ -1270,9 +1287,12 @@ fn a_viewer_that_goes_away_mid_run_is_said_once_and_training_goes_on_to_its_chec
     let stderr = String::from_utf8_lossy(&done.stderr);
     assert!(done.status.success(), "training stopped: {stderr}");
     assert_eq!(stderr.matches("was lost").count(), 1, "{stderr}");
+    // Every iteration ran (env steps fall a little short of --steps where episodes end
+    // inside a decision).
     let summary = json(&String::from_utf8_lossy(&done.stdout));
+    assert_eq!(summary["iterations"], 100, "{summary}");
     assert!(
-        summary["env_steps"].as_u64().unwrap() >= 128000,
+        summary["env_steps"].as_u64().unwrap() > 120_000,
         "{summary}"
     );
     eval_once(&run);
