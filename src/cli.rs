@@ -854,23 +854,8 @@ pub fn run(cli: Cli) -> ExitCode {
             let demos = vec![resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", train_scene.name)))];
             let model = config.model;
             let options = crate::train::TrainOptions {
-                model,
-                scene: train_scene.clone(),
                 demos: if model.needs_demos() { demos } else { Vec::new() },
-                config,
-                seed: 0,
-                rrd: None,
-                rerun: None,
-                out: out.clone(),
-                resume: false,
-                trajectory_every: 1_000_000,
-                progress: false,
-                live: None,
-                demo_steps: None,
-                recording: None,
-                steps_done: None,
-                init_from: None,
-                finetune_updates: 0,
+                ..crate::train::TrainOptions::new(train_scene.clone(), config, out.clone())
             };
             eprintln!("soak: a {} run of {train_steps} env steps on {}…", model.name(), train_scene.name);
             let trained = crate::soak::soak_training(options);

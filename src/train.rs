@@ -225,6 +225,32 @@ pub struct TrainOptions {
     pub finetune_updates: usize,
 }
 
+impl TrainOptions {
+    /// A new headless run of `config` on `scene` into `out`: no demos, seed 0, no Rerun,
+    /// no progress line, nothing resumed or started from; set the rest by struct update.
+    pub fn new(scene: Arc<Scene>, config: TrainConfig, out: PathBuf) -> Self {
+        TrainOptions {
+            model: config.model,
+            scene,
+            demos: Vec::new(),
+            config,
+            seed: 0,
+            rrd: None,
+            rerun: None,
+            out,
+            resume: false,
+            trajectory_every: 1_000_000,
+            progress: false,
+            live: None,
+            demo_steps: None,
+            recording: None,
+            steps_done: None,
+            init_from: None,
+            finetune_updates: 0,
+        }
+    }
+}
+
 /// What a finished (or interrupted) run reports.
 #[derive(Clone, Debug, Serialize)]
 pub struct TrainSummary {

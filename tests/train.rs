@@ -1541,23 +1541,10 @@ fn every_file_the_cli_reads_survives_seeded_damage_without_a_panic() {
     let resume_demo = dir.join("resume-demo.ron");
     std::fs::copy(&demo_file, &resume_demo).unwrap();
     let options = TrainOptions {
-        model: config.model,
-        scene: scene.clone(),
         demos: vec![resume_demo.clone()],
-        config: config.clone(),
         seed: 5,
-        rrd: None,
-        rerun: None,
-        out: run.clone(),
         resume: true,
-        trajectory_every: 1_000_000,
-        progress: false,
-        live: None,
-        demo_steps: None,
-        recording: None,
-        steps_done: None,
-        init_from: None,
-        finetune_updates: 0,
+        ..TrainOptions::new(scene.clone(), config.clone(), run.clone())
     };
     let stop = std::sync::atomic::AtomicBool::new(false);
     let read_for_resume =
