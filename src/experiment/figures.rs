@@ -250,7 +250,13 @@ fn format_number(v: f64) -> String {
         return "0".into();
     }
     if a >= 10_000.0 {
-        format!("{:.0}k", v / 1000.0)
+        // 19.5k stays 19.5k: ticks of a narrow range must not all read 20k.
+        let k = v / 1000.0;
+        if (k - k.round()).abs() < 1e-6 {
+            format!("{k:.0}k")
+        } else {
+            format!("{k:.1}k")
+        }
     } else if a >= 100.0 || v == v.round() {
         format!("{v:.0}")
     } else if a >= 1.0 {
@@ -306,6 +312,17 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tick_labels_of_a_narrow_range_of_thousands_stay_distinct() {
+        let labels: Vec<String> = [19_000.0, 19_500.0, 20_000.0, 20_500.0, 21_000.0]
+            .iter()
+            .map(|v| format_number(*v))
+            .collect();
+        assert_eq!(labels, ["19k", "19.5k", "20k", "20.5k", "21k"]);
+        assert_eq!(format_number(-2_210.0), "-2210");
+        assert_eq!(format_number(0.25), "0.25");
+    }
 
     #[test]
     fn smoothing_is_debiased_and_follows_a_constant_exactly() {
