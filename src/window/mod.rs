@@ -120,7 +120,11 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         }
         ModeOptions::Replay { demo, speed } => {
             check_replay_scene(&options.scene, &demo)?;
-            app.insert_resource(Session::new(Mode::Replay, demo.header.seed));
+            let mut session = Session::new(Mode::Replay, demo.header.seed);
+            // A screenshot of a replay shows its start: replayed in wall time, the planner
+            // had collected a target by the time the software renderer gave a lit frame.
+            session.paused = options.screenshot.is_some();
+            app.insert_resource(session);
             app.insert_resource(replay::Replayer::new(*demo, speed));
         }
         ModeOptions::Train { view, stop } => {
