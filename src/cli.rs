@@ -673,7 +673,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 config.total_steps = steps;
             }
             let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
-            let default = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
+            let default = shipped_demo(&scene);
             if demos.is_empty() && algo.needs_demos() && default.exists() {
                 demos.push(default);
             }
@@ -727,7 +727,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let demo_sizes = parse_sizes(&demo_sizes)?;
             let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
             if demos.is_empty() {
-                demos.push(resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name))));
+                demos.push(shipped_demo(&scene));
             }
             if seeds == 0 {
                 return Err("error: --seeds must be at least 1".to_string());
@@ -851,7 +851,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let (env_memory, env_seconds, env_episodes) =
                 crate::soak::soak_envs(scene.clone(), envs, defaults.decision_period, env_steps);
             let out = std::env::temp_dir().join(format!("agvuav-soak-{}", std::process::id()));
-            let demos = vec![resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", train_scene.name)))];
+            let demos = vec![shipped_demo(&train_scene)];
             let model = config.model;
             let options = crate::train::TrainOptions {
                 demos: if model.needs_demos() { demos } else { Vec::new() },
@@ -921,7 +921,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Bench { what: BenchCommand::Train { algo, scene, hidden, iterations, decision_period, activation, json } }) => (|| {
             let scene = load_scene(&scene)?;
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
-            let demos = resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)));
+            let demos = shipped_demo(&scene);
             let expert = if algo.needs_demos() {
                 crate::train::load_expert(&demos, &layout).map_err(|e| format!("error: {e}"))?
             } else {
@@ -1091,6 +1091,11 @@ fn parse_sizes(text: &str) -> Result<Vec<usize>, String> {
                 .ok_or_else(|| format!("error: --demo-sizes: {n:?} is not a positive step count"))
         })
         .collect()
+}
+
+/// The planner demo shipped for `scene` (`demos/planner-<name>.ron`).
+fn shipped_demo(scene: &crate::scene::Scene) -> PathBuf {
+    resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)))
 }
 
 fn finish(result: Result<(), String>) -> ExitCode {

@@ -478,20 +478,14 @@ fn train_and_evaluate(
         } else {
             Vec::new()
         },
-        config: config.clone(),
         seed: spec.seed,
         rrd: Some(next_segment_rrd(&dir)),
-        rerun: None,
-        out: dir.clone(),
         resume,
         trajectory_every: 5,
-        progress: false,
-        live: None,
         demo_steps: spec.demo_steps,
         recording: Some(format!("{}/{}", study_name(options), spec.name)),
         steps_done: Some(steps_done),
-        init_from: None,
-        finetune_updates: 0,
+        ..TrainOptions::new(options.scene.clone(), config.clone(), dir.clone())
     };
     let summary = crate::train::train(&train_options, stop)?;
     record.segments += 1;

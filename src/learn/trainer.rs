@@ -696,20 +696,9 @@ impl Trainer {
         for row in expert.obs.chunks(d) {
             norm.update(row);
         }
-        let mut rng = Rng::new(seed);
-        let mut policy = policy;
-        if pretrain && require_demos && model.needs_demos() && config.bc_pretrain_updates > 0 {
-            let x = norm.normalize_rows(&expert.obs);
-            policy.clone_behaviour(
-                &x,
-                &expert.actions,
-                config.bc.minibatch,
-                config.bc_pretrain_updates,
-                config.bc.learning_rate,
-                &mut rng,
-            );
-        }
-        Ok(Trainer {
+        let clone_first = pretrain && require_demos && model.needs_demos();
+        let pretrain_updates = config.bc_pretrain_updates;
+        let mut trainer = Trainer {
             value: Mlp::new(d, &config.value_hidden, 1, &mut init, &device).with_activation(act),
             value_optim: AdamConfig::new().init(),
             bc_optim: (model == Model::Bc).then(|| AdamConfig::new().init()),
@@ -723,11 +712,15 @@ impl Trainer {
                 env_steps: 0,
                 episodes: 0,
                 norm,
-                rng,
+                rng: Rng::new(seed),
             },
             config,
             device,
-        })
+        };
+        if clone_first && pretrain_updates > 0 {
+            trainer.clone_demos(pretrain_updates)?;
+        }
+        Ok(trainer)
     }
 
     /// `updates` minibatch steps of behaviour cloning on the demos, from the policy as it
