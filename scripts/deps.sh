@@ -3,6 +3,7 @@
 #   build:        pkg-config libudev-dev (gilrs, for gamepads)
 #   window tests: xvfb xauth mesa-vulkan-drivers libvulkan1 (a real window on software Vulkan)
 #   rrd tests:    the Rerun CLI 0.36.3, from PyPI (rerun-sdk)
+#   Python tests: python3-venv where Python's venv cannot bootstrap pip (Debian's python3)
 # Uses sudo when not root. Does nothing when everything is there.
 set -euo pipefail
 packages=(pkg-config libudev-dev xvfb xauth mesa-vulkan-drivers libvulkan1)
@@ -10,6 +11,7 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+python3 -c "import ensurepip, venv" 2>/dev/null || missing+=(python3-venv)
 if [ ${#missing[@]} -gt 0 ]; then
   echo "installing: ${missing[*]}"
   sudo=""

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite, as CI runs it: system packages, formatting, then the headless build
-# (`--no-default-features`) and the windowed build (default features), each with its tests.
+# (`--no-default-features`) with its tests, the Python package with its tests, and the
+# windowed build (default features) with its tests.
 # The window tests open a real window under Xvfb with Mesa's software Vulkan.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -9,9 +10,11 @@ scripts/deps.sh
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/agvuav/target}"
 export VK_ICD_FILENAMES="${VK_ICD_FILENAMES:-/usr/share/vulkan/icd.d/lvp_icd.x86_64.json}"
 start=$(date +%s)
-cargo fmt --check
+cargo fmt --all --check
 echo "== headless build and tests (--no-default-features)"
 cargo test --locked --no-default-features
+echo "== Python package (maturin) and its tests"
+scripts/python-tests.sh
 echo "== windowed build and tests (default features)"
 cargo test --locked
 echo "== all tests passed in $(( $(date +%s) - start )) s"

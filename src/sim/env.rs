@@ -181,6 +181,38 @@ impl Env {
         t
     }
 
+    /// Holds `action` for up to `period` steps, stopping early when the episode ends (a
+    /// decision period, as ML-Agents' DecisionRequester). The answer sums the rewards of the
+    /// steps taken and keeps the last step's `info`; the second value is the steps taken.
+    /// Only the observation at the end is read, so the steps before it skip the sensors
+    /// (about half of a step's cost); an episode that ends early is sensed there.
+    pub fn step_held(&mut self, action: [f32; 3], period: u32) -> (Transition, u32) {
+        let period = period.max(1);
+        let mut reward = 0.0;
+        let mut taken = 0;
+        let mut t = loop {
+            let last = taken + 1 >= period;
+            let t = if last {
+                self.step_in_place(action)
+            } else {
+                self.step_in_place_unsensed(action)
+            };
+            reward += t.reward;
+            taken += 1;
+            if t.terminated || t.truncated {
+                if !last {
+                    self.sense();
+                }
+                break t;
+            }
+            if last {
+                break t;
+            }
+        };
+        t.reward = reward;
+        (t, taken)
+    }
+
     /// Refreshes the observation from the state as it is (after unsensed steps).
     pub fn sense(&mut self) {
         self.world.run_schedule(SenseNow);

@@ -45,34 +45,10 @@ impl Slot {
         s
     }
 
-    /// Holds `action` for up to `period` steps (fewer when the episode ends), resets a
-    /// finished env, writes the observation to `out`; the summed reward and the steps taken.
-    /// Only the period's last observation is read, so the steps before it skip the
-    /// sensors (about half of a step's cost); an episode that ends early is sensed there.
+    /// Holds `action` for up to `period` steps ([`Env::step_held`]), resets a finished env,
+    /// writes the observation to `out`; the summed reward and the steps taken.
     fn step_held(&mut self, action: [f32; 3], period: u32, out: &mut [f32]) -> (Transition, u32) {
-        let mut reward = 0.0;
-        let mut taken = 0;
-        let mut t = loop {
-            let last = taken + 1 >= period;
-            let t = if last {
-                self.env.step_in_place(action)
-            } else {
-                self.env.step_in_place_unsensed(action)
-            };
-            reward += t.reward;
-            taken += 1;
-            if t.terminated || t.truncated {
-                if !last {
-                    self.env.sense();
-                }
-                break t;
-            }
-            if last {
-                break t;
-            }
-            self.actions.push(action);
-        };
-        t.reward = reward;
+        let (t, taken) = self.env.step_held(action, period);
         if t.terminated || t.truncated {
             self.final_obs = Some(self.env.observation().to_vec());
             let seed = self.next_episode_seed();
@@ -80,7 +56,8 @@ impl Slot {
             self.actions.clear();
         } else {
             self.final_obs = None;
-            self.actions.push(action);
+            self.actions
+                .extend(std::iter::repeat_n(action, taken as usize));
         }
         out.copy_from_slice(self.env.observation());
         (t, taken)

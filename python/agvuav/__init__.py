@@ -1,0 +1,42 @@
+"""agvuav from Python: the AGV–UAV warehouse simulator as gymnasium environments.
+
+- ``agvuav.Env(scene="warehouse", decision_period=1)``: one environment (``gymnasium.Env``).
+- ``agvuav.VectorEnv(scene, num_envs)``: envs stepped in parallel in Rust
+  (``gymnasium.vector.VectorEnv``).
+- ``agvuav.load_demo(path)``: a recorded demo as NumPy arrays; ``agvuav.to_minari`` writes
+  one as a Farama Minari dataset.
+
+Registered ids: ``agvuav/Small-v0`` and ``agvuav/Warehouse-v0`` (decision period 1, as the
+simulation steps; pass ``decision_period=5`` to ``gymnasium.make`` for the trainer's).
+"""
+
+from agvuav._agvuav import ACTION_NAMES, INFO_KEYS, bundled_scenes, derive_seed, load_demo
+from agvuav.env import Env, VectorEnv
+from agvuav.minari_export import to_minari
+
+__all__ = [
+    "ACTION_NAMES",
+    "INFO_KEYS",
+    "Env",
+    "VectorEnv",
+    "bundled_scenes",
+    "derive_seed",
+    "load_demo",
+    "to_minari",
+]
+
+
+def _register() -> None:
+    import gymnasium
+
+    for env_id, scene in [("agvuav/Small-v0", "small"), ("agvuav/Warehouse-v0", "warehouse")]:
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=env_id,
+                entry_point="agvuav.env:Env",
+                vector_entry_point="agvuav.env:VectorEnv",
+                kwargs={"scene": scene},
+            )
+
+
+_register()

@@ -1,0 +1,237 @@
+//! `RawEnv`: one simulation instance with a decision period, the core of `agvuav.Env`.
+//! Actions are checked here (shape, finite values) so a bad call raises instead of
+//! silently acting as zeros, which is what the simulation itself does with NaN.
+
+use crate::scene::{layout_lists, resolve};
+use agvuav::rng::Hasher;
+use agvuav::scene::Scene;
+use agvuav::sim::ACTION_LEN;
+use agvuav::sim::env::{Env, Transition};
+use numpy::{PyArray1, PyReadonlyArray1};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use std::sync::Arc;
+
+/// The numbers every step reports besides the reward, in this order (`INFO_KEYS`):
+/// the env steps taken, the reward terms, this step's events, the episode's totals.
+pub const INFO_KEYS: [&str; 13] = [
+    "steps",
+    "agv_step",
+    "uav_airborne",
+    "collision",
+    "target",
+    "all_targets",
+    "new_collisions",
+    "new_targets",
+    "airborne",
+    "episode_step",
+    "episode_return",
+    "targets_collected",
+    "collisions",
+];
+
+/// [`INFO_KEYS`]' values of a step that took `taken` env steps.
+pub fn info_values(t: &Transition, taken: u32) -> [f64; INFO_KEYS.len()] {
+    let i = &t.info;
+    let e = &t.episode;
+    [
+        f64::from(taken),
+        f64::from(i.agv_step),
+        f64::from(i.uav_airborne),
+        f64::from(i.collision),
+        f64::from(i.target),
+        f64::from(i.all_targets),
+        f64::from(i.new_collisions),
+        f64::from(i.new_targets),
+        f64::from(u8::from(i.airborne)),
+        f64::from(e.step),
+        e.episode_return,
+        f64::from(e.targets_collected),
+        f64::from(e.collisions),
+    ]
+}
+
+/// `action` as three finite numbers, or the error to raise.
+pub fn checked_action(action: &[f32], what: &str) -> PyResult<[f32; ACTION_LEN]> {
+    let action: [f32; ACTION_LEN] = action.try_into().map_err(|_| {
+        PyValueError::new_err(format!(
+            "{what} must hold {ACTION_LEN} numbers (agv_accel_x, agv_accel_y, uav_accel_z), got {}",
+            action.len()
+        ))
+    })?;
+    if let Some(bad) = action.iter().find(|v| !v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{what} holds {bad}: actions must be finite (they are clipped to [-1, 1])"
+        )));
+    }
+    Ok(action)
+}
+
+pub fn checked_period(decision_period: u32) -> PyResult<u32> {
+    if decision_period == 0 {
+        return Err(PyValueError::new_err("decision_period must be at least 1"));
+    }
+    Ok(decision_period)
+}
+
+/// `step`'s answer: observation, reward, terminated, truncated, `INFO_KEYS`' values.
+type StepAnswer<'py> = (Bound<'py, PyArray1<f32>>, f32, bool, bool, Vec<f64>);
+
+type FloorPlan = (
+    (f32, f32),
+    Vec<(f32, f32, f32, f32, f32)>,
+    [f32; 3],
+    [f32; 3],
+    f32,
+    Vec<[f32; 3]>,
+);
+
+/// One env: `reset(seed)`, `step(action)` holding the action for `decision_period` steps.
+#[pyclass(module = "agvuav._agvuav")]
+pub struct RawEnv {
+    env: Env,
+    scene: Arc<Scene>,
+    period: u32,
+    /// Whether an episode is under way (stepping before `reset` or after an end raises).
+    running: bool,
+}
+
+#[pymethods]
+impl RawEnv {
+    #[new]
+    #[pyo3(signature = (scene, decision_period = 1))]
+    fn new(py: Python<'_>, scene: &str, decision_period: u32) -> PyResult<Self> {
+        let period = checked_period(decision_period)?;
+        let scene = resolve(scene)?;
+        let env = py.detach(|| Env::new(scene.clone()));
+        Ok(RawEnv {
+            env,
+            scene,
+            period,
+            running: false,
+        })
+    }
+
+    /// Observation names, lows and highs, in layout order.
+    fn layout(&self) -> (Vec<String>, Vec<f32>, Vec<f32>) {
+        layout_lists(self.env.layout())
+    }
+
+    #[getter]
+    fn layout_version(&self) -> u32 {
+        self.env.layout().version
+    }
+
+    /// The scene's content hash as demo headers write it (16 hex digits).
+    #[getter]
+    fn scene_hash(&self) -> String {
+        format!("{:016x}", self.scene.content_hash())
+    }
+
+    #[getter]
+    fn scene_name(&self) -> String {
+        self.scene.name.clone()
+    }
+
+    /// Env steps before an episode is truncated.
+    #[getter]
+    fn max_episode_steps(&self) -> u32 {
+        self.scene.episode.max_steps
+    }
+
+    #[getter]
+    fn decision_period(&self) -> u32 {
+        self.period
+    }
+
+    /// Starts an episode drawn from `seed` (the episode seed itself, not a stream).
+    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
+        let env = &mut self.env;
+        py.detach(|| env.reset_in_place(seed));
+        self.running = true;
+        PyArray1::from_slice(py, self.env.observation())
+    }
+
+    /// `(obs, reward, terminated, truncated, info values)`; see `INFO_KEYS`.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: PyReadonlyArray1<'py, f32>,
+    ) -> PyResult<StepAnswer<'py>> {
+        let action = checked_action(action.as_slice()?, "the action")?;
+        if !self.running {
+            return Err(PyRuntimeError::new_err(
+                "no episode under way: call reset() first (and again after an episode ends)",
+            ));
+        }
+        let (env, period) = (&mut self.env, self.period);
+        let (t, taken) = py.detach(|| env.step_held(action, period));
+        self.running = !(t.terminated || t.truncated);
+        Ok((
+            PyArray1::from_slice(py, self.env.observation()),
+            t.reward,
+            t.terminated,
+            t.truncated,
+            info_values(&t, taken).to_vec(),
+        ))
+    }
+
+    /// The coalition's state in the order `agvuav rollout` hashes it: AGV position (3),
+    /// AGV velocity (3), UAV position (3), UAV lift, UAV vertical speed.
+    fn state_values(&self) -> Vec<f32> {
+        let s = self.env.state();
+        let mut v = Vec::with_capacity(11);
+        v.extend(s.agv_position.to_array());
+        v.extend(s.agv_velocity.to_array());
+        v.extend(s.uav_position.to_array());
+        v.extend([s.uav_lift_m, s.uav_vertical_speed_mps]);
+        debug_assert_eq!(
+            {
+                let mut a = Hasher::default();
+                s.hash_into(&mut a);
+                a.finish()
+            },
+            {
+                let mut b = Hasher::default();
+                b.write_f32s(&v);
+                b.finish()
+            }
+        );
+        v
+    }
+
+    /// What a top-down picture needs that does not change within an episode: the room's
+    /// size `(x, z)`, the racks `(center_x, center_z, size_x, size_z, height)`, the AGV's
+    /// half extents, the UAV's half extents and lift range, the targets' colours.
+    fn floor_plan(&self) -> FloorPlan {
+        let s = &self.scene;
+        (
+            (s.room.size_x_m, s.room.size_z_m),
+            s.racks
+                .iter()
+                .map(|r| {
+                    (
+                        r.center_m.0,
+                        r.center_m.1,
+                        r.size_m[0],
+                        r.size_m[2],
+                        r.size_m[1],
+                    )
+                })
+                .collect(),
+            s.agv.half_extents_m,
+            s.uav.half_extents_m,
+            s.uav.max_lift_m,
+            s.targets.iter().map(|t| t.color_rgb).collect(),
+        )
+    }
+
+    /// Every target: `(x, y, z, radius, collected)`, in scene order.
+    fn targets(&mut self) -> Vec<(f32, f32, f32, f32, bool)> {
+        self.env
+            .targets()
+            .iter()
+            .map(|t| (t.center.x, t.center.y, t.center.z, t.radius_m, t.collected))
+            .collect()
+    }
+}

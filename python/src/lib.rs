@@ -1,0 +1,40 @@
+//! Python bindings of agvuav (the extension module `agvuav._agvuav`): one env, a vector
+//! of envs stepped in parallel with the GIL released, demo files as NumPy arrays, and the
+//! seed and action streams the CLI uses. The gymnasium classes around them are Python
+//! (`agvuav/env.py`); everything that steps the simulation is here.
+
+mod demo;
+mod env;
+mod scene;
+mod vector;
+
+use agvuav::rollout::{Policy, PolicyActions};
+use numpy::PyArray2;
+use pyo3::prelude::*;
+
+/// The seed of item `index` of stream `seed`, as the CLI derives episode and env seeds.
+#[pyfunction]
+fn derive_seed(seed: u64, index: u64) -> u64 {
+    agvuav::rng::derive_seed(seed, index)
+}
+
+/// The first `n` actions of `agvuav rollout --policy random --seed SEED`, shape `(n, 3)`.
+#[pyfunction]
+fn random_actions(py: Python<'_>, seed: u64, n: usize) -> Bound<'_, PyArray2<f32>> {
+    let mut actions = PolicyActions::new(Policy::Random, seed);
+    let rows: Vec<Vec<f32>> = (0..n).map(|_| actions.action().to_vec()).collect();
+    PyArray2::from_vec2(py, &rows).expect("rows of equal length")
+}
+
+#[pymodule]
+fn _agvuav(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<env::RawEnv>()?;
+    m.add_class::<vector::RawVectorEnv>()?;
+    m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
+    m.add_function(wrap_pyfunction!(random_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(demo::load_demo, m)?)?;
+    m.add_function(wrap_pyfunction!(scene::bundled_scenes, m)?)?;
+    m.add("INFO_KEYS", env::INFO_KEYS.to_vec())?;
+    m.add("ACTION_NAMES", agvuav::sim::ACTION_NAMES.to_vec())?;
+    Ok(())
+}

@@ -1,0 +1,55 @@
+//! Scenes by bundled name (`"small"`, `"warehouse"`, compiled in, so registered envs work
+//! from any folder) or by path to a `.ron` file; errors become Python exceptions.
+
+use agvuav::scene::Scene;
+use agvuav::sim::obs::ObsLayout;
+use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
+use pyo3::prelude::*;
+use std::path::Path;
+use std::sync::Arc;
+
+const BUNDLED: [(&str, &str, &str); 2] = [
+    (
+        "small",
+        "scenes/small.ron",
+        include_str!("../../scenes/small.ron"),
+    ),
+    (
+        "warehouse",
+        "scenes/warehouse.ron",
+        include_str!("../../scenes/warehouse.ron"),
+    ),
+];
+
+/// The names `Env(scene=…)` accepts besides a path.
+#[pyfunction]
+pub fn bundled_scenes() -> Vec<&'static str> {
+    BUNDLED.iter().map(|(name, _, _)| *name).collect()
+}
+
+/// A bundled scene by name, else the scene file at `scene`.
+pub fn resolve(scene: &str) -> PyResult<Arc<Scene>> {
+    let loaded = if let Some((_, origin, text)) = BUNDLED.iter().find(|(n, _, _)| *n == scene) {
+        Scene::from_ron_str(text, Path::new(origin))
+    } else {
+        let path = Path::new(scene);
+        if !path.is_file() {
+            return Err(PyFileNotFoundError::new_err(format!(
+                "no scene file {scene:?} (and not a bundled scene: {})",
+                bundled_scenes().join(", ")
+            )));
+        }
+        Scene::load(path)
+    };
+    loaded
+        .map(Arc::new)
+        .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// The layout's names and per-entry bounds, for gymnasium's `Box` spaces.
+pub fn layout_lists(layout: &ObsLayout) -> (Vec<String>, Vec<f32>, Vec<f32>) {
+    let names = layout.entries.iter().map(|e| e.name.clone()).collect();
+    let low = layout.entries.iter().map(|e| e.low).collect();
+    let high = layout.entries.iter().map(|e| e.high).collect();
+    (names, low, high)
+}

@@ -1,0 +1,353 @@
+//! `RawVectorEnv`: N envs stepped in parallel on rayon's pool with the GIL released,
+//! writing straight into NumPy arrays the caller owns (no copy on the way out), with
+//! gymnasium 1.x's two autoreset modes:
+//! - next-step (gymnasium's default): the step that ends an episode returns its last
+//!   observation; the env's next step ignores its action and returns the reset;
+//! - same-step: the ending step resets at once, returns the new episode's first
+//!   observation, and the last one goes to `final_obs`.
+//!
+//! An env that started a new episode in a call is marked in `reset_mask`, with the
+//! episode's seed in `episode_seeds`; its info is the reset's, as in gymnasium.
+//!
+//! Env `i` draws its episodes from the stream `derive_seed(seed, i)`, episode `k` from
+//! `derive_seed(derive_seed(seed, i), k)`, as the trainer's `VecEnv` does.
+
+use crate::env::{INFO_KEYS, checked_action, checked_period, info_values};
+use crate::scene::{layout_lists, resolve};
+use agvuav::rng::derive_seed;
+use agvuav::sim::ACTION_LEN;
+use agvuav::sim::env::Env;
+use numpy::prelude::*;
+use numpy::{PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2};
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use rayon::prelude::*;
+
+struct Slot {
+    env: Env,
+    stream: u64,
+    episodes: u64,
+    /// Next-step mode: the last step ended the episode; the next step resets.
+    needs_reset: bool,
+}
+
+impl Slot {
+    /// Resets into the stream's next episode; its seed.
+    fn start_next_episode(&mut self) -> u64 {
+        let seed = derive_seed(self.stream, self.episodes);
+        self.episodes += 1;
+        self.env.reset_in_place(seed);
+        self.needs_reset = false;
+        seed
+    }
+}
+
+/// What a step leaves for the arrays that are not written in parallel.
+#[derive(Clone, Copy, Default)]
+struct Outcome {
+    reward: f32,
+    terminated: bool,
+    truncated: bool,
+    /// The env started a new episode in this call (from `episode_seed`).
+    reset: bool,
+    episode_seed: u64,
+    info: [f64; INFO_KEYS.len()],
+}
+
+/// The vector's output arrays, a dict the Python side allocates once.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub struct Buffers<'py> {
+    obs: PyReadwriteArray2<'py, f32>,
+    rewards: PyReadwriteArray1<'py, f64>,
+    terminated: PyReadwriteArray1<'py, bool>,
+    truncated: PyReadwriteArray1<'py, bool>,
+    info: PyReadwriteArray2<'py, f64>,
+    final_obs: PyReadwriteArray2<'py, f32>,
+    reset_mask: PyReadwriteArray1<'py, bool>,
+    episode_seeds: PyReadwriteArray1<'py, u64>,
+}
+
+#[pyclass(module = "agvuav._agvuav")]
+pub struct RawVectorEnv {
+    slots: Vec<Slot>,
+    obs_len: usize,
+    period: u32,
+    same_step: bool,
+    started: bool,
+}
+
+fn shape_error(name: &str, want: &[usize], got: &[usize]) -> PyErr {
+    PyValueError::new_err(format!("{name} must have shape {want:?}, got {got:?}"))
+}
+
+fn contiguous<'a, T>(
+    slice: Result<&'a mut [T], numpy::AsSliceError>,
+    name: &str,
+) -> PyResult<&'a mut [T]> {
+    slice.map_err(|_| PyValueError::new_err(format!("{name} must be a C-contiguous array")))
+}
+
+#[pymethods]
+impl RawVectorEnv {
+    #[new]
+    #[pyo3(signature = (scene, num_envs, decision_period = 1, autoreset = "next_step"))]
+    fn new(
+        py: Python<'_>,
+        scene: &str,
+        num_envs: usize,
+        decision_period: u32,
+        autoreset: &str,
+    ) -> PyResult<Self> {
+        let period = checked_period(decision_period)?;
+        if num_envs == 0 || num_envs > 4096 {
+            return Err(PyValueError::new_err(format!(
+                "num_envs must be in 1..=4096, got {num_envs}"
+            )));
+        }
+        let same_step = match autoreset {
+            "next_step" => false,
+            "same_step" => true,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "autoreset must be \"next_step\" or \"same_step\", got {other:?}"
+                )));
+            }
+        };
+        let scene = resolve(scene)?;
+        let envs: Vec<Env> = py.detach(|| {
+            (0..num_envs)
+                .into_par_iter()
+                .map(|_| Env::new(scene.clone()))
+                .collect()
+        });
+        let obs_len = envs[0].layout().len();
+        let slots = envs
+            .into_iter()
+            .map(|env| Slot {
+                env,
+                stream: 0,
+                episodes: 0,
+                needs_reset: false,
+            })
+            .collect();
+        Ok(RawVectorEnv {
+            slots,
+            obs_len,
+            period,
+            same_step,
+            started: false,
+        })
+    }
+
+    fn layout(&self) -> (Vec<String>, Vec<f32>, Vec<f32>) {
+        layout_lists(self.slots[0].env.layout())
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.slots.len()
+    }
+
+    #[getter]
+    fn decision_period(&self) -> u32 {
+        self.period
+    }
+
+    #[getter]
+    fn max_episode_steps(&self) -> u32 {
+        self.slots[0].env.scene().episode.max_steps
+    }
+
+    /// Starts an episode in every env. With `seed`, env `i`'s stream restarts from
+    /// `derive_seed(seed, i)`; with `seeds` (one per env), from `seeds[i]` itself; with
+    /// neither, every env goes on with its stream.
+    #[pyo3(signature = (obs, episode_seeds, seed = None, seeds = None))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut episode_seeds: PyReadwriteArray1<'_, u64>,
+        seed: Option<u64>,
+        seeds: Option<Vec<u64>>,
+    ) -> PyResult<()> {
+        let (n, len) = (self.slots.len(), self.obs_len);
+        if obs.shape() != [n, len] {
+            return Err(shape_error("obs", &[n, len], obs.shape()));
+        }
+        if episode_seeds.shape() != [n] {
+            return Err(shape_error("episode_seeds", &[n], episode_seeds.shape()));
+        }
+        let out = contiguous(obs.as_slice_mut(), "obs")?;
+        let seeds_out = contiguous(episode_seeds.as_slice_mut(), "episode_seeds")?;
+        let streams: Option<Vec<u64>> = match (seed, seeds) {
+            (Some(_), Some(_)) => {
+                return Err(PyValueError::new_err("give seed or seeds, not both"));
+            }
+            (Some(seed), None) => Some((0..n as u64).map(|i| derive_seed(seed, i)).collect()),
+            (None, Some(seeds)) if seeds.len() != n => {
+                return Err(PyValueError::new_err(format!(
+                    "seeds must hold one seed per env ({n}), got {}",
+                    seeds.len()
+                )));
+            }
+            (None, seeds) => seeds,
+        };
+        if let Some(streams) = streams {
+            for (slot, stream) in self.slots.iter_mut().zip(streams) {
+                slot.stream = stream;
+                slot.episodes = 0;
+            }
+        }
+        let slots = &mut self.slots;
+        py.detach(|| {
+            slots
+                .par_iter_mut()
+                .zip(out.par_chunks_mut(len))
+                .zip(seeds_out.par_iter_mut())
+                .for_each(|((slot, row), seed_out)| {
+                    *seed_out = slot.start_next_episode();
+                    row.copy_from_slice(slot.env.observation());
+                })
+        });
+        self.started = true;
+        Ok(())
+    }
+
+    /// Steps env `i` with row `i` of `actions` (shape `(num_envs, 3)`), in parallel,
+    /// writing every output into `buffers`.
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray2<'_, f32>,
+        mut buffers: Buffers<'_>,
+    ) -> PyResult<()> {
+        let (n, len) = (self.slots.len(), self.obs_len);
+        if !self.started {
+            return Err(PyRuntimeError::new_err("call reset() before step()"));
+        }
+        if actions.shape() != [n, ACTION_LEN] {
+            return Err(shape_error("actions", &[n, ACTION_LEN], actions.shape()));
+        }
+        let rows = actions
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("actions must be a C-contiguous array"))?;
+        let actions: Vec<[f32; ACTION_LEN]> = rows
+            .chunks(ACTION_LEN)
+            .enumerate()
+            .map(|(i, a)| checked_action(a, &format!("action {i}")))
+            .collect::<PyResult<_>>()?;
+        check_buffers(&buffers, n, len)?;
+        let obs = contiguous(buffers.obs.as_slice_mut(), "obs")?;
+        let final_obs = contiguous(buffers.final_obs.as_slice_mut(), "final_obs")?;
+        let (slots, period, same_step) = (&mut self.slots, self.period, self.same_step);
+        let outcomes: Vec<Outcome> = py.detach(|| {
+            slots
+                .par_iter_mut()
+                .zip(obs.par_chunks_mut(len))
+                .zip(final_obs.par_chunks_mut(len))
+                .zip(actions.par_iter())
+                .map(|(((slot, row), final_row), action)| {
+                    step_slot(slot, *action, period, same_step, row, final_row)
+                })
+                .collect()
+        });
+        scatter(&outcomes, &mut buffers)
+    }
+}
+
+fn check_buffers(b: &Buffers<'_>, n: usize, len: usize) -> PyResult<()> {
+    let want2 = [
+        ("obs", b.obs.shape(), len),
+        ("final_obs", b.final_obs.shape(), len),
+    ];
+    for (name, shape, width) in want2 {
+        if shape != [n, width] {
+            return Err(shape_error(name, &[n, width], shape));
+        }
+    }
+    if b.info.shape() != [n, INFO_KEYS.len()] {
+        return Err(shape_error("info", &[n, INFO_KEYS.len()], b.info.shape()));
+    }
+    let want1 = [
+        ("rewards", b.rewards.shape()),
+        ("terminated", b.terminated.shape()),
+        ("truncated", b.truncated.shape()),
+        ("reset_mask", b.reset_mask.shape()),
+        ("episode_seeds", b.episode_seeds.shape()),
+    ];
+    for (name, shape) in want1 {
+        if shape != [n] {
+            return Err(shape_error(name, &[n], shape));
+        }
+    }
+    Ok(())
+}
+
+/// One env's step under the vector's autoreset mode.
+fn step_slot(
+    slot: &mut Slot,
+    action: [f32; ACTION_LEN],
+    period: u32,
+    same_step: bool,
+    row: &mut [f32],
+    final_row: &mut [f32],
+) -> Outcome {
+    if slot.needs_reset {
+        let episode_seed = slot.start_next_episode();
+        row.copy_from_slice(slot.env.observation());
+        // Reward 0, not done, and the step's info is the reset's.
+        return Outcome {
+            reset: true,
+            episode_seed,
+            ..Outcome::default()
+        };
+    }
+    let (t, taken) = slot.env.step_held(action, period);
+    let done = t.terminated || t.truncated;
+    let mut outcome = Outcome {
+        reward: t.reward,
+        terminated: t.terminated,
+        truncated: t.truncated,
+        info: info_values(&t, taken),
+        ..Outcome::default()
+    };
+    if done && same_step {
+        final_row.copy_from_slice(slot.env.observation());
+        outcome.episode_seed = slot.start_next_episode();
+        outcome.reset = true;
+    } else if done {
+        slot.needs_reset = true;
+    }
+    row.copy_from_slice(slot.env.observation());
+    outcome
+}
+
+/// Writes the per-env scalars and info rows of `outcomes` into the buffers.
+fn scatter(outcomes: &[Outcome], b: &mut Buffers<'_>) -> PyResult<()> {
+    let rewards = contiguous(b.rewards.as_slice_mut(), "rewards")?;
+    for (r, o) in rewards.iter_mut().zip(outcomes) {
+        *r = f64::from(o.reward);
+    }
+    let terminated = contiguous(b.terminated.as_slice_mut(), "terminated")?;
+    for (r, o) in terminated.iter_mut().zip(outcomes) {
+        *r = o.terminated;
+    }
+    let truncated = contiguous(b.truncated.as_slice_mut(), "truncated")?;
+    for (r, o) in truncated.iter_mut().zip(outcomes) {
+        *r = o.truncated;
+    }
+    let reset_mask = contiguous(b.reset_mask.as_slice_mut(), "reset_mask")?;
+    for (r, o) in reset_mask.iter_mut().zip(outcomes) {
+        *r = o.reset;
+    }
+    let episode_seeds = contiguous(b.episode_seeds.as_slice_mut(), "episode_seeds")?;
+    for (r, o) in episode_seeds.iter_mut().zip(outcomes) {
+        *r = o.episode_seed;
+    }
+    let info = contiguous(b.info.as_slice_mut(), "info")?;
+    for (row, o) in info.chunks_mut(INFO_KEYS.len()).zip(outcomes) {
+        row.copy_from_slice(&o.info);
+    }
+    Ok(())
+}
