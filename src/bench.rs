@@ -79,8 +79,9 @@ fn single_env(env: &mut Env, seed: u64, budget: Duration) -> f64 {
     steps as f64 / start.elapsed().as_secs_f64()
 }
 
-/// Steps per second of a [`VecEnv`] of `envs` on the current rayon pool.
-fn vectorized_rate(scene: &Arc<Scene>, envs: usize, period: u32, budget: Duration) -> f64 {
+/// Steps per second of a [`VecEnv`] of `envs` on the current rayon pool: `bench env`'s
+/// `vectorized_steps_per_s` (the Python bindings' benchmark calls it in its own process).
+pub fn vectorized_rate(scene: &Arc<Scene>, envs: usize, period: u32, budget: Duration) -> f64 {
     let mut actions = PolicyActions::new(Policy::Random, 1);
     let mut vec_env = VecEnv::new(scene.clone(), envs, 2);
     vec_env.reset();

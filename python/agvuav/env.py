@@ -20,6 +20,7 @@ from agvuav._agvuav import INFO_KEYS, RawEnv, RawVectorEnv, derive_seed
 # The info entries that count things (ints) and the one flag; the rest are reward terms.
 _INT_KEYS = {"steps", "new_collisions", "new_targets", "episode_step", "targets_collected", "collisions"}
 _BOOL_KEYS = {"airborne"}
+_DTYPES = {**{k: np.int64 for k in _INT_KEYS}, **{k: np.bool_ for k in _BOOL_KEYS}}
 
 
 def _spaces(raw: RawEnv | RawVectorEnv) -> tuple[list[str], spaces.Box, spaces.Box]:
@@ -234,6 +235,21 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         info: dict[str, Any] = {}
         if not mask.any():
             return info
+        # One copy of the block, then a view per float column and a cast per count or flag.
+        columns = values.copy() if mask.all() else np.where(mask[:, None], values, 0.0)
+        for j, key in enumerate(INFO_KEYS):
+            column = columns[:, j]
+            info[key] = column.astype(_DTYPES[key]) if key in _DTYPES else column
+            info[f"_{key}"] = mask.copy()
+        return info
+        columns = values if mask.all() else np.where(mask[:, None], values, 0.0)
+        for j, key in enumerate(INFO_KEYS):
+            column = columns[:, j]
+            info[key] = (
+                column.astype(np.int64) if key in _INT_KEYS else column.astype(np.bool_) if key in _BOOL_KEYS else column.copy()
+            )
+            info[f"_{key}"] = mask.copy()
+        return info
         for j, key in enumerate(INFO_KEYS):
             column = np.where(mask, values[:, j], 0.0)
             info[key] = (

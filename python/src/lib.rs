@@ -26,12 +26,28 @@ fn random_actions(py: Python<'_>, seed: u64, n: usize) -> Bound<'_, PyArray2<f32
     PyArray2::from_vec2(py, &rows).expect("rows of equal length")
 }
 
+/// `agvuav bench env`'s vectorized figure (random actions, `envs` envs holding each action
+/// `period` steps) measured for `seconds` in this process, for python/bench.
+#[pyfunction]
+fn bench_rust_vectorized(
+    py: Python<'_>,
+    scene: &str,
+    envs: usize,
+    period: u32,
+    seconds: f64,
+) -> PyResult<f64> {
+    let scene = scene::resolve(scene)?;
+    let budget = std::time::Duration::from_secs_f64(seconds.max(0.01));
+    Ok(py.detach(|| agvuav::bench::vectorized_rate(&scene, envs.max(1), period.max(1), budget)))
+}
+
 #[pymodule]
 fn _agvuav(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::RawEnv>()?;
     m.add_class::<vector::RawVectorEnv>()?;
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(random_actions, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_rust_vectorized, m)?)?;
     m.add_function(wrap_pyfunction!(demo::load_demo, m)?)?;
     m.add_function(wrap_pyfunction!(scene::bundled_scenes, m)?)?;
     m.add("INFO_KEYS", env::INFO_KEYS.to_vec())?;

@@ -232,25 +232,29 @@ impl RawVectorEnv {
         let rows = actions
             .as_slice()
             .map_err(|_| PyValueError::new_err("actions must be a C-contiguous array"))?;
+        if let Some(bad) = rows.iter().position(|v| !v.is_finite()) {
+            let i = bad / ACTION_LEN;
+            let row = &rows[i * ACTION_LEN..(i + 1) * ACTION_LEN];
+            checked_action(row, &format!("action {i}"))?;
+        }
         let actions: Vec<[f32; ACTION_LEN]> = rows
-            .chunks(ACTION_LEN)
-            .enumerate()
-            .map(|(i, a)| checked_action(a, &format!("action {i}")))
-            .collect::<PyResult<_>>()?;
+            .chunks_exact(ACTION_LEN)
+            .map(|a| [a[0], a[1], a[2]])
+            .collect();
         check_buffers(&buffers, n, len)?;
         let obs = contiguous(buffers.obs.as_slice_mut(), "obs")?;
         let final_obs = contiguous(buffers.final_obs.as_slice_mut(), "final_obs")?;
         let (slots, period, same_step) = (&mut self.slots, self.period, self.same_step);
-        let outcomes: Vec<Outcome> = py.detach(|| {
-            slots
-                .par_iter_mut()
-                .zip(obs.par_chunks_mut(len))
-                .zip(final_obs.par_chunks_mut(len))
-                .zip(actions.par_iter())
-                .map(|(((slot, row), final_row), action)| {
-                    step_slot(slot, *action, period, same_step, row, final_row)
-                })
-                .collect()
+        let mut outcomes = vec![Outcome::default(); n];
+        py.detach(|| {
+            let work = Work {
+                slots,
+                obs,
+                final_obs,
+                actions: &actions,
+                outcomes: &mut outcomes,
+            };
+            work.run(len, period, same_step)
         });
         scatter(&outcomes, &mut buffers)
     }
@@ -283,6 +287,76 @@ fn check_buffers(b: &Buffers<'_>, n: usize, len: usize) -> PyResult<()> {
     }
     Ok(())
 }
+
+/// One call's envs and their rows of every buffer.
+struct Work<'a> {
+    slots: &'a mut [Slot],
+    obs: &'a mut [f32],
+    final_obs: &'a mut [f32],
+    actions: &'a [[f32; ACTION_LEN]],
+    outcomes: &'a mut [Outcome],
+}
+
+impl Work<'_> {
+    /// Steps every env, split in one contiguous share per core. The calling thread (Python's)
+    /// steps the first share itself while [`helpers`] (one thread per other core) step the
+    /// rest: one hand-off per call, and never more busy threads than cores.
+    fn run(self, len: usize, period: u32, same_step: bool) {
+        let pool = helpers();
+        let shares = (pool.current_num_threads() + 1).clamp(1, self.slots.len());
+        let per = self.slots.len().div_ceil(shares);
+        let mut parts = self
+            .slots
+            .chunks_mut(per)
+            .zip(self.obs.chunks_mut(per * len))
+            .zip(self.final_obs.chunks_mut(per * len))
+            .zip(self.actions.chunks(per))
+            .zip(self.outcomes.chunks_mut(per));
+        let step_share = |((((slots, obs), final_obs), actions), outcomes): Share<'_>| {
+            for (i, slot) in slots.iter_mut().enumerate() {
+                let rows = i * len..(i + 1) * len;
+                outcomes[i] = step_slot(
+                    slot,
+                    actions[i],
+                    period,
+                    same_step,
+                    &mut obs[rows.clone()],
+                    &mut final_obs[rows],
+                );
+            }
+        };
+        let first = parts.next();
+        pool.in_place_scope(|scope| {
+            for part in parts {
+                scope.spawn(move |_| step_share(part));
+            }
+            if let Some(part) = first {
+                step_share(part);
+            }
+        });
+    }
+}
+
+/// The threads that step a vector's envs beside the caller: one per core but one.
+fn helpers() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(cores.saturating_sub(1).max(1))
+            .thread_name(|i| format!("agvuav-env-{i}"))
+            .build()
+            .expect("a thread pool for the vector env")
+    })
+}
+
+type Share<'a> = (
+    (
+        ((&'a mut [Slot], &'a mut [f32]), &'a mut [f32]),
+        &'a [[f32; ACTION_LEN]],
+    ),
+    &'a mut [Outcome],
+);
 
 /// One env's step under the vector's autoreset mode.
 fn step_slot(
