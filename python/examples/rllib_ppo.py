@@ -7,15 +7,20 @@ On a laptop it starts a local Ray (`ray.init()`); on a cluster, run it on the he
 anywhere with RAY_ADDRESS set) and the same `ray.init()` joins the cluster, so the env
 runners spread over its machines. Each runner steps `--envs-per-runner` agvuav envs at the
 trainer's decision period (5). It prints, per iteration, env steps sampled, steps/s and the
-mean episode return, then a JSON summary.
+mean episode return, then a JSON summary with the policy mean's completion over `--episodes`
+episodes on unseen seeds.
 """
 
 import argparse
 import json
 import time
 
+import numpy as np
 import ray
+import torch
+from evaluate import evaluate
 from ray.rllib.algorithms.ppo import PPOConfig
+from ray.rllib.core.columns import Columns
 from ray.tune.registry import register_env
 
 
@@ -31,6 +36,7 @@ def main() -> None:
     p.add_argument("--runners", type=int, default=2)
     p.add_argument("--envs-per-runner", type=int, default=4)
     p.add_argument("--iterations", type=int, default=20)
+    p.add_argument("--episodes", type=int, default=100, help="evaluation episodes (unseen seeds)")
     a = p.parse_args()
     ray.init()
     register_env("agvuav", make_env)
@@ -55,9 +61,20 @@ def main() -> None:
         }
         history.append(row)
         print(row, flush=True)
+    seconds = time.perf_counter() - start
+    module = algo.get_module()
+
+    def act(obs):  # the policy's mean: the first half of a diagonal Gaussian's inputs
+        with torch.no_grad():
+            out = module.forward_inference({Columns.OBS: torch.from_numpy(np.asarray(obs, np.float32)[None])})
+        return out[Columns.ACTION_DIST_INPUTS][0, :3].numpy()
+
+    env_id = {"small": "agvuav/Small-v0", "warehouse": "agvuav/Warehouse-v0"}[a.scene]
+    result = evaluate(act, env_id, episodes=a.episodes)
     algo.stop()
-    print(json.dumps({"scene": a.scene, "runners": a.runners, "envs_per_runner": a.envs_per_runner,
-                      "seconds": round(time.perf_counter() - start, 1), "last": history[-1]}, indent=1))
+    print(json.dumps({"algorithm": "ray rllib PPO", "scene": a.scene, "runners": a.runners,
+                      "envs_per_runner": a.envs_per_runner, "train_seconds": round(seconds, 1),
+                      "last_iteration": history[-1], **result}, indent=1))
     ray.shutdown()
 
 

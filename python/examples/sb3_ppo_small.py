@@ -5,7 +5,8 @@
 
 SB3's PPO with its defaults (a 64×64 tanh MLP) on `agvuav/Small-v0` at the trainer's decision
 period (5 env steps per action). It prints agent steps per second while training, then
-completion, return and collisions over `--episodes` episodes on seeds from 1000 (never
+completion (the share of targets collected, as `agvuav eval` reports it), return and
+collisions over `--episodes` episodes on seeds from 1000 (never
 trained on). Compare them with `agvuav eval --random --decision-period 5` and with
 `agvuav train --algo ppo-cma-gail` in docs/python.md.
 """
@@ -14,35 +15,11 @@ import argparse
 import json
 import time
 
-import gymnasium as gym
-import numpy as np
+from evaluate import evaluate
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import agvuav  # noqa: F401  (registers agvuav/Small-v0)
-
-
-def evaluate(model, episodes: int, first_seed: int = 1000) -> dict:
-    env = gym.make("agvuav/Small-v0", decision_period=5)
-    done_all, returns, collisions, lengths = 0, [], [], []
-    for e in range(episodes):
-        obs, _ = env.reset(options={"episode_seed": first_seed + e})
-        total, terminated, truncated = 0.0, False, False
-        while not (terminated or truncated):
-            action, _ = model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += reward
-        done_all += int(terminated)
-        returns.append(total)
-        collisions.append(info["collisions"])
-        lengths.append(info["episode_step"])
-    return {
-        "episodes": episodes,
-        "completion": done_all / episodes,
-        "mean_return": float(np.mean(returns)),
-        "mean_collisions": float(np.mean(collisions)),
-        "mean_episode_steps": float(np.mean(lengths)),
-    }
 
 
 def main() -> None:
@@ -65,7 +42,7 @@ def main() -> None:
         "env_steps": a.timesteps * 5,
         "train_seconds": round(seconds, 1),
         "agent_steps_per_s": round(a.timesteps / seconds),
-        **evaluate(model, a.episodes),
+        **evaluate(lambda obs: model.predict(obs, deterministic=True)[0], episodes=a.episodes),
     }
     print(json.dumps(result, indent=1))
 
