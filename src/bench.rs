@@ -151,6 +151,19 @@ pub fn bench_learn(
     obs_dim: usize,
     activation: crate::learn::nets::Activation,
 ) -> LearnBench {
+    // Where the trainer runs networks of this size (one thread below 512 wide).
+    let widest = hidden.iter().copied().max().unwrap_or(0);
+    crate::learn::on_learner_threads(widest, || {
+        learn_iteration(hidden, samples, obs_dim, activation)
+    })
+}
+
+fn learn_iteration(
+    hidden: &[usize],
+    samples: usize,
+    obs_dim: usize,
+    activation: crate::learn::nets::Activation,
+) -> LearnBench {
     use crate::learn::nets::{Mlp, regress};
     use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
     use crate::rng::Rng;

@@ -730,14 +730,19 @@ impl Trainer {
             return Err("behaviour cloning needs demos (--demos)".into());
         }
         let x = self.state.norm.normalize_rows(&self.expert.obs);
-        self.policy.clone_behaviour(
-            &x,
-            &self.expert.actions,
-            self.config.bc.minibatch,
-            updates,
-            self.config.bc.learning_rate,
-            &mut self.state.rng,
-        );
+        let widest = self.config.policy_hidden.iter().copied().max().unwrap_or(0);
+        let (bc, state) = (&self.config.bc, &mut self.state);
+        let policy = &mut self.policy;
+        super::on_learner_threads(widest, || {
+            policy.clone_behaviour(
+                &x,
+                &self.expert.actions,
+                bc.minibatch,
+                updates,
+                bc.learning_rate,
+                &mut state.rng,
+            )
+        });
         Ok(())
     }
 
@@ -859,157 +864,168 @@ impl Trainer {
         let after_last = self.state.norm.normalize_rows(envs.observations());
         let diagnostics_rollout = RolloutDiagnostics::of(&actions, &means);
         let rollout_seconds = start.elapsed().as_secs_f64();
-        let start = std::time::Instant::now();
+        // The updates run where networks of this size train fastest (see learn::on_learner_threads).
+        let widest = config
+            .policy_hidden
+            .iter()
+            .chain(&config.value_hidden)
+            .copied()
+            .max()
+            .unwrap_or(0);
+        let report = super::on_learner_threads(widest, || {
+            let start = std::time::Instant::now();
 
-        let mut losses: Vec<(String, f32)> = Vec::new();
-        let (mut explained_variance, mut positive_advantages) = (None, None);
-        let mut discriminator_stats = None;
-        let mut imitation_means = None;
-        // The training reward of every sample.
-        let env_weight = config.model.env_reward_weight();
-        let mut rewards: Vec<f32> = env_rewards.iter().map(|r| env_weight * r).collect();
-        // The demos through today's normaliser: the discriminator, BC and the BC
-        // auxiliary all read them, and the normaliser does not move until the next rollout.
-        let expert_obs = if config.model.needs_demos() {
-            self.state.norm.normalize_rows(&self.expert.obs)
-        } else {
-            Vec::new()
-        };
-        if let Some(disc) = self.discriminator.as_mut() {
-            let rows = self.expert.demonstrated;
-            let expert = Pairs {
-                obs: &expert_obs[..rows * d],
-                actions: &self.expert.actions[..rows * k],
+            let mut losses: Vec<(String, f32)> = Vec::new();
+            let (mut explained_variance, mut positive_advantages) = (None, None);
+            let mut discriminator_stats = None;
+            let mut imitation_means = None;
+            // The training reward of every sample.
+            let env_weight = config.model.env_reward_weight();
+            let mut rewards: Vec<f32> = env_rewards.iter().map(|r| env_weight * r).collect();
+            // The demos through today's normaliser: the discriminator, BC and the BC
+            // auxiliary all read them, and the normaliser does not move until the next rollout.
+            let expert_obs = if config.model.needs_demos() {
+                self.state.norm.normalize_rows(&self.expert.obs)
+            } else {
+                Vec::new()
             };
-            let policy_pairs = Pairs {
-                obs: &obs,
-                actions: &executed,
-            };
-            // The iteration's imitation reward comes from the discriminator as it was
-            // before this iteration's update (ML-Agents evaluates the reward signals when
-            // it processes the trajectory, then updates them).
-            let imitation = disc.imitation_reward(policy_pairs);
-            let expert_reward = disc.imitation_reward(expert);
-            let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-            let (policy_mean, expert_mean) = (mean(&imitation), mean(&expert_reward));
-            imitation_means = Some((policy_mean, expert_mean));
-            let stats = disc.update(expert, policy_pairs, &mut self.state.rng);
-            losses.push(("discriminator".into(), stats.loss));
-            discriminator_stats = Some(stats);
-            let strength = config.gail.strength;
-            for (i, r) in rewards.iter_mut().enumerate() {
-                *r += strength * imitation[i];
-                if config.gail.absorbing_terminal && ends[i].0 {
-                    *r += absorbing_bonus(expert_mean, strength, config.gamma);
+            if let Some(disc) = self.discriminator.as_mut() {
+                let rows = self.expert.demonstrated;
+                let expert = Pairs {
+                    obs: &expert_obs[..rows * d],
+                    actions: &self.expert.actions[..rows * k],
+                };
+                let policy_pairs = Pairs {
+                    obs: &obs,
+                    actions: &executed,
+                };
+                // The iteration's imitation reward comes from the discriminator as it was
+                // before this iteration's update (ML-Agents evaluates the reward signals when
+                // it processes the trajectory, then updates them).
+                let imitation = disc.imitation_reward(policy_pairs);
+                let expert_reward = disc.imitation_reward(expert);
+                let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
+                let (policy_mean, expert_mean) = (mean(&imitation), mean(&expert_reward));
+                imitation_means = Some((policy_mean, expert_mean));
+                let stats = disc.update(expert, policy_pairs, &mut self.state.rng);
+                losses.push(("discriminator".into(), stats.loss));
+                discriminator_stats = Some(stats);
+                let strength = config.gail.strength;
+                for (i, r) in rewards.iter_mut().enumerate() {
+                    *r += strength * imitation[i];
+                    if config.gail.absorbing_terminal && ends[i].0 {
+                        *r += absorbing_bonus(expert_mean, strength, config.gamma);
+                    }
                 }
             }
-        }
-        for r in &mut rewards {
-            *r *= config.reward_scale;
-        }
+            for r in &mut rewards {
+                *r *= config.reward_scale;
+            }
 
-        let mut policy_std = vec![0.0; k];
-        for (t, v) in vars.iter().enumerate() {
-            policy_std[t % k] += v.sqrt() / n as f32;
-        }
-        if config.model == Model::Bc {
-            let Policy::Ppo(p) = &mut self.policy else {
-                unreachable!("BC clones into a PPO-shaped policy")
-            };
-            let pairs = self.expert.actions.len() / k;
-            let optim = self.bc_optim.as_mut().expect("BC has its optimizer");
-            let (mean, loss) = regress(
-                p.policy.mean.clone(),
-                optim,
-                &expert_obs,
-                &self.expert.actions,
-                pairs,
-                config.bc.minibatch,
-                config.bc.updates,
-                config.bc.learning_rate,
-                &mut self.state.rng,
-            );
-            p.policy.mean = mean;
-            losses.push(("bc".into(), loss));
-        } else {
-            // PPO-CMA's order (its Algorithm 1): fit the critic on this iteration's
-            // λ-returns first, in rounds on refreshed targets, then compute the advantages
-            // with it. A stale critic biases the advantages, and PPO-CMA, which learns from
-            // the positive ones, then sees almost none.
-            let samples = Samples {
-                obs: &obs,
-                after_last: &after_last,
-                final_obs: &final_obs,
-                rewards: &rewards,
-                ends: &ends,
-                horizon,
-                envs: m_envs,
-            };
-            let rounds = config.value_rounds.max(1);
-            let mut value_loss = f32::NAN;
-            for _ in 0..rounds {
-                let (_, returns) = self.advantages(&samples);
-                (self.value, value_loss) = regress(
-                    self.value.clone(),
-                    &mut self.value_optim,
-                    &obs,
-                    &returns,
-                    n,
-                    config.value_minibatch,
-                    config.value_updates_per_iteration / rounds,
-                    config.value_learning_rate,
+            let mut policy_std = vec![0.0; k];
+            for (t, v) in vars.iter().enumerate() {
+                policy_std[t % k] += v.sqrt() / n as f32;
+            }
+            if config.model == Model::Bc {
+                let Policy::Ppo(p) = &mut self.policy else {
+                    unreachable!("BC clones into a PPO-shaped policy")
+                };
+                let pairs = self.expert.actions.len() / k;
+                let optim = self.bc_optim.as_mut().expect("BC has its optimizer");
+                let (mean, loss) = regress(
+                    p.policy.mean.clone(),
+                    optim,
+                    &expert_obs,
+                    &self.expert.actions,
+                    pairs,
+                    config.bc.minibatch,
+                    config.bc.updates,
+                    config.bc.learning_rate,
                     &mut self.state.rng,
                 );
-            }
-            losses.push(("value".into(), value_loss));
-            let (mut advantages, returns) = self.advantages(&samples);
-            explained_variance = Some(explained_variance_of(&advantages, &returns));
-            positive_advantages =
-                Some(advantages.iter().filter(|a| **a > 0.0).count() as f32 / n.max(1) as f32);
-            scale_by_std(&mut advantages, 1e-8);
-            let batch = Batch {
-                obs_dim: d,
-                act_dim: k,
-                obs: raw_obs,
-                actions,
-                executed,
-                advantages,
-                old_mean: means,
-                old_var: vars,
-            };
-            let norm = &self.state.norm;
-            let normalize = |rows: &[f32]| norm.normalize_rows(rows);
-            for (name, loss) in self.policy.update(&batch, &normalize, &mut self.state.rng) {
-                losses.push((name.into(), loss));
-            }
-            if let Some(loss) = self.behavioural_cloning_auxiliary(&expert_obs) {
-                losses.push(("bc_auxiliary".into(), loss));
-            }
-        }
-        let report = IterationReport {
-            iteration: self.state.iteration,
-            env_steps: self.state.env_steps,
-            samples: n,
-            episodes_total: self.state.episodes,
-            mean_episode_return: if episodes.is_empty() {
-                f32::NAN
+                p.policy.mean = mean;
+                losses.push(("bc".into(), loss));
             } else {
-                (episodes.iter().map(|e| e.env_return).sum::<f64>() / episodes.len() as f64) as f32
-            },
-            episodes,
-            policy_std,
-            losses,
-            discriminator: discriminator_stats,
-            imitation_reward: imitation_means,
-            diagnostics: Diagnostics {
-                positive_advantages,
-                clipped_actions: diagnostics_rollout.clipped_actions,
-                saturated_means: diagnostics_rollout.saturated_means,
-                explained_variance,
-            },
-            rollout_seconds,
-            update_seconds: start.elapsed().as_secs_f64(),
-        };
+                // PPO-CMA's order (its Algorithm 1): fit the critic on this iteration's
+                // λ-returns first, in rounds on refreshed targets, then compute the advantages
+                // with it. A stale critic biases the advantages, and PPO-CMA, which learns from
+                // the positive ones, then sees almost none.
+                let samples = Samples {
+                    obs: &obs,
+                    after_last: &after_last,
+                    final_obs: &final_obs,
+                    rewards: &rewards,
+                    ends: &ends,
+                    horizon,
+                    envs: m_envs,
+                };
+                let rounds = config.value_rounds.max(1);
+                let mut value_loss = f32::NAN;
+                for _ in 0..rounds {
+                    let (_, returns) = self.advantages(&samples);
+                    (self.value, value_loss) = regress(
+                        self.value.clone(),
+                        &mut self.value_optim,
+                        &obs,
+                        &returns,
+                        n,
+                        config.value_minibatch,
+                        config.value_updates_per_iteration / rounds,
+                        config.value_learning_rate,
+                        &mut self.state.rng,
+                    );
+                }
+                losses.push(("value".into(), value_loss));
+                let (mut advantages, returns) = self.advantages(&samples);
+                explained_variance = Some(explained_variance_of(&advantages, &returns));
+                positive_advantages =
+                    Some(advantages.iter().filter(|a| **a > 0.0).count() as f32 / n.max(1) as f32);
+                scale_by_std(&mut advantages, 1e-8);
+                let batch = Batch {
+                    obs_dim: d,
+                    act_dim: k,
+                    obs: raw_obs,
+                    actions,
+                    executed,
+                    advantages,
+                    old_mean: means,
+                    old_var: vars,
+                };
+                let norm = &self.state.norm;
+                let normalize = |rows: &[f32]| norm.normalize_rows(rows);
+                for (name, loss) in self.policy.update(&batch, &normalize, &mut self.state.rng) {
+                    losses.push((name.into(), loss));
+                }
+                if let Some(loss) = self.behavioural_cloning_auxiliary(&expert_obs) {
+                    losses.push(("bc_auxiliary".into(), loss));
+                }
+            }
+            IterationReport {
+                iteration: self.state.iteration,
+                env_steps: self.state.env_steps,
+                samples: n,
+                episodes_total: self.state.episodes,
+                mean_episode_return: if episodes.is_empty() {
+                    f32::NAN
+                } else {
+                    (episodes.iter().map(|e| e.env_return).sum::<f64>() / episodes.len() as f64)
+                        as f32
+                },
+                episodes,
+                policy_std,
+                losses,
+                discriminator: discriminator_stats,
+                imitation_reward: imitation_means,
+                diagnostics: Diagnostics {
+                    positive_advantages,
+                    clipped_actions: diagnostics_rollout.clipped_actions,
+                    saturated_means: diagnostics_rollout.saturated_means,
+                    explained_variance,
+                },
+                rollout_seconds,
+                update_seconds: start.elapsed().as_secs_f64(),
+            }
+        });
         self.state.iteration += 1;
         report
     }
