@@ -28,23 +28,23 @@ pub const PARALLEL_MIN_WIDTH: usize = 512;
 /// and long element-wise loops over the rayon pool it is called from. At the paper's 3 × 512
 /// that pays (`bench learn` +16 %, `bench train` +28 % on 2 cores); at 2 × 128 and 2 × 256
 /// the hand-offs cost more than they save (−27 %, −11 %). So below [`PARALLEL_MIN_WIDTH`]
-/// `f` runs on a one-thread pool, where those splits run inline. The results do not depend
-/// on it: the splits are over rows and output blocks, not over the sums (a test checks the
-/// losses of a fixed run at both sizes' paths).
+/// `f` runs on a one-thread pool of the calling thread's own, where those splits run
+/// inline. The numbers do not depend on it: the splits are over rows and output blocks, not
+/// over sums (a unit test trains a 512-wide network on both paths and compares bit for bit).
 pub fn on_learner_threads<R: Send>(widest: usize, f: impl FnOnce() -> R + Send) -> R {
     if widest >= PARALLEL_MIN_WIDTH {
         return f();
     }
-    static ONE_THREAD: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    ONE_THREAD
-        .get_or_init(|| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .thread_name(|_| "agvuav-learner".into())
-                .build()
-                .expect("a one-thread pool for small networks")
-        })
-        .install(f)
+    // One pool per calling thread: trainers on several threads (`experiment --jobs`, the
+    // tests) keep their own core each instead of queueing on a shared one.
+    thread_local! {
+        static ONE_THREAD: rayon::ThreadPool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .thread_name(|_| "agvuav-learner".into())
+            .build()
+            .expect("a one-thread pool for small networks");
+    }
+    ONE_THREAD.with(|pool| pool.install(f))
 }
 
 #[cfg(test)]
