@@ -184,13 +184,13 @@ class VectorEnv(gymnasium.vector.VectorEnv):
             "reset_mask": np.zeros(n, np.bool_),
             "episode_seeds": np.zeros(n, np.uint64),
         }
-        self._stream_base: int | None = None
+        self._seeded = False
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         if options:
             raise ValueError(f"VectorEnv.reset takes no options, got {sorted(options)}")
         obs, seeds = self._buffers["obs"], self._buffers["episode_seeds"]
-        if seed is None and self._stream_base is None:
+        if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().entropy % 2**63)
         if isinstance(seed, (list, tuple, np.ndarray)):
             self._raw.reset(obs, seeds, seeds=[int(s) for s in seed])
@@ -198,7 +198,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
             self._raw.reset(obs, seeds, seed=int(seed))
         else:
             self._raw.reset(obs, seeds)
-        self._stream_base = seed if seed is not None else self._stream_base
+        self._seeded = True
         everyone = np.ones(self.num_envs, np.bool_)
         return self._out(obs), {"episode_seed": seeds.copy(), "_episode_seed": everyone}
 

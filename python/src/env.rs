@@ -3,7 +3,6 @@
 //! silently acting as zeros, which is what the simulation itself does with NaN.
 
 use crate::scene::{layout_lists, resolve};
-use agvuav::rng::Hasher;
 use agvuav::scene::Scene;
 use agvuav::sim::ACTION_LEN;
 use agvuav::sim::env::{Env, Transition};
@@ -176,28 +175,10 @@ impl RawEnv {
         ))
     }
 
-    /// The coalition's state in the order `agvuav rollout` hashes it: AGV position (3),
-    /// AGV velocity (3), UAV position (3), UAV lift, UAV vertical speed.
+    /// The coalition's state in the order `agvuav rollout` hashes it
+    /// ([`agvuav::sim::env::CoalitionState::values`]).
     fn state_values(&self) -> Vec<f32> {
-        let s = self.env.state();
-        let mut v = Vec::with_capacity(11);
-        v.extend(s.agv_position.to_array());
-        v.extend(s.agv_velocity.to_array());
-        v.extend(s.uav_position.to_array());
-        v.extend([s.uav_lift_m, s.uav_vertical_speed_mps]);
-        debug_assert_eq!(
-            {
-                let mut a = Hasher::default();
-                s.hash_into(&mut a);
-                a.finish()
-            },
-            {
-                let mut b = Hasher::default();
-                b.write_f32s(&v);
-                b.finish()
-            }
-        );
-        v
+        self.env.state().values().to_vec()
     }
 
     /// What a top-down picture needs that does not change within an episode: the room's

@@ -194,6 +194,17 @@ impl TrainConfig {
     }
 
     /// Iterations `total_steps` takes (each of `samples_per_iteration` decisions).
+    /// The widest hidden layer of the policy and value networks (which decides where the
+    /// updates run, [`crate::learn::on_learner_threads`]).
+    pub fn widest_layer(&self) -> usize {
+        self.policy_hidden
+            .iter()
+            .chain(&self.value_hidden)
+            .copied()
+            .max()
+            .unwrap_or(0)
+    }
+
     pub fn iterations(&self) -> usize {
         let per_iteration =
             self.samples_per_iteration.max(1) * self.decision_period.max(1) as usize;
@@ -730,7 +741,7 @@ impl Trainer {
             return Err("behaviour cloning needs demos (--demos)".into());
         }
         let x = self.state.norm.normalize_rows(&self.expert.obs);
-        let widest = self.config.policy_hidden.iter().copied().max().unwrap_or(0);
+        let widest = self.config.widest_layer();
         let (bc, state) = (&self.config.bc, &mut self.state);
         let policy = &mut self.policy;
         super::on_learner_threads(widest, || {
@@ -865,13 +876,7 @@ impl Trainer {
         let diagnostics_rollout = RolloutDiagnostics::of(&actions, &means);
         let rollout_seconds = start.elapsed().as_secs_f64();
         // The updates run where networks of this size train fastest (see learn::on_learner_threads).
-        let widest = config
-            .policy_hidden
-            .iter()
-            .chain(&config.value_hidden)
-            .copied()
-            .max()
-            .unwrap_or(0);
+        let widest = config.widest_layer();
         let report = super::on_learner_threads(widest, || {
             let start = std::time::Instant::now();
 

@@ -54,11 +54,29 @@ pub struct CoalitionState {
 }
 
 impl CoalitionState {
+    /// The state as numbers, in hashing order: AGV position (3), AGV velocity (3), UAV
+    /// position (3), UAV lift, UAV vertical speed.
+    pub fn values(&self) -> [f32; 11] {
+        let [a, b, c] = self.agv_position.to_array();
+        let [d, e, f] = self.agv_velocity.to_array();
+        let [g, h, i] = self.uav_position.to_array();
+        [
+            a,
+            b,
+            c,
+            d,
+            e,
+            f,
+            g,
+            h,
+            i,
+            self.uav_lift_m,
+            self.uav_vertical_speed_mps,
+        ]
+    }
+
     pub fn hash_into(&self, hasher: &mut Hasher) {
-        hasher.write_f32s(&self.agv_position.to_array());
-        hasher.write_f32s(&self.agv_velocity.to_array());
-        hasher.write_f32s(&self.uav_position.to_array());
-        hasher.write_f32s(&[self.uav_lift_m, self.uav_vertical_speed_mps]);
+        hasher.write_f32s(&self.values());
     }
 }
 
