@@ -477,7 +477,8 @@ impl LoadedPolicy {
             .map_err(|e| format!("{}/meta.ron: its config does not parse: {e}", dir.display()))?;
         meta.check_fits(layout, &config.policy_hidden)
             .map_err(|e| format!("{}: {e}", dir.join("meta.ron").display()))?;
-        let trainer = Trainer::for_inference(config, layout.len(), meta.act_dim)?
+        let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
+        let trainer = Trainer::for_inference(config, &names, meta.act_dim)?
             .load_for_acting(&dir)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
         Ok(LoadedPolicy { meta, trainer })

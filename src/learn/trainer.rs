@@ -128,6 +128,11 @@ pub struct TrainConfig {
     /// Every network's hidden-layer nonlinearity (policy, critic, discriminator): `Tanh`
     /// (default) or `LeakyRelu` (ppocma's, slope 0.1, faster here).
     pub activation: Activation,
+    /// Adds, for each target, features derived from its `target/<name>/dx`, `dz` and
+    /// `collected` entries: the unit direction of its horizontal offset and the log of its
+    /// horizontal distance ([`TargetFeatures`]). Every network reads them after the
+    /// observation. Off by default (the paper's agent reads the observation as it is).
+    pub target_directions: bool,
 }
 
 impl Default for TrainConfig {
@@ -161,6 +166,7 @@ impl TrainConfig {
             bc_pretrain_updates: 0,
             hidden_observations: Vec::new(),
             activation: Activation::Tanh,
+            target_directions: false,
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -322,7 +328,94 @@ impl TrainConfig {
     }
 }
 
-/// Running mean and variance of observations (Welford), used to normalise them.
+/// Where one target's entries sit in the observation, for [`TargetFeatures`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetEntries {
+    pub dx: usize,
+    pub dz: usize,
+    pub collected: usize,
+}
+
+/// Features derived from the observation's target entries (`target_directions`).
+///
+/// The observation gives a target's offset over the floor's size, so on the 50 m paper
+/// scene the 0.75 m pick-up radius is 0.015 of a unit and a target 5 m away differs from
+/// one under the AGV by 0.1, next to 200 ray entries of order 1: a network fitted to the
+/// planner's labels confuses "stopped 5 m short of the target" with "stopped under it".
+/// Per target these add `dir_x`, `dir_z` (the offset over its length) and `ln(r + 10⁻³)`
+/// of the length `r` in floor units, which resolve every scale from millimetres to the
+/// whole floor. A collected target reads `(0, 0, 0)`: no direction, as far as the floor.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TargetFeatures {
+    pub targets: Vec<TargetEntries>,
+}
+
+impl TargetFeatures {
+    /// Features per target.
+    pub const PER_TARGET: usize = 3;
+
+    /// The features `config.target_directions` asks for, on entries `names`.
+    pub fn for_config(config: &TrainConfig, names: &[String]) -> Result<TargetFeatures, String> {
+        if config.target_directions {
+            TargetFeatures::for_names(names)
+        } else {
+            Ok(TargetFeatures::default())
+        }
+    }
+
+    /// Finds every `target/<name>/dx` with its `dz` and `collected` among `names`.
+    pub fn for_names(names: &[String]) -> Result<TargetFeatures, String> {
+        let find = |name: String| {
+            names.iter().position(|n| *n == name).ok_or_else(|| {
+                format!("target_directions: the observation has no entry {name:?}")
+            })
+        };
+        let mut targets = Vec::new();
+        for name in names {
+            if let Some(target) = name
+                .strip_prefix("target/")
+                .and_then(|rest| rest.strip_suffix("/dx"))
+            {
+                targets.push(TargetEntries {
+                    dx: find(format!("target/{target}/dx"))?,
+                    dz: find(format!("target/{target}/dz"))?,
+                    collected: find(format!("target/{target}/collected"))?,
+                });
+            }
+        }
+        if targets.is_empty() {
+            return Err("target_directions: the observation has no target/<name>/dx entry".into());
+        }
+        Ok(TargetFeatures { targets })
+    }
+
+    /// Entries added after the observation.
+    pub fn len(&self) -> usize {
+        self.targets.len() * Self::PER_TARGET
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.targets.is_empty()
+    }
+
+    /// Appends the features of the raw observation `raw` to `out`.
+    pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
+        for t in &self.targets {
+            let (dx, dz) = (raw[t.dx], raw[t.dz]);
+            let r = (dx * dx + dz * dz).sqrt();
+            if raw[t.collected] > 0.5 || !r.is_finite() {
+                out.extend_from_slice(&[0.0, 0.0, 0.0]);
+            } else if r < 1e-6 {
+                out.extend_from_slice(&[0.0, 0.0, (r + 1e-3).ln()]);
+            } else {
+                out.extend_from_slice(&[dx / r, dz / r, (r + 1e-3).ln()]);
+            }
+        }
+    }
+}
+
+/// Running mean and variance of the networks' inputs (Welford), used to normalise them:
+/// the observation's entries, then the [`TargetFeatures`] derived from them, if any.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunningNorm {
     pub count: f64,
@@ -331,19 +424,60 @@ pub struct RunningNorm {
     /// Entries no network sees (`hidden_observations`): normalised to 0.
     #[serde(default)]
     pub hidden: Vec<usize>,
+    /// Features derived from each raw observation and appended to it.
+    #[serde(default)]
+    pub derived: TargetFeatures,
 }
 
 impl RunningNorm {
+    /// A normaliser of `dim` raw entries and no derived features.
     pub fn new(dim: usize) -> Self {
+        RunningNorm::with_features(dim, TargetFeatures::default())
+    }
+
+    /// A normaliser of `dim` raw entries followed by `derived`'s features.
+    pub fn with_features(dim: usize, derived: TargetFeatures) -> Self {
+        let width = dim + derived.len();
         RunningNorm {
             count: 0.0,
-            mean: vec![0.0; dim],
-            m2: vec![0.0; dim],
+            mean: vec![0.0; width],
+            m2: vec![0.0; width],
             hidden: Vec::new(),
+            derived,
         }
     }
 
+    /// Entries of a raw observation.
+    pub fn raw_dim(&self) -> usize {
+        self.mean.len().saturating_sub(self.derived.len())
+    }
+
+    /// Entries of a network input: the raw observation's and the derived ones.
+    pub fn input_dim(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// The raw observation `x` with its derived features appended.
+    fn inputs<'a>(&self, x: &'a [f32]) -> std::borrow::Cow<'a, [f32]> {
+        if self.derived.is_empty() {
+            return std::borrow::Cow::Borrowed(x);
+        }
+        let mut row = Vec::with_capacity(self.mean.len());
+        row.extend_from_slice(x);
+        self.derived.append(x, &mut row);
+        std::borrow::Cow::Owned(row)
+    }
+
     pub fn update(&mut self, x: &[f32]) {
+        if self.derived.is_empty() {
+            self.accumulate(x);
+        } else {
+            let row = self.inputs(x).into_owned();
+            self.accumulate(&row);
+        }
+    }
+
+    fn accumulate(&mut self, x: &[f32]) {
         self.count += 1.0;
         for (i, v) in x.iter().enumerate() {
             let d = f64::from(*v) - self.mean[i];
@@ -352,9 +486,11 @@ impl RunningNorm {
         }
     }
 
-    /// `(x − mean) / std`, clipped to ±5.
+    /// `(x − mean) / std` of the raw observation `x` and its derived features, clipped
+    /// to ±5.
     pub fn normalize(&self, x: &[f32]) -> Vec<f32> {
-        x.iter()
+        self.inputs(x)
+            .iter()
             .enumerate()
             .map(|(i, v)| {
                 if self.hidden.contains(&i) {
@@ -370,9 +506,10 @@ impl RunningNorm {
             .collect()
     }
 
-    /// [`RunningNorm::normalize`] of every row of `rows` (`dim` wide).
+    /// [`RunningNorm::normalize`] of every row of `rows` (raw, [`RunningNorm::raw_dim`]
+    /// wide).
     pub fn normalize_rows(&self, rows: &[f32]) -> Vec<f32> {
-        rows.chunks(self.mean.len().max(1))
+        rows.chunks(self.raw_dim().max(1))
             .flat_map(|r| self.normalize(r))
             .collect()
     }
@@ -563,6 +700,8 @@ pub struct Trainer {
     obs_dim: usize,
     act_dim: usize,
     pub policy: Policy,
+    /// Entries of a network input: the observation's and any derived ones.
+    input_dim: usize,
     value: Mlp,
     value_optim: ModuleOptimizer,
     discriminator: Option<Discriminator>,
@@ -582,10 +721,10 @@ impl Trainer {
         expert: ExpertData,
         seed: u64,
     ) -> Result<Trainer, String> {
-        if !config.hidden_observations.is_empty() {
+        if !config.hidden_observations.is_empty() || config.target_directions {
             return Err(
-                "hidden_observations name layout entries: build the trainer with \
-                 Trainer::for_layout"
+                "hidden_observations and target_directions name layout entries: build the \
+                 trainer with Trainer::for_layout"
                     .into(),
             );
         }
@@ -597,6 +736,7 @@ impl Trainer {
             seed,
             true,
             Vec::new(),
+            TargetFeatures::default(),
             true,
         )
     }
@@ -624,6 +764,7 @@ impl Trainer {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let derived = TargetFeatures::for_config(&config, names)?;
         Trainer::build(
             config,
             names.len(),
@@ -632,24 +773,28 @@ impl Trainer {
             seed,
             true,
             hidden,
+            derived,
             pretrain,
         )
     }
 
-    /// A trainer to load a checkpoint into and act with: no demonstrations needed.
+    /// A trainer to load a checkpoint into and act with, on observations with these entry
+    /// `names`: no demonstrations needed.
     pub fn for_inference(
         config: TrainConfig,
-        obs_dim: usize,
+        names: &[String],
         act_dim: usize,
     ) -> Result<Trainer, String> {
+        let derived = TargetFeatures::for_config(&config, names)?;
         Trainer::build(
             config,
-            obs_dim,
+            names.len(),
             act_dim,
             ExpertData::default(),
             0,
             false,
             Vec::new(),
+            derived,
             false,
         )
     }
@@ -663,6 +808,7 @@ impl Trainer {
         seed: u64,
         require_demos: bool,
         hidden_entries: Vec<usize>,
+        derived: TargetFeatures,
         pretrain: bool,
     ) -> Result<Trainer, String> {
         config.validate()?;
@@ -674,7 +820,12 @@ impl Trainer {
             ));
         }
         let device = super::device();
-        let (d, k, hidden) = (obs_dim, act_dim, &config.policy_hidden);
+        let mut norm = RunningNorm::with_features(obs_dim, derived);
+        norm.hidden = hidden_entries;
+        for row in expert.obs.chunks(obs_dim) {
+            norm.update(row);
+        }
+        let (d, k, hidden) = (norm.input_dim(), act_dim, &config.policy_hidden);
         let mut init = Rng::new(crate::rng::derive_seed(seed, 0x1417));
         let act = config.activation;
         let mean_net = Mlp::new(d, hidden, k, &mut init, &device)
@@ -702,11 +853,6 @@ impl Trainer {
         let discriminator = model.uses_gail().then(|| {
             Discriminator::new(d, k, config.gail.clone(), &mut init, &device).with_activation(act)
         });
-        let mut norm = RunningNorm::new(d);
-        norm.hidden = hidden_entries;
-        for row in expert.obs.chunks(d) {
-            norm.update(row);
-        }
         let clone_first = pretrain && require_demos && model.needs_demos();
         let pretrain_updates = config.bc_pretrain_updates;
         let mut trainer = Trainer {
@@ -716,7 +862,8 @@ impl Trainer {
             discriminator,
             policy,
             expert,
-            obs_dim: d,
+            obs_dim,
+            input_dim: d,
             act_dim: k,
             state: TrainerState {
                 iteration: 0,
@@ -803,11 +950,11 @@ impl Trainer {
         if x.is_empty() {
             return Vec::new();
         }
-        let rows = x.len() / self.obs_dim;
+        let rows = x.len() / self.input_dim;
         values(
             self.value
                 .valid()
-                .forward(tensor2(x, rows, self.obs_dim, &self.device).inner()),
+                .forward(tensor2(x, rows, self.input_dim, &self.device).inner()),
         )
     }
 
@@ -816,6 +963,8 @@ impl Trainer {
     pub fn iterate(&mut self, envs: &mut dyn Envs) -> IterationReport {
         let start = std::time::Instant::now();
         let (d, k, m_envs) = (self.obs_dim, self.act_dim, envs.len());
+        // A network input is wider than an observation by the derived features, if any.
+        let input_width = self.input_dim;
         let config = self.config.clone();
         let horizon = config.samples_per_iteration.div_ceil(m_envs);
         let n = horizon * m_envs;
@@ -897,7 +1046,7 @@ impl Trainer {
             if let Some(disc) = self.discriminator.as_mut() {
                 let rows = self.expert.demonstrated;
                 let expert = Pairs {
-                    obs: &expert_obs[..rows * d],
+                    obs: &expert_obs[..rows * input_width],
                     actions: &self.expert.actions[..rows * k],
                 };
                 let policy_pairs = Pairs {
@@ -1187,13 +1336,21 @@ impl Trainer {
         let path = dir.join("trainer.ron");
         let text = std::fs::read_to_string(&path)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let derived = self.state.norm.derived.clone();
         self.state = ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-        if self.state.norm.mean.len() != self.obs_dim {
+        if self.state.norm.derived != derived {
             return Err(format!(
-                "{}: normalisation of {} entries where the observations have {}",
+                "{}: its derived target features do not match the config's target_directions \
+                 on this observation layout",
+                path.display()
+            ));
+        }
+        if self.state.norm.mean.len() != self.input_dim {
+            return Err(format!(
+                "{}: normalisation of {} entries where the networks read {}",
                 path.display(),
                 self.state.norm.mean.len(),
-                self.obs_dim
+                self.input_dim
             ));
         }
         Ok(())
@@ -1220,6 +1377,84 @@ mod tests {
         // V = mean(R): the advantages are R − 2.5, as spread as R.
         let adv: Vec<f32> = returns.iter().map(|r| r - 2.5).collect();
         assert!(explained_variance_of(&adv, &returns).abs() < 1e-9);
+    }
+
+    #[test]
+    fn target_features_are_the_offsets_direction_and_log_distance() {
+        let names: Vec<String> = [
+            "agv/x",
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/dy",
+            "target/red/collected",
+            "target/blue/dx",
+            "target/blue/dz",
+            "target/blue/dy",
+            "target/blue/collected",
+        ]
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+        let features = TargetFeatures::for_names(&names).unwrap();
+        assert_eq!(features.len(), 6);
+        // red 3-4-5 away over the floor's size; blue collected.
+        let raw = [0.5, 0.03, -0.04, 0.2, 0.0, 0.4, 0.1, 0.3, 1.0];
+        let mut out = Vec::new();
+        features.append(&raw, &mut out);
+        let want = [0.6, -0.8, (0.05f32 + 1e-3).ln(), 0.0, 0.0, 0.0];
+        for (got, want) in out.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{out:?} against {want:?}");
+        }
+        // Right under a target: no direction, the smallest distance.
+        let mut under = Vec::new();
+        features.append(&[0.5, 0.0, 0.0, 0.2, 0.0, 0.4, 0.1, 0.3, 1.0], &mut under);
+        assert_eq!(&under[..3], &[0.0, 0.0, 1e-3f32.ln()]);
+        // A layout without targets, or with a target's entry missing, is refused.
+        assert!(TargetFeatures::for_names(&names[..1]).is_err());
+        assert!(TargetFeatures::for_names(&names[..3]).is_err());
+    }
+
+    #[test]
+    fn target_directions_widen_every_network_and_survive_a_checkpoint() {
+        let names: Vec<String> = ["a", "target/t/dx", "target/t/dz", "target/t/collected"]
+            .iter()
+            .map(|n| n.to_string())
+            .collect();
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            target_directions: true,
+            ..TrainConfig::for_model(Model::PpoCma)
+        };
+        let trainer =
+            Trainer::for_layout(config.clone(), &names, 2, ExpertData::default(), 1, true).unwrap();
+        assert_eq!(trainer.state.norm.input_dim(), 7);
+        assert_eq!(trainer.state.norm.raw_dim(), 4);
+        // Two observations that differ only in the target's direction: the critic, which
+        // starts random, reads the derived entries.
+        let (east, north) = ([0.1, 0.2, 0.0, 0.0], [0.1, 0.0, 0.2, 0.0]);
+        let values = trainer.value_of(&[east, north].concat());
+        assert_eq!(values.len(), 2);
+        assert_ne!(values[0], values[1]);
+        let dir = std::env::temp_dir().join(format!("agvuav-derived-{}", std::process::id()));
+        trainer.save(&dir).unwrap();
+        let acting = Trainer::for_inference(config.clone(), &names, 2)
+            .unwrap()
+            .load_for_acting(&dir)
+            .unwrap();
+        assert_eq!(acting.act(&east), trainer.act(&east));
+        // A checkpoint without the features does not load into a trainer that wants them.
+        let plain = TrainConfig {
+            target_directions: false,
+            ..config
+        };
+        let err = Trainer::for_inference(plain, &names, 2)
+            .unwrap()
+            .load_for_acting(&dir)
+            .err()
+            .unwrap();
+        assert!(err.contains("target_directions"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

@@ -333,6 +333,8 @@ impl CmaPolicy {
             return stats;
         }
         let current_x = normalize(&batch.obs);
+        // The networks' input width: the observation's entries and any derived ones.
+        let width = current_x.len() / n.max(1);
         // μ_old: the mean network before this iteration's update, on today's normalisation.
         let (old_mean, _) = self.mean_var(&current_x, n);
         let m = self.config.minibatch.min(n).max(1);
@@ -356,7 +358,7 @@ impl CmaPolicy {
             let (mut x, mut a, mut adv, mut old) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for _ in 0..m {
                 let i = (rng.next_u64() % n as u64) as usize;
-                x.extend_from_slice(&current_x[i * d..(i + 1) * d]);
+                x.extend_from_slice(&current_x[i * width..(i + 1) * width]);
                 a.extend_from_slice(&batch.executed[i * k..(i + 1) * k]);
                 adv.push(batch.advantages[i]);
                 old.extend_from_slice(&old_mean[i * k..(i + 1) * k]);
@@ -548,9 +550,10 @@ impl PpoPolicy {
         normalize: &dyn Fn(&[f32]) -> Vec<f32>,
         rng: &mut Rng,
     ) -> f32 {
-        let (d, k) = (batch.obs_dim, batch.act_dim);
-        let n = batch.len();
+        let (k, n) = (batch.act_dim, batch.len());
         let obs = normalize(&batch.obs);
+        // The networks' input width: the observation's entries and any derived ones.
+        let d = obs.len() / n.max(1);
         let m = self.config.minibatch.min(n).max(1);
         let mut last = 0.0;
         for _ in 0..self.config.updates_per_iteration {
