@@ -377,7 +377,9 @@ impl CmaPolicy {
         let dev = &self.device;
         let x = tensor2(x, m, d, dev);
         let weight = tensor2(adv, m, 1, dev).clamp_min(0.0);
-        let mean = self.mean_of(self.mean.forward(x.clone())).detach();
+        // The held-fixed mean through the plain module: no autodiff nodes to record and
+        // sweep for a tensor that is detached anyway (same numbers as `.detach()`).
+        let mean = Tensor::from_inner(self.mean_of(self.mean.valid().forward(x.clone().inner())));
         let log_var_out = self.log_var.forward(x);
         let var = self.var_of(log_var_out);
         let log_p = gaussian_log_density(tensor2(a, m, k, dev), mean, var);
@@ -397,7 +399,8 @@ impl CmaPolicy {
         let dev = &self.device;
         let x = tensor2(x, m, d, dev);
         let adv = tensor2(adv, m, 1, dev);
-        let var = self.var_of(self.log_var.forward(x.clone())).detach();
+        let var =
+            Tensor::from_inner(self.var_of(self.log_var.valid().forward(x.clone().inner())));
         let mean = self.mean_of(self.mean.forward(x));
         let a = tensor2(a, m, k, dev);
         let positive = adv.clone().clamp_min(0.0);
