@@ -366,9 +366,10 @@ impl TargetFeatures {
     /// Finds every `target/<name>/dx` with its `dz` and `collected` among `names`.
     pub fn for_names(names: &[String]) -> Result<TargetFeatures, String> {
         let find = |name: String| {
-            names.iter().position(|n| *n == name).ok_or_else(|| {
-                format!("target_directions: the observation has no entry {name:?}")
-            })
+            names
+                .iter()
+                .position(|n| *n == name)
+                .ok_or_else(|| format!("target_directions: the observation has no entry {name:?}"))
         };
         let mut targets = Vec::new();
         for name in names {

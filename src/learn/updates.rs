@@ -399,8 +399,7 @@ impl CmaPolicy {
         let dev = &self.device;
         let x = tensor2(x, m, d, dev);
         let adv = tensor2(adv, m, 1, dev);
-        let var =
-            Tensor::from_inner(self.var_of(self.log_var.valid().forward(x.clone().inner())));
+        let var = Tensor::from_inner(self.var_of(self.log_var.valid().forward(x.clone().inner())));
         let mean = self.mean_of(self.mean.forward(x));
         let a = tensor2(a, m, k, dev);
         let positive = adv.clone().clamp_min(0.0);
