@@ -752,7 +752,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     for dir in [
         "trained/small-ppo-cma-gail",
         "trained/small-bc",
-        "trained/warehouse-bc-dagger2",
+        "trained/warehouse-bc",
         "trained/warehouse-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
@@ -775,12 +775,13 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         let completion = report["completion_rate"].as_f64().unwrap();
         assert!(completion >= 0.9, "{report}");
     }
-    // The paper scene: trained/warehouse-bc-dagger2, the DAgger clone, 0.733 over 20 unseen
-    // episodes from seed 1000 (the first 3 complete, about 2,100 steps each), and
-    // trained/warehouse-ppo-cma-gail, the paper's model fine-tuned from it for 2M steps
-    // (configs/warehouse/ppo-cma-gail-dagger.ron), 0.80 over those 20 (0.667 on the first 3).
+    // The paper scene, both with target_directions (docs/training.md): trained/warehouse-bc,
+    // BC on 2,000 noise-injected planner episodes (configs/warehouse/bc-directions.ron),
+    // 0.973 over 100 unseen episodes from seed 1000, and trained/warehouse-ppo-cma-gail,
+    // the paper's model started from such a clone, 1.5M env steps
+    // (configs/warehouse/ppo-cma-gail-directions.ron), 0.970; both 1.00 on these 3.
     for (dir, model) in [
-        ("trained/warehouse-bc-dagger2", "bc"),
+        ("trained/warehouse-bc", "bc"),
         ("trained/warehouse-ppo-cma-gail", "ppo-cma-gail"),
     ] {
         let report = json(&ok(&[
@@ -796,7 +797,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         assert_eq!(report["scene"], "warehouse");
         assert_eq!(report["policy"], model);
         assert!(
-            report["completion_rate"].as_f64().unwrap() >= 0.6,
+            report["completion_rate"].as_f64().unwrap() >= 0.9,
             "{report}"
         );
     }
