@@ -341,7 +341,8 @@ pub struct TargetEntries {
 /// The observation gives a target's offset over the floor's size, so on the 50 m paper
 /// scene the 0.75 m pick-up radius is 0.015 of a unit and a target 5 m away differs from
 /// one under the AGV by 0.1, next to 200 ray entries of order 1: a network fitted to the
-/// planner's labels confuses "stopped 5 m short of the target" with "stopped under it".
+/// planner's labels took "stopped 5 m short of the target" for "cruising with the target
+/// elsewhere" (their nearest demo states, docs/training.md) and stalled there.
 /// Per target these add `dir_x`, `dir_z` (the offset over its length) and `ln(r + 10⁻³)`
 /// of the length `r` in floor units, which resolve every scale from millimetres to the
 /// whole floor. A collected target reads `(0, 0, 0)`: no direction, as far as the floor.
