@@ -477,7 +477,7 @@ impl LoadedPolicy {
             .map_err(|e| format!("{}/meta.ron: its config does not parse: {e}", dir.display()))?;
         meta.check_fits(layout, &config.policy_hidden)
             .map_err(|e| format!("{}: {e}", dir.join("meta.ron").display()))?;
-        let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
+        let names = layout.names();
         let trainer = Trainer::for_inference(config, &names, meta.act_dim)?
             .load_for_acting(&dir)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -547,7 +547,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let env_seed = derive_seed(options.seed, 0xe4);
-    let names: Vec<String> = layout.entries.iter().map(|e| e.name.clone()).collect();
+    let names = layout.names();
     let mut trainer =
         // A resumed run loads its cloned networks from the checkpoint: no second clone.
         Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed, !options.resume && options.init_from.is_none())?;

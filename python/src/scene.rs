@@ -48,7 +48,7 @@ pub fn resolve(scene: &str) -> PyResult<Arc<Scene>> {
 
 /// The layout's names and per-entry bounds, for gymnasium's `Box` spaces.
 pub fn layout_lists(layout: &ObsLayout) -> (Vec<String>, Vec<f32>, Vec<f32>) {
-    let names = layout.entries.iter().map(|e| e.name.clone()).collect();
+    let names = layout.names();
     let low = layout.entries.iter().map(|e| e.low).collect();
     let high = layout.entries.iter().map(|e| e.high).collect();
     (names, low, high)

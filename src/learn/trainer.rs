@@ -373,13 +373,13 @@ impl TargetFeatures {
                 .ok_or_else(|| format!("target_directions: the observation has no entry {name:?}"))
         };
         let mut targets = Vec::new();
-        for name in names {
+        for (dx, name) in names.iter().enumerate() {
             if let Some(target) = name
                 .strip_prefix("target/")
                 .and_then(|rest| rest.strip_suffix("/dx"))
             {
                 targets.push(TargetEntries {
-                    dx: find(format!("target/{target}/dx"))?,
+                    dx,
                     dz: find(format!("target/{target}/dz"))?,
                     collected: find(format!("target/{target}/collected"))?,
                 });

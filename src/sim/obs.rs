@@ -31,6 +31,12 @@ pub struct ObsLayout {
 pub const RAY_FIELDS: usize = RayTag::ALL.len() + 2;
 
 impl ObsLayout {
+    /// The entries' names, in order (what `hidden_observations` and `target_directions`
+    /// resolve against).
+    pub fn names(&self) -> Vec<String> {
+        self.entries.iter().map(|e| e.name.clone()).collect()
+    }
+
     /// The layout the simulation writes for `scene`:
     /// 1. the AGV's rays (`agv/ray/<i>/<field>`), in azimuth order from +X towards +Z;
     /// 2. the UAV's rays (`uav/ray/e<elevation>/<i>/<field>`), elevation by elevation;
