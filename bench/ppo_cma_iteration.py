@@ -67,6 +67,8 @@ def main():
         var_opt.zero_grad()
         loss.backward()
         var_opt.step()
+    variance_update_s = time.perf_counter() - start
+    start_mean = time.perf_counter()
     with torch.no_grad():
         mu_old = soft_mean(obs)
     for _ in range(updates):
@@ -82,6 +84,7 @@ def main():
         loss.backward()
         mean_opt.step()
     policy_update_s = time.perf_counter() - start
+    mean_update_s = time.perf_counter() - start_mean
 
     start = time.perf_counter()
     for _ in range(updates):
@@ -101,6 +104,8 @@ def main():
         "minibatch": minibatch,
         "updates_per_network": updates,
         "policy_update_s": policy_update_s,
+        "variance_update_s": variance_update_s,
+        "mean_update_s": mean_update_s,
         "value_update_s": value_update_s,
         "inference_s": inference_s,
         "samples_per_s": n / total,

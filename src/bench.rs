@@ -132,8 +132,11 @@ pub struct LearnBench {
     pub samples: usize,
     pub minibatch: usize,
     pub updates_per_network: usize,
-    /// Seconds of the variance-then-mean policy update.
+    /// Seconds of the variance-then-mean policy update…
     pub policy_update_s: f64,
+    /// …of which the variance fit, and the mean fit (with μ_old's inference on all N).
+    pub variance_update_s: f64,
+    pub mean_update_s: f64,
     /// Seconds of the critic's updates (same count and minibatch).
     pub value_update_s: f64,
     /// Seconds to evaluate the policy on all samples (the rollout's inference).
@@ -201,7 +204,7 @@ fn learn_iteration(
         old_var,
     };
     let start = Instant::now();
-    policy.update(&batch, &|rows| rows.to_vec(), &mut rng);
+    let stats = policy.update(&batch, &|rows| rows.to_vec(), &mut rng);
     let policy_update_s = start.elapsed().as_secs_f64();
 
     let value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device).with_activation(activation);
@@ -220,6 +223,8 @@ fn learn_iteration(
         minibatch,
         updates_per_network: updates,
         policy_update_s,
+        variance_update_s: stats.variance_seconds,
+        mean_update_s: stats.mean_seconds,
         value_update_s,
         inference_s,
         samples_per_s: samples as f64 / (policy_update_s + value_update_s + inference_s),

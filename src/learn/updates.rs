@@ -176,6 +176,9 @@ pub struct CmaStats {
     pub mean_loss: f32,
     /// Samples in the variance history.
     pub history_samples: usize,
+    /// Seconds of the variance fit and of the mean fit (the latter with μ_old's inference).
+    pub variance_seconds: f64,
+    pub mean_seconds: f64,
 }
 
 /// The PPO-CMA policy (ppocma policy.py with `separateVarAdapt`): the mean and the
@@ -305,6 +308,12 @@ impl CmaPolicy {
         (values(mean), values(var))
     }
 
+    /// The mean alone for `n` observations (what [`CmaPolicy::mean_var`] gives first).
+    fn mean_only(&self, obs: &[f32], n: usize) -> Vec<f32> {
+        let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
+        values(self.mean_of(self.mean.valid().forward(x.inner())))
+    }
+
     /// One PPO-CMA iteration (ppocma `Policy.train`): the variance network first, K
     /// minibatches from the last `history` iterations with the mean held fixed; then the
     /// mean network, K minibatches of this iteration with the new variance held fixed and,
@@ -335,10 +344,9 @@ impl CmaPolicy {
         let current_x = normalize(&batch.obs);
         // The networks' input width: the observation's entries and any derived ones.
         let width = current_x.len() / n.max(1);
-        // μ_old: the mean network before this iteration's update, on today's normalisation.
-        let (old_mean, _) = self.mean_var(&current_x, n);
         let m = self.config.minibatch.min(n).max(1);
         let lr = self.config.learning_rate;
+        let start = std::time::Instant::now();
         for _ in 0..self.config.updates_per_iteration {
             let (mut x, mut a, mut adv) = (Vec::new(), Vec::new(), Vec::new());
             for _ in 0..m {
@@ -354,6 +362,11 @@ impl CmaPolicy {
             let grads = GradientsParams::from_grads(loss.backward(), &self.log_var);
             self.log_var = self.var_optim.step(lr, self.log_var.clone(), grads);
         }
+        stats.variance_seconds = start.elapsed().as_secs_f64();
+        let start = std::time::Instant::now();
+        // μ_old: the mean network before this iteration's update, on today's normalisation
+        // (the mean network has not moved yet: only the variance was fitted above).
+        let old_mean = self.mean_only(&current_x, n);
         for _ in 0..self.config.updates_per_iteration {
             let (mut x, mut a, mut adv, mut old) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for _ in 0..m {
@@ -368,6 +381,7 @@ impl CmaPolicy {
             let grads = GradientsParams::from_grads(loss.backward(), &self.mean);
             self.mean = self.mean_optim.step(lr, self.mean.clone(), grads);
         }
+        stats.mean_seconds = start.elapsed().as_secs_f64();
         stats
     }
 
