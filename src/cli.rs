@@ -1177,6 +1177,12 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
     use crate::window::camera::CameraChoice;
     use crate::window::{ModeOptions, WindowOptions};
     let scene = load_scene(&args.scene)?;
+    if scene.coalitions > 1 && (args.record.is_some() || args.replay.is_some()) {
+        return Err(format!(
+            "error: scene {:?} has {} coalitions: demos hold one coalition's steps, so record              and replay them on a one-coalition scene (play and watch show every coalition)",
+            scene.name, scene.coalitions
+        ));
+    }
     let mode = match (args.record, args.replay, args.watch, args.live) {
         (Some((out, steps)), ..) => ModeOptions::Record { out, steps },
         (None, Some((demo, speed)), ..) => ModeOptions::Replay {

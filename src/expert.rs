@@ -213,10 +213,14 @@ impl PartialOrd for Open {
     }
 }
 
-/// The expert's controller for one env.
+/// The expert's controller for one coalition of one env.
 pub struct Expert {
     scene: Arc<Scene>,
     grid: FloorGrid,
+    /// The coalition it drives.
+    coalition: usize,
+    /// The targets it may visit (scene indices); `None`: all of them.
+    assigned: Option<Vec<usize>>,
     /// Targets left to visit, in order (scene indices).
     order: Vec<usize>,
     path: Vec<Vec2>,
@@ -229,10 +233,22 @@ impl Expert {
         Expert {
             scene,
             grid,
+            coalition: 0,
+            assigned: None,
             order: Vec::new(),
             path: Vec::new(),
             path_target: None,
         }
+    }
+
+    /// One expert per coalition of `scene`, in coalition order (see [`Expert::begin_team`]).
+    pub fn team(scene: Arc<Scene>) -> Vec<Expert> {
+        (0..scene.coalition_count())
+            .map(|i| Expert {
+                coalition: i,
+                ..Expert::new(scene.clone())
+            })
+            .collect()
     }
 
     /// Plans the visiting order for the episode that `env` just started: the permutation
@@ -241,16 +257,61 @@ impl Expert {
         self.plan_order(env);
     }
 
+    /// [`Expert::begin_episode`] for a team from [`Expert::team`]: each target is first
+    /// given to the coalition with the cheapest A* path to it (ties to the lower index),
+    /// then each coalition plans its own order over its share. The planner treats the
+    /// other coalitions as absent: it does not steer round them.
+    pub fn begin_team(team: &mut [Expert], env: &mut Env) {
+        if let [alone] = team {
+            alone.begin_episode(env);
+            return;
+        }
+        let targets = env.targets();
+        let starts: Vec<Vec2> = (0..team.len())
+            .map(|i| xz(env.state_of(i).agv_position))
+            .collect();
+        let mut shares = vec![Vec::new(); team.len()];
+        for (t, target) in targets.iter().enumerate() {
+            let cost = |start: Vec2| {
+                team[0]
+                    .grid
+                    .plan(start, xz(target.center))
+                    .map_or(f32::INFINITY, |p| p.1)
+            };
+            let best = (0..team.len())
+                .min_by(|&a, &b| cost(starts[a]).total_cmp(&cost(starts[b])))
+                .unwrap_or(0);
+            shares[best].push(t);
+        }
+        for (expert, share) in team.iter_mut().zip(shares) {
+            expert.assigned = Some(share);
+            expert.plan_order(env);
+        }
+    }
+
+    /// Every coalition's action for `env`'s current state.
+    pub fn act_team(team: &mut [Expert], env: &mut Env) -> Vec<[f32; 3]> {
+        team.iter_mut().map(|e| e.act(env)).collect()
+    }
+
     /// The cheapest order (sum of A* path costs) over the targets not yet collected,
     /// starting where the AGV is; the path to the first is planned on the next action.
     fn plan_order(&mut self, env: &mut Env) {
         let targets = env.targets();
-        let start = xz(env.state().agv_position);
+        let start = xz(env.state_of(self.coalition).agv_position);
+        let mine = |i: &usize| self.assigned.as_ref().is_none_or(|a| a.contains(i));
         let left: Vec<usize> = (0..targets.len())
             .filter(|&i| !targets[i].collected)
+            .filter(mine)
             .collect();
         let points: Vec<Vec2> = left.iter().map(|&i| xz(targets[i].center)).collect();
         let n = points.len();
+        if n == 0 {
+            self.order.clear();
+            self.path.clear();
+            self.path_target = None;
+            return;
+        }
         let cost = |a: Vec2, b: Vec2| self.grid.plan(a, b).map_or(f32::INFINITY, |p| p.1);
         let from_start: Vec<f32> = points.iter().map(|p| cost(start, *p)).collect();
         let between: Vec<Vec<f32>> = (0..n)
@@ -290,11 +351,11 @@ impl Expert {
             .fold(f32::INFINITY, f32::min)
     }
 
-    /// The action for `env`'s current state.
+    /// The action of its coalition for `env`'s current state.
     pub fn act(&mut self, env: &mut Env) -> [f32; 3] {
         let targets = env.targets();
         self.order.retain(|&i| !targets[i].collected);
-        let state = env.state();
+        let state = env.state_of(self.coalition);
         let (pos, vel) = (xz(state.agv_position), xz(state.agv_velocity));
         let Some(&next) = self.order.first() else {
             return brake(
@@ -512,6 +573,12 @@ pub fn run_expert(
     out: Option<&Path>,
     dagger: Option<Dagger>,
 ) -> std::io::Result<ExpertStats> {
+    if scene.coalitions > 1 {
+        return Err(std::io::Error::other(format!(
+            "scene {:?} has {} coalitions: demos hold one coalition's steps, so record them on a one-coalition scene (several coalitions train without demos: ppo, ppo-cma)",
+            scene.name, scene.coalitions
+        )));
+    }
     let period = run.decision_period.max(1);
     let mut env = Env::new(scene.clone());
     let mut expert = Expert::new(scene.clone());

@@ -42,7 +42,8 @@ pub struct LiveView {
 /// Shared between the trainer's thread and the window.
 pub type SharedLiveView = Arc<std::sync::Mutex<LiveView>>;
 
-/// The warehouse's N instances for the trainer; env 0's path is kept for the 3D log.
+/// The warehouse's N instances for the trainer, as agents (instances × coalitions, one
+/// shared policy); agent 0's path is kept for the 3D log.
 pub struct WarehouseEnvs {
     vec_env: VecEnv,
     targets: usize,
@@ -128,7 +129,7 @@ impl WarehouseEnvs {
 
 impl Envs for WarehouseEnvs {
     fn len(&self) -> usize {
-        self.vec_env.len()
+        self.vec_env.agents()
     }
     fn obs_dim(&self) -> usize {
         self.vec_env.obs_len()
@@ -154,6 +155,17 @@ impl Envs for WarehouseEnvs {
             .vec_env
             .step_repeated(&batch, self.decision_period)
             .to_vec();
+        // Completion is the team's: the targets every coalition of the instance collected.
+        let c = self.vec_env.coalitions();
+        let team_collected: Vec<u32> = transitions
+            .chunks(c)
+            .map(|agents| {
+                agents
+                    .iter()
+                    .map(|(t, _)| t.episode.targets_collected)
+                    .sum()
+            })
+            .collect();
         if let Some(live) = &self.live {
             let view = self.vec_env.env_mut(0).view();
             if let Ok(mut l) = live.lock() {
@@ -178,7 +190,7 @@ impl Envs for WarehouseEnvs {
                         env_return: t.episode.episode_return,
                         steps: t.episode.step,
                         collisions: t.episode.collisions,
-                        completion: t.episode.targets_collected as f32 / self.targets.max(1) as f32,
+                        completion: team_collected[i / c] as f32 / self.targets.max(1) as f32,
                         path: (i == 0).then(|| std::mem::take(&mut self.path)),
                     }),
                 }
@@ -853,31 +865,43 @@ pub fn evaluate(
         .map(|i| {
             let mut env = Env::new(scene.clone());
             let episode_seed = derive_seed(seed, i as u64);
-            let mut obs = env.reset(episode_seed);
+            env.reset_in_place(episode_seed);
+            let coalitions = env.coalitions();
             let mut rng = Rng::new(episode_seed ^ 0x5eed);
-            let mut planner = matches!(driver, Driver::Planner).then(|| {
-                let mut p = Expert::new(scene.clone());
-                p.begin_episode(&mut env);
-                p
+            let mut planners = matches!(driver, Driver::Planner).then(|| {
+                let mut team = Expert::team(scene.clone());
+                Expert::begin_team(&mut team, &mut env);
+                team
             });
-            let mut action = [0.0; 3];
+            let mut actions = vec![[0.0; 3]; coalitions];
             for step in 0.. {
                 if step % period == 0 {
-                    action = match driver {
-                        Driver::Policy {
-                            policy,
-                            stochastic: true,
-                        } => policy.sampled_action(&obs, &mut rng),
-                        Driver::Policy { policy, .. } => policy.action(&obs),
-                        Driver::Random => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
-                        Driver::Planner => planner.as_mut().expect("planner").act(&mut env),
-                    };
+                    if let Some(team) = planners.as_mut() {
+                        actions = Expert::act_team(team, &mut env);
+                    }
+                    for (c, action) in actions.iter_mut().enumerate() {
+                        let obs = env.observation_of(c);
+                        *action = match driver {
+                            Driver::Policy {
+                                policy,
+                                stochastic: true,
+                            } => policy.sampled_action(obs, &mut rng),
+                            Driver::Policy { policy, .. } => policy.action(obs),
+                            Driver::Random => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
+                            Driver::Planner => *action,
+                        };
+                    }
                 }
-                let r = env.step(action);
-                obs = r.obs;
-                if r.terminated || r.truncated {
-                    let e = r.episode;
-                    let unfinished = (!r.terminated).then(|| {
+                let t = env.step_all_in_place(&actions)[0];
+                if t.terminated || t.truncated {
+                    // With several coalitions the figures are the team's: targets, contacts
+                    // and returns summed over the coalitions.
+                    let team = env.episodes();
+                    let collected: u32 = team.iter().map(|e| e.targets_collected).sum();
+                    let collisions: u32 = team.iter().map(|e| e.collisions).sum();
+                    let episode_return: f64 = team.iter().map(|e| e.episode_return).sum();
+                    let steps = t.episode.step;
+                    let unfinished = (!t.terminated).then(|| {
                         let state = env.state();
                         UnfinishedEpisode {
                             index: i,
@@ -889,17 +913,17 @@ pub fn evaluate(
                                 .filter(|(t, _)| !t.collected)
                                 .map(|(_, spec)| spec.name.clone())
                                 .collect(),
-                            steps: e.step,
-                            collisions: e.collisions,
+                            steps,
+                            collisions,
                             agv_xz: [state.agv_position.x, state.agv_position.z],
                             uav_lift_m: state.uav_lift_m,
                         }
                     });
                     return EpisodeFigures {
-                        completion: f64::from(e.targets_collected) / targets,
-                        steps: f64::from(e.step),
-                        collisions: f64::from(e.collisions),
-                        episode_return: e.episode_return,
+                        completion: f64::from(collected) / targets,
+                        steps: f64::from(steps),
+                        collisions: f64::from(collisions),
+                        episode_return,
                         unfinished,
                     };
                 }

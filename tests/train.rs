@@ -1668,3 +1668,65 @@ fn a_disk_that_fills_during_a_checkpoint_write_ends_the_run_with_a_sentence_and_
     );
     assert!(resumed["env_steps"].as_u64().unwrap() >= 8192, "{resumed}");
 }
+
+/// Two coalitions on the small room: 4 envs hold 8 agents that one policy drives
+/// (parameter sharing); a run stopped and resumed equals an uninterrupted one (the env
+/// snapshot holds both coalitions' actions); `eval` drives both and reports the team.
+#[test]
+fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
+    let scene = "tests/fixtures/small-2x.ron";
+    let run = |out: &Path, steps: &str, resume: bool| {
+        let mut args = vec![
+            "train",
+            "--algo",
+            "ppo-cma",
+            "--scene",
+            scene,
+            "--config",
+            "configs/ci/ppo-cma.ron",
+            "--no-render",
+            "--json",
+            "--steps",
+            steps,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        json(&ok(&args))
+    };
+    let (whole, split) = (temp("2x-whole"), temp("2x-split"));
+    let done = run(&whole, "3840", false);
+    assert_eq!(done["iterations"], 3);
+    run(&split, "2560", false);
+    run(&split, "3840", true);
+    assert_eq!(progress(&whole), progress(&split));
+    // 256 samples an iteration over 8 agents: 32 decisions of 5 steps each, per agent.
+    let first: serde_json::Value =
+        serde_json::from_str(progress(&whole).lines().next().unwrap()).unwrap();
+    assert_eq!(first["env_steps"], 256 * 5);
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        whole.to_str().unwrap(),
+        "--scene",
+        scene,
+        "--episodes",
+        "2",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "small-2x");
+    assert_eq!(report["episodes"], 2);
+    // The planner splits the targets between the two coalitions and finishes.
+    let planner = json(&ok(&[
+        "eval",
+        "--planner",
+        "--scene",
+        scene,
+        "--episodes",
+        "3",
+        "--json",
+    ]));
+    assert_eq!(planner["completion_rate"], 1.0, "{planner}");
+}

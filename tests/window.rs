@@ -300,12 +300,7 @@ fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
     }
     let recorded = app.world().resource::<Recorder>().recorded();
     assert!(recorded >= 50, "recording runs: {recorded} steps");
-    assert!(
-        app.world()
-            .resource::<agvuav::sim::episode::EpisodeState>()
-            .step
-            > 0
-    );
+    assert!(app.world().resource::<agvuav::sim::episode::Episodes>()[0].step > 0);
 
     plug(&mut app, pad, GamepadConnection::Disconnected);
     let at_unplug = app.world().resource::<Recorder>().recorded();

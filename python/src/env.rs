@@ -102,6 +102,7 @@ impl RawEnv {
     fn new(py: Python<'_>, scene: &str, decision_period: u32) -> PyResult<Self> {
         let period = checked_period(decision_period)?;
         let scene = resolve(scene)?;
+        crate::scene::single_coalition(&scene)?;
         let env = py.detach(|| Env::new(scene.clone()));
         Ok(RawEnv {
             env,

@@ -53,3 +53,16 @@ pub fn layout_lists(layout: &ObsLayout) -> (Vec<String>, Vec<f32>, Vec<f32>) {
     let high = layout.entries.iter().map(|e| e.high).collect();
     (names, low, high)
 }
+
+/// Ok for a one-coalition scene; the Python envs are single-agent, so a scene with several
+/// coalitions is refused with the reason.
+pub fn single_coalition(scene: &Scene) -> PyResult<()> {
+    if scene.coalitions > 1 {
+        return Err(PyValueError::new_err(format!(
+            "scene {:?} has {} coalitions: agvuav.Env and agvuav.VectorEnv drive one coalition; \
+             train several with `agvuav train` (one shared policy)",
+            scene.name, scene.coalitions
+        )));
+    }
+    Ok(())
+}

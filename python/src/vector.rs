@@ -115,6 +115,7 @@ impl RawVectorEnv {
             }
         };
         let scene = resolve(scene)?;
+        crate::scene::single_coalition(&scene)?;
         let envs: Vec<Env> = py.detach(|| {
             (0..num_envs)
                 .into_par_iter()

@@ -24,6 +24,10 @@ pub struct Scene {
     pub format_version: u32,
     /// Short name, written into demo files and checkpoints.
     pub name: String,
+    /// AGV–UAV pairs sharing the floor, each an agent of its own (1 when absent; a scene
+    /// with one coalition serialises without the field, so its content hash is unchanged).
+    #[serde(default = "one_coalition", skip_serializing_if = "is_one_coalition")]
+    pub coalitions: u32,
     pub room: Room,
     pub physics: Physics,
     pub episode: Episode,
@@ -136,7 +140,8 @@ pub struct Sensors {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Spawn {
-    /// Where the coalition starts.
+    /// Where the coalition starts (with several coalitions: coalition 0; the others start
+    /// at random places clear of it).
     pub agv: Placement,
     /// Free space kept between a spawned body and any rack or wall, metres.
     pub clearance_m: f32,
@@ -181,7 +186,20 @@ pub struct Target {
     pub placement: Placement,
 }
 
+fn one_coalition() -> u32 {
+    1
+}
+
+fn is_one_coalition(n: &u32) -> bool {
+    *n == 1
+}
+
 impl Scene {
+    /// The number of coalitions, as a count.
+    pub fn coalition_count(&self) -> usize {
+        self.coalitions as usize
+    }
+
     /// Height of the AGV's top face, metres.
     pub fn agv_top_m(&self) -> f32 {
         2.0 * self.agv.half_extents_m[1]

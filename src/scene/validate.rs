@@ -5,6 +5,9 @@ use super::{Placement, Scene};
 use crate::sim::geometry::{footprint_hits_rack, sphere_hits_rack};
 use crate::sim::spawn::sample_layout;
 
+/// The most coalitions a scene may hold.
+pub const MAX_COALITIONS: u32 = 16;
+
 /// Checks `scene` (parsed from `source`); on failure returns the 1-based line and a reason.
 pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
     let at = |path: &[&str]| locate(source, path);
@@ -96,6 +99,15 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
         return fail(
             &["episode", "max_steps"],
             "max_steps must be at least 1".into(),
+        );
+    }
+    if !(1..=MAX_COALITIONS).contains(&scene.coalitions) {
+        return fail(
+            &["coalitions"],
+            format!(
+                "coalitions must be between 1 and {MAX_COALITIONS}, got {}",
+                scene.coalitions
+            ),
         );
     }
     if scene.spawn.max_tries == 0 {

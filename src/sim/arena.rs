@@ -16,16 +16,36 @@ pub enum RayTag {
     Rack,
     Wall,
     Target,
+    /// Another coalition's AGV or UAV (seen only in scenes with several coalitions).
+    Coalition,
 }
 
 impl RayTag {
+    /// The tags of a one-coalition scene, the paper's.
     pub const ALL: [RayTag; 3] = [RayTag::Rack, RayTag::Wall, RayTag::Target];
+    /// The tags of a scene with several coalitions: the paper's, then the other coalitions.
+    pub const WITH_COALITIONS: [RayTag; 4] = [
+        RayTag::Rack,
+        RayTag::Wall,
+        RayTag::Target,
+        RayTag::Coalition,
+    ];
+
+    /// The tags a ray of `scene` reports, in one-hot order.
+    pub fn for_scene(scene: &crate::scene::Scene) -> &'static [RayTag] {
+        if scene.coalitions > 1 {
+            &Self::WITH_COALITIONS
+        } else {
+            &Self::ALL
+        }
+    }
 
     pub fn name(self) -> &'static str {
         match self {
             RayTag::Rack => "rack",
             RayTag::Wall => "wall",
             RayTag::Target => "target",
+            RayTag::Coalition => "coalition",
         }
     }
 }

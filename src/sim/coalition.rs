@@ -2,15 +2,17 @@
 //! accelerations; the UAV is a second collider on that body, lifted vertically by its own
 //! acceleration. So the UAV rides on the AGV, takes off only vertically and its horizontal
 //! position is the AGV's, exactly (paper §4.2.1), and rapier resolves both against racks.
+//! A scene may hold several coalitions ([`crate::scene::Scene::coalitions`]); each pair's
+//! entities carry its [`CoalitionId`] and follow its own entry of [`Control`].
 
-use super::arena::Solid;
+use super::arena::{RayTag, Solid};
 use super::episode::EpisodeLayout;
 use super::{Control, SimScene, SimSet, SimStep};
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
 
 pub(super) fn plugin(app: &mut App) {
-    app.add_systems(Startup, spawn_coalition);
+    app.add_systems(Startup, spawn_coalitions);
     app.add_systems(
         SimStep,
         (
@@ -31,12 +33,20 @@ pub struct Uav {
     pub vertical_speed_mps: f32,
 }
 
-/// The coalition's entities, for systems that need both.
-#[derive(Resource, Clone, Copy, Debug)]
+/// Which coalition an AGV or UAV belongs to: its index in [`Coalitions`].
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct CoalitionId(pub usize);
+
+/// One coalition's entities, for systems that need both.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Coalition {
     pub agv: Entity,
     pub uav: Entity,
 }
+
+/// Every coalition's entities, in index order.
+#[derive(Resource, Clone, Debug, Deref)]
+pub struct Coalitions(pub Vec<Coalition>);
 
 /// Offset of the UAV's centre above the AGV's centre when docked, metres.
 pub fn docked_offset_m(scene: &crate::scene::Scene) -> f32 {
@@ -51,7 +61,18 @@ pub fn uav_center(scene: &crate::scene::Scene, agv_translation: Vec3, uav: &Uav)
 /// Radius of the AGV collider's rounded edges and corners, metres.
 const AGV_EDGE_RADIUS_M: f32 = 0.005;
 
-fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
+fn spawn_coalitions(mut commands: Commands, scene: Res<SimScene>) {
+    let coalitions = (0..scene.coalition_count())
+        .map(|i| spawn_coalition(&mut commands, &scene, i))
+        .collect();
+    commands.insert_resource(Coalitions(coalitions));
+}
+
+fn spawn_coalition(commands: &mut Commands, scene: &SimScene, index: usize) -> Coalition {
+    let name = |what: &str| match index {
+        0 => Name::new(what.to_string()),
+        i => Name::new(format!("{what} {i}")),
+    };
     let agv_half = Vec3::from_array(scene.agv.half_extents_m);
     let uav_half = Vec3::from_array(scene.uav.half_extents_m);
     // Soft CCD: contacts are predicted one step of full speed ahead, so the solver stops
@@ -59,8 +80,11 @@ fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
     let prediction = 1.5 * scene.agv.max_speed_mps * scene.dt_s();
     let agv = commands
         .spawn((
-            Name::new("AGV"),
+            name("AGV"),
             Agv,
+            CoalitionId(index),
+            // What the other coalitions' rays report (their own rays never see it).
+            RayTag::Coalition,
             Transform::from_xyz(0.0, agv_half.y, 0.0),
             RigidBody::Dynamic,
             LockedAxes::TRANSLATION_LOCKED_Y | LockedAxes::ROTATION_LOCKED,
@@ -85,10 +109,12 @@ fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
         .id();
     let uav = commands
         .spawn((
-            Name::new("UAV"),
+            name("UAV"),
             Uav::default(),
+            CoalitionId(index),
+            RayTag::Coalition,
             ChildOf(agv),
-            Transform::from_xyz(0.0, docked_offset_m(&scene), 0.0),
+            Transform::from_xyz(0.0, docked_offset_m(scene), 0.0),
             Collider::cuboid(uav_half.x, uav_half.y, uav_half.z),
             Friction::coefficient(0.0),
             Restitution::coefficient(0.0),
@@ -97,17 +123,17 @@ fn spawn_coalition(mut commands: Commands, scene: Res<SimScene>) {
             },
         ))
         .id();
-    commands.insert_resource(Coalition { agv, uav });
+    Coalition { agv, uav }
 }
 
 fn place_coalition(
     scene: Res<SimScene>,
     layout: Res<EpisodeLayout>,
-    mut agv: Query<(&mut Transform, &mut Velocity), (With<Agv>, Without<Uav>)>,
+    mut agv: Query<(&mut Transform, &mut Velocity, &CoalitionId), (With<Agv>, Without<Uav>)>,
     mut uav: Query<(&mut Uav, &mut Transform), Without<Agv>>,
 ) {
-    let [x, z] = layout.0.agv_xz;
-    for (mut transform, mut velocity) in &mut agv {
+    for (mut transform, mut velocity, id) in &mut agv {
+        let [x, z] = layout.0.agvs_xz[id.0];
         *transform = Transform::from_xyz(x, scene.agv.half_extents_m[1], z);
         *velocity = Velocity::zero();
     }
@@ -117,23 +143,27 @@ fn place_coalition(
     }
 }
 
-/// Integrates the action into the AGV's velocity (speed-limited, with drag) and the UAV's
-/// lift (speed-limited, between docked and `max_lift_m`). Non-finite actions count as 0.
+/// Integrates each coalition's action into its AGV's velocity (speed-limited, with drag)
+/// and its UAV's lift (speed-limited, between docked and `max_lift_m`). Non-finite actions
+/// count as 0.
 fn apply_action(
     scene: Res<SimScene>,
     control: Res<Control>,
-    mut agv: Query<&mut Velocity, With<Agv>>,
-    mut uav: Query<(&mut Uav, &mut Transform)>,
+    mut agv: Query<(&mut Velocity, &CoalitionId), With<Agv>>,
+    mut uav: Query<(&mut Uav, &mut Transform, &CoalitionId)>,
 ) {
     let dt = scene.dt_s();
-    let a = control.action.map(|v| {
-        if v.is_finite() {
-            v.clamp(-1.0, 1.0)
-        } else {
-            0.0
-        }
-    });
-    for mut velocity in &mut agv {
+    let action = |id: &CoalitionId| {
+        control.action_of(id.0).map(|v| {
+            if v.is_finite() {
+                v.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            }
+        })
+    };
+    for (mut velocity, id) in &mut agv {
+        let a = action(id);
         let spec = &scene.agv;
         let mut v = Vec2::new(velocity.linear.x, velocity.linear.z);
         v += Vec2::new(a[0], a[1]) * spec.max_accel_mps2 * dt;
@@ -142,7 +172,8 @@ fn apply_action(
         velocity.linear = Vec3::new(v.x, 0.0, v.y);
         velocity.angular = Vec3::ZERO;
     }
-    for (mut state, mut transform) in &mut uav {
+    for (mut state, mut transform, id) in &mut uav {
+        let a = action(id);
         let spec = &scene.uav;
         let mut speed = state.vertical_speed_mps + a[2] * spec.max_accel_mps2 * dt;
         speed = speed.clamp(-spec.max_speed_mps, spec.max_speed_mps);

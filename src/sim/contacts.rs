@@ -1,11 +1,12 @@
-//! Collisions: the AGV or the UAV touching a rack or a wall, counted once when the contact
-//! begins (not once per step it lasts). Touching is tested after rapier's step, at the
+//! Collisions: the AGV or the UAV touching a rack, a wall or another coalition's AGV or
+//! UAV, counted once when the contact begins (not once per step it lasts), and charged to
+//! every coalition involved. Touching is tested after rapier's step, at the
 //! bodies' new poses, with each body's box grown by the scene's contact tolerance.
 //! (Rapier's narrow-phase manifolds date from the start of the step and are not refreshed
 //! for a body resting on a wall, so they cannot tell when a contact ends.)
 
 use super::arena::Obstacle;
-use super::coalition::{Agv, Coalition, Uav, uav_center};
+use super::coalition::{Agv, CoalitionId, Coalitions, Uav, uav_center};
 use super::{SimCommand, SimScene, SimSet, SimStep};
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
@@ -31,56 +32,68 @@ struct ContactProbes {
     uav: Collider,
 }
 
-/// The (coalition collider, obstacle) pairs touching now, and how many began this step.
+/// The (coalition collider, obstacle or other coalition's collider) pairs touching now,
+/// and how many began this step, per coalition.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct Contacts {
     pub touching: Vec<(Entity, Entity)>,
-    pub new: u32,
+    pub new: Vec<u32>,
 }
 
 fn track_contacts(
     rapier: ReadRapierContext,
     scene: Res<SimScene>,
     command: Res<SimCommand>,
-    coalition: Res<Coalition>,
+    coalitions: Res<Coalitions>,
     probes: Res<ContactProbes>,
     agv: Query<&Transform, With<Agv>>,
     uav: Query<&Uav>,
     obstacles: Query<(), With<Obstacle>>,
+    members: Query<&CoalitionId>,
     mut contacts: ResMut<Contacts>,
 ) {
-    let (Ok(context), Ok(agv), Ok(uav)) = (
-        rapier.single(),
-        agv.get(coalition.agv),
-        uav.get(coalition.uav),
-    ) else {
+    let Ok(context) = rapier.single() else {
         return;
     };
-    let bodies = [
-        (coalition.agv, agv.translation, &probes.agv),
-        (
-            coalition.uav,
-            uav_center(&scene, agv.translation, uav),
-            &probes.uav,
-        ),
-    ];
     let mut touching = Vec::new();
-    for (body, position, probe) in bodies {
-        let filter = QueryFilter::only_fixed().exclude_sensors();
-        context.intersect_shape(position, Quat::IDENTITY, &*probe.raw, filter, |hit| {
-            if obstacles.contains(hit) {
-                touching.push((body, hit));
-            }
-            true
-        });
+    let mut begun = vec![0; coalitions.len()];
+    for (i, coalition) in coalitions.iter().enumerate() {
+        let (Ok(agv), Ok(uav)) = (agv.get(coalition.agv), uav.get(coalition.uav)) else {
+            continue;
+        };
+        let bodies = [
+            (coalition.agv, agv.translation, &probes.agv),
+            (
+                coalition.uav,
+                uav_center(&scene, agv.translation, uav),
+                &probes.uav,
+            ),
+        ];
+        // Everything solid but this coalition's own body (its AGV and the UAV on it).
+        let filter = QueryFilter::new()
+            .exclude_sensors()
+            .exclude_rigid_body(coalition.agv);
+        let mut mine = Vec::new();
+        for (body, position, probe) in bodies {
+            context.intersect_shape(position, Quat::IDENTITY, &*probe.raw, filter, |hit| {
+                let other_coalition = members.get(hit).is_ok_and(|id| id.0 != i);
+                if obstacles.contains(hit) || other_coalition {
+                    mine.push((body, hit));
+                }
+                true
+            });
+        }
+        mine.sort();
+        begun[i] = mine
+            .iter()
+            .filter(|p| !contacts.touching.contains(p))
+            .count() as u32;
+        touching.extend(mine);
     }
     touching.sort();
     contacts.new = match *command {
-        SimCommand::Step => touching
-            .iter()
-            .filter(|p| !contacts.touching.contains(p))
-            .count() as u32,
-        SimCommand::Reset { .. } => 0,
+        SimCommand::Step => begun,
+        SimCommand::Reset { .. } => vec![0; coalitions.len()],
     };
     contacts.touching = touching;
 }

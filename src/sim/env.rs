@@ -1,9 +1,12 @@
 //! The environment API over a headless Bevy world: `reset(seed) -> obs` and
 //! `step(action) -> (obs, reward, terminated, truncated, info)`. Each step runs the same
 //! [`SimStep`] schedule the window runs; there is no second copy of physics or rewards.
+//! A scene with several coalitions is one env with several agents: the `*_all` calls take
+//! one action per coalition and answer one transition per coalition; the single-agent
+//! calls act for coalition 0 (the others stand still) and read coalition 0.
 
-use super::coalition::{Coalition, Uav, uav_center};
-use super::episode::{EpisodeState, StepInfo};
+use super::coalition::{Coalition, Coalitions, Uav, uav_center};
+use super::episode::{EpisodeState, Episodes, StepInfo, StepInfos};
 use super::obs::ObsLayout;
 use super::sensors::Observation;
 use super::targets::Cargo;
@@ -88,15 +91,23 @@ pub struct TargetView {
     pub collected: bool,
 }
 
-/// What a window needs to show an env as it is: the coalition's transforms (the UAV's is
-/// local to the AGV), each target's place and state, and the episode.
+/// What a window needs to show an env as it is: every coalition, each target's place and
+/// state.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct EnvView {
+    /// In coalition order.
+    pub coalitions: Vec<CoalitionView>,
+    /// Per target, in scene order: its centre and whether it is collected.
+    pub targets: Vec<(Vec3, bool)>,
+}
+
+/// One coalition as shown: its transforms (the UAV's is local to the AGV), the UAV's
+/// state, its episode and its last step.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CoalitionView {
     pub agv: Transform,
     pub uav: Transform,
     pub uav_state: Uav,
-    /// Per target, in scene order: its centre and whether it is collected.
-    pub targets: Vec<(Vec3, bool)>,
     pub episode: EpisodeState,
     pub info: StepInfo,
 }
@@ -106,7 +117,8 @@ pub struct Env {
     world: World,
     scene: Arc<Scene>,
     layout: ObsLayout,
-    coalition: Coalition,
+    coalitions: Vec<Coalition>,
+    transitions: Vec<Transition>,
     steps_since_tick_check: u64,
 }
 
@@ -128,13 +140,14 @@ impl Env {
         // Runs the startup schedules: the rapier context and every entity are spawned.
         app.update();
         let world = std::mem::take(app.world_mut());
-        let coalition = *world.resource::<Coalition>();
+        let coalitions = world.resource::<Coalitions>().0.clone();
         let layout = ObsLayout::for_scene(&scene);
         Env {
             world,
             scene,
             layout,
-            coalition,
+            transitions: Vec::with_capacity(coalitions.len()),
+            coalitions,
             steps_since_tick_check: 0,
         }
     }
@@ -145,6 +158,11 @@ impl Env {
 
     pub fn layout(&self) -> &ObsLayout {
         &self.layout
+    }
+
+    /// The number of coalitions (agents) in this env.
+    pub fn coalitions(&self) -> usize {
+        self.coalitions.len()
     }
 
     /// Starts an episode with spawns drawn from `seed`; returns the first observation.
@@ -169,34 +187,57 @@ impl Env {
     /// [`Env::reset`] without copying the observation out; read it with [`Env::observation`].
     pub fn reset_in_place(&mut self, seed: u64) {
         *self.world.resource_mut::<SimCommand>() = SimCommand::Reset { seed };
-        self.world.resource_mut::<Control>().action = [0.0; 3];
+        self.world.resource_mut::<Control>().actions.clear();
         self.run_step();
     }
 
     /// [`Env::step`] without copying the observation out.
     pub fn step_in_place(&mut self, action: [f32; 3]) -> Transition {
+        self.step_all_in_place(&[action])[0]
+    }
+
+    /// One step with `actions[i]` for coalition `i` (missing entries stand still); the
+    /// transition of every coalition. Observations: [`Env::observation_of`].
+    pub fn step_all_in_place(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
         *self.world.resource_mut::<SimCommand>() = SimCommand::Step;
-        self.world.resource_mut::<Control>().action = action;
-        self.run_step();
-        let info = *self.world.resource::<StepInfo>();
-        let episode = *self.world.resource::<EpisodeState>();
-        Transition {
-            reward: info.reward,
-            terminated: episode.terminated,
-            truncated: episode.truncated,
-            info,
-            episode,
+        {
+            let mut control = self.world.resource_mut::<Control>();
+            control.actions.clear();
+            control.actions.extend_from_slice(actions);
         }
+        self.run_step();
+        let infos = self.world.resource::<StepInfos>();
+        let episodes = self.world.resource::<Episodes>();
+        self.transitions.clear();
+        self.transitions
+            .extend(
+                infos
+                    .iter()
+                    .zip(episodes.iter())
+                    .map(|(info, episode)| Transition {
+                        reward: info.reward,
+                        terminated: episode.terminated,
+                        truncated: episode.truncated,
+                        info: *info,
+                        episode: *episode,
+                    }),
+            );
+        &self.transitions
     }
 
     /// [`Env::step_in_place`] without the sensors: the same physics, pick-ups, contacts and
     /// reward, but [`Env::observation`] is stale until a sensed step or [`Env::sense`].
     /// For the steps inside a decision period, whose observations nobody reads.
     pub fn step_in_place_unsensed(&mut self, action: [f32; 3]) -> Transition {
+        self.step_all_unsensed(&[action])[0]
+    }
+
+    /// [`Env::step_all_in_place`] without the sensors.
+    pub fn step_all_unsensed(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
         self.world.resource_mut::<SkipSensing>().0 = true;
-        let t = self.step_in_place(action);
+        self.step_all_in_place(actions);
         self.world.resource_mut::<SkipSensing>().0 = false;
-        t
+        &self.transitions
     }
 
     /// Holds `action` for up to `period` steps, stopping early when the episode ends (a
@@ -205,30 +246,48 @@ impl Env {
     /// Only the observation at the end is read, so the steps before it skip the sensors
     /// (about half of a step's cost); an episode that ends early is sensed there.
     pub fn step_held(&mut self, action: [f32; 3], period: u32) -> (Transition, u32) {
+        let taken = self.step_held_all(&[action], period);
+        (self.transitions[0], taken)
+    }
+
+    /// [`Env::step_held`] for every coalition at once: `actions[i]` held by coalition `i`.
+    /// The episode ends for all coalitions together, so all take the same steps; the
+    /// transitions (each with its summed reward) are in [`Env::transitions`].
+    pub fn step_held_all(&mut self, actions: &[[f32; 3]], period: u32) -> u32 {
         let period = period.max(1);
-        let mut reward = 0.0;
+        let mut rewards = vec![0.0f32; self.coalitions.len()];
         let mut taken = 0;
-        let mut t = loop {
+        loop {
             let last = taken + 1 >= period;
             let t = if last {
-                self.step_in_place(action)
+                self.step_all_in_place(actions)
             } else {
-                self.step_in_place_unsensed(action)
+                self.step_all_unsensed(actions)
             };
-            reward += t.reward;
+            for (sum, t) in rewards.iter_mut().zip(t) {
+                *sum += t.reward;
+            }
+            let ended = t[0].terminated || t[0].truncated;
             taken += 1;
-            if t.terminated || t.truncated {
+            if ended {
                 if !last {
                     self.sense();
                 }
-                break t;
+                break;
             }
             if last {
-                break t;
+                break;
             }
-        };
-        t.reward = reward;
-        (t, taken)
+        }
+        for (t, reward) in self.transitions.iter_mut().zip(rewards) {
+            t.reward = reward;
+        }
+        taken
+    }
+
+    /// Every coalition's transition from the last step (or held step).
+    pub fn transitions(&self) -> &[Transition] {
+        &self.transitions
     }
 
     /// Refreshes the observation from the state as it is (after unsensed steps).
@@ -247,27 +306,51 @@ impl Env {
         }
     }
 
-    /// The latest observation, laid out as [`Env::layout`].
+    /// Coalition 0's latest observation, laid out as [`Env::layout`].
     pub fn observation(&self) -> &[f32] {
+        self.observation_of(0)
+    }
+
+    /// Coalition `i`'s latest observation.
+    pub fn observation_of(&self, i: usize) -> &[f32] {
+        let len = self.layout.len();
+        &self.world.resource::<Observation>().0[i * len..(i + 1) * len]
+    }
+
+    /// Every coalition's latest observation, coalition-major.
+    pub fn observations(&self) -> &[f32] {
         &self.world.resource::<Observation>().0
     }
 
+    /// Coalition 0's episode.
     pub fn episode(&self) -> EpisodeState {
-        *self.world.resource::<EpisodeState>()
+        self.world.resource::<Episodes>()[0]
     }
 
+    /// Every coalition's episode.
+    pub fn episodes(&self) -> &[EpisodeState] {
+        &self.world.resource::<Episodes>().0
+    }
+
+    /// Coalition 0's physical state.
     pub fn state(&self) -> CoalitionState {
+        self.state_of(0)
+    }
+
+    /// Coalition `i`'s physical state.
+    pub fn state_of(&self, i: usize) -> CoalitionState {
+        let coalition = self.coalitions[i];
         let agv = self
             .world
-            .get::<Transform>(self.coalition.agv)
+            .get::<Transform>(coalition.agv)
             .map_or(Vec3::ZERO, |t| t.translation);
         let velocity = self
             .world
-            .get::<Velocity>(self.coalition.agv)
+            .get::<Velocity>(coalition.agv)
             .map_or(Vec3::ZERO, |v| v.linear);
         let uav = self
             .world
-            .get::<Uav>(self.coalition.uav)
+            .get::<Uav>(coalition.uav)
             .copied()
             .unwrap_or_default();
         CoalitionState {
@@ -302,16 +385,22 @@ impl Env {
     /// The state to show, see [`EnvView`].
     pub fn view(&mut self) -> EnvView {
         let get = |e: Entity| self.world.get::<Transform>(e).copied().unwrap_or_default();
+        let infos = self.world.resource::<StepInfos>();
+        let episodes = self.world.resource::<Episodes>();
+        let coalitions = self
+            .coalitions
+            .iter()
+            .enumerate()
+            .map(|(i, c)| CoalitionView {
+                agv: get(c.agv),
+                uav: get(c.uav),
+                uav_state: self.world.get::<Uav>(c.uav).copied().unwrap_or_default(),
+                episode: episodes[i],
+                info: infos[i],
+            })
+            .collect();
         EnvView {
-            agv: get(self.coalition.agv),
-            uav: get(self.coalition.uav),
-            uav_state: self
-                .world
-                .get::<Uav>(self.coalition.uav)
-                .copied()
-                .unwrap_or_default(),
-            episode: self.episode(),
-            info: *self.world.resource::<StepInfo>(),
+            coalitions,
             targets: self
                 .targets()
                 .iter()

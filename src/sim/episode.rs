@@ -1,8 +1,10 @@
 //! Episodes and rewards: the seeded layout at the start, then each step's reward terms
 //! (paper §4.2.1), termination when every target is collected and truncation at the step
-//! limit.
+//! limit. With several coalitions each has its own return, pick-ups and collisions; the
+//! step count, termination (every target collected, by anyone) and truncation are shared,
+//! and the last target's bonus goes to every coalition (they finish the job together).
 
-use super::coalition::{Coalition, Uav};
+use super::coalition::{Coalitions, Uav};
 use super::contacts::Contacts;
 use super::spawn::{Layout, sample_layout};
 use super::targets::Pickups;
@@ -12,10 +14,11 @@ use bevy::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub(super) fn plugin(app: &mut App) {
-    app.init_resource::<EpisodeState>()
-        .init_resource::<StepInfo>()
+    let n = app.world().resource::<SimScene>().coalition_count();
+    app.insert_resource(Episodes(vec![EpisodeState::default(); n]))
+        .insert_resource(StepInfos(vec![StepInfo::default(); n]))
         .insert_resource(EpisodeLayout(Layout {
-            agv_xz: [0.0; 2],
+            agvs_xz: vec![[0.0; 2]; n],
             targets_xz: Vec::new(),
         }));
     app.add_systems(
@@ -31,14 +34,22 @@ pub(super) fn plugin(app: &mut App) {
 #[derive(Resource, Clone, Debug)]
 pub struct EpisodeLayout(pub Layout);
 
-/// The running episode.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Serialize)]
+/// The running episode of every coalition, in index order.
+#[derive(Resource, Clone, Debug, PartialEq, Deref)]
+pub struct Episodes(pub Vec<EpisodeState>);
+
+/// The last step of every coalition, in index order.
+#[derive(Resource, Clone, Debug, PartialEq, Deref)]
+pub struct StepInfos(pub Vec<StepInfo>);
+
+/// The running episode, as one coalition lives it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct EpisodeState {
     /// Seed the layout was drawn from.
     pub seed: u64,
     /// Steps taken in this episode.
     pub step: u32,
-    /// Sum of rewards so far.
+    /// Sum of this coalition's rewards so far.
     pub episode_return: f64,
     pub targets_collected: u32,
     pub collisions: u32,
@@ -55,7 +66,7 @@ impl EpisodeState {
 }
 
 /// The last step's reward, term by term, and what happened in it.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepInfo {
     /// Sum of the terms below.
     pub reward: f32,
@@ -78,8 +89,8 @@ fn begin_episode(
     command: Res<SimCommand>,
     scene: Res<SimScene>,
     mut layout: ResMut<EpisodeLayout>,
-    mut state: ResMut<EpisodeState>,
-    mut info: ResMut<StepInfo>,
+    mut episodes: ResMut<Episodes>,
+    mut infos: ResMut<StepInfos>,
 ) {
     let SimCommand::Reset { seed } = *command else {
         return;
@@ -93,58 +104,71 @@ fn begin_episode(
             scene.name
         )
     });
-    *state = EpisodeState { seed, ..default() };
-    *info = StepInfo::default();
+    for state in episodes.0.iter_mut() {
+        *state = EpisodeState { seed, ..default() };
+    }
+    for info in infos.0.iter_mut() {
+        *info = StepInfo::default();
+    }
 }
 
 fn score_step(
     scene: Res<SimScene>,
-    coalition: Res<Coalition>,
+    coalitions: Res<Coalitions>,
     uav: Query<&Uav>,
     contacts: Res<Contacts>,
     pickups: Res<Pickups>,
-    mut state: ResMut<EpisodeState>,
-    mut info: ResMut<StepInfo>,
+    mut episodes: ResMut<Episodes>,
+    mut infos: ResMut<StepInfos>,
 ) {
     let rewards = &scene.rewards;
-    let airborne = uav
-        .get(coalition.uav)
-        .is_ok_and(|u| u.lift_m > scene.uav.airborne_threshold_m);
-    state.step += 1;
-    state.collisions += contacts.new;
-    state.targets_collected += pickups.new;
-    let all_collected = state.targets_collected as usize == scene.targets.len();
-    let mut terms = StepInfo {
-        agv_step: rewards.agv_step,
-        uav_airborne: if airborne {
-            rewards.uav_airborne_step
-        } else {
-            0.0
-        },
-        collision: if contacts.new > 0 {
-            contacts.new as f32 * rewards.collision
-        } else {
-            0.0
-        },
-        target: if pickups.new > 0 {
-            pickups.new as f32 * rewards.target
-        } else {
-            0.0
-        },
-        all_targets: if all_collected && pickups.new > 0 {
-            rewards.all_targets
-        } else {
-            0.0
-        },
-        new_collisions: contacts.new,
-        new_targets: pickups.new,
-        airborne,
-        reward: 0.0,
-    };
-    terms.reward =
-        terms.agv_step + terms.uav_airborne + terms.collision + terms.target + terms.all_targets;
-    state.episode_return += f64::from(terms.reward);
-    state.terminated = all_collected;
-    state.truncated = !all_collected && state.step >= scene.episode.max_steps;
-    *info = terms;
+    let collected_before: u32 = episodes.iter().map(|e| e.targets_collected).sum();
+    let new_targets: u32 = pickups.new.iter().sum();
+    let all_collected = (collected_before + new_targets) as usize == scene.targets.len();
+    for (i, coalition) in coalitions.iter().enumerate() {
+        let (new_collisions, new_picked) = (contacts.new[i], pickups.new[i]);
+        let airborne = uav
+            .get(coalition.uav)
+            .is_ok_and(|u| u.lift_m > scene.uav.airborne_threshold_m);
+        let state = &mut episodes.0[i];
+        state.step += 1;
+        state.collisions += new_collisions;
+        state.targets_collected += new_picked;
+        let mut terms = StepInfo {
+            agv_step: rewards.agv_step,
+            uav_airborne: if airborne {
+                rewards.uav_airborne_step
+            } else {
+                0.0
+            },
+            collision: if new_collisions > 0 {
+                new_collisions as f32 * rewards.collision
+            } else {
+                0.0
+            },
+            target: if new_picked > 0 {
+                new_picked as f32 * rewards.target
+            } else {
+                0.0
+            },
+            all_targets: if all_collected && new_targets > 0 {
+                rewards.all_targets
+            } else {
+                0.0
+            },
+            new_collisions,
+            new_targets: new_picked,
+            airborne,
+            reward: 0.0,
+        };
+        terms.reward = terms.agv_step
+            + terms.uav_airborne
+            + terms.collision
+            + terms.target
+            + terms.all_targets;
+        state.episode_return += f64::from(terms.reward);
+        state.terminated = all_collected;
+        state.truncated = !all_collected && state.step >= scene.episode.max_steps;
+        infos.0[i] = terms;
+    }
 }

@@ -69,11 +69,27 @@ pub enum SimCommand {
     Step,
 }
 
-/// The action applied at the next step: `[a_x, a_y, a_z]`, each in [−1, 1] (clamped).
-/// `a_x`, `a_y` accelerate the AGV along Bevy's X and Z; `a_z` lifts the UAV along Y.
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+/// The actions applied at the next step, one per coalition: `[a_x, a_y, a_z]`, each in
+/// [−1, 1] (clamped). `a_x`, `a_y` accelerate the AGV along Bevy's X and Z; `a_z` lifts the
+/// UAV along Y. A coalition without an entry stands still.
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct Control {
-    pub action: [f32; 3],
+    pub actions: Vec<[f32; 3]>,
+}
+
+impl Control {
+    /// Coalition `i`'s action (zeros when it has none).
+    pub fn action_of(&self, i: usize) -> [f32; 3] {
+        self.actions.get(i).copied().unwrap_or([0.0; 3])
+    }
+
+    /// Sets coalition `i`'s action, growing the list with zeros as needed.
+    pub fn set(&mut self, i: usize, action: [f32; 3]) {
+        if self.actions.len() <= i {
+            self.actions.resize(i + 1, [0.0; 3]);
+        }
+        self.actions[i] = action;
+    }
 }
 
 /// Number of action entries.

@@ -27,8 +27,11 @@ pub struct ObsLayout {
 }
 
 /// Per-ray values, as ML-Agents' RayPerceptionSensor writes them: a one-hot over the
-/// detectable tags, a "missed" flag, and the hit distance over the ray length (1 on a miss).
-pub const RAY_FIELDS: usize = RayTag::ALL.len() + 2;
+/// detectable tags of `scene` ([`RayTag::for_scene`]), a "missed" flag, and the hit
+/// distance over the ray length (1 on a miss).
+pub fn ray_fields(scene: &Scene) -> usize {
+    RayTag::for_scene(scene).len() + 2
+}
 
 impl ObsLayout {
     /// The entries' names, in order (what `hidden_observations` and `target_directions`
@@ -44,12 +47,15 @@ impl ObsLayout {
     ///    airborne flag;
     /// 4. per target: offset from the AGV (X, Z) and from the UAV (Y), collected flag;
     /// 5. the episode's progress towards its step limit.
+    ///
+    /// With several coalitions every coalition observes this layout from its own place,
+    /// and the rays' one-hot has a fourth tag, `coalition` (another coalition's AGV or UAV).
     pub fn for_scene(scene: &Scene) -> Self {
         let mut entries = Vec::new();
         let mut push =
             |name: String, low: f32, high: f32| entries.push(ObsEntry { name, low, high });
         let rays = |prefix: String, push: &mut dyn FnMut(String, f32, f32)| {
-            for tag in RayTag::ALL {
+            for tag in RayTag::for_scene(scene) {
                 push(format!("{prefix}/{}", tag.name()), 0.0, 1.0);
             }
             push(format!("{prefix}/miss"), 0.0, 1.0);

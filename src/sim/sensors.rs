@@ -1,10 +1,11 @@
 //! Sensors: the AGV's horizontal ray fan, the UAV's fan sweeping ±45° (paper §4.2.1), and
-//! the coalition's own state, written into [`Observation`] in the order of [`ObsLayout`].
+//! the coalition's own state, written into [`Observation`] in the order of [`ObsLayout`],
+//! one row per coalition, each seen from that coalition (its rays see the others).
 
 use super::arena::RayTag;
-use super::coalition::{Agv, Coalition, Uav, uav_center};
-use super::episode::EpisodeState;
-use super::obs::{ObsLayout, RAY_FIELDS};
+use super::coalition::{Agv, Coalition, Coalitions, Uav, uav_center};
+use super::episode::Episodes;
+use super::obs::{ObsLayout, ray_fields};
 use super::targets::Cargo;
 use super::{SenseNow, SimScene, SimSet, SimStep};
 use crate::scene::Scene;
@@ -14,14 +15,16 @@ use bevy_rapier3d::prelude::*;
 pub(super) fn plugin(app: &mut App) {
     let scene = app.world().resource::<SimScene>().0.clone();
     let layout = ObsLayout::for_scene(&scene);
-    app.insert_resource(Observation(vec![0.0; layout.len()]))
+    let rows = scene.coalition_count() * layout.len();
+    app.insert_resource(Observation(vec![0.0; rows]))
         .insert_resource(RayFans::for_scene(&scene))
         .insert_resource(ObservationLayout(layout));
     app.add_systems(SimStep, sense.in_set(SimSet::Sense))
         .add_systems(SenseNow, sense);
 }
 
-/// The latest observation, laid out as [`ObservationLayout`] says.
+/// The latest observation of every coalition, each row laid out as [`ObservationLayout`]
+/// says, coalition 0 first.
 #[derive(Resource, Clone, Debug, Deref)]
 pub struct Observation(pub Vec<f32>);
 
@@ -29,7 +32,7 @@ pub struct Observation(pub Vec<f32>);
 #[derive(Resource, Clone, Debug, Deref)]
 pub struct ObservationLayout(pub ObsLayout);
 
-/// Every ray of the last step, for whoever draws them; filled only when this resource
+/// Every ray of the last step, coalition by coalition, for whoever draws them; filled only when this resource
 /// exists (the window inserts it, the trainer does not).
 #[derive(Resource, Clone, Debug, Default)]
 pub struct RayReadings(pub Vec<RayReading>);
@@ -76,87 +79,148 @@ fn sense(
     rapier: ReadRapierContext,
     scene: Res<SimScene>,
     fans: Res<RayFans>,
-    coalition: Res<Coalition>,
-    episode: Res<EpisodeState>,
+    coalitions: Res<Coalitions>,
+    episodes: Res<Episodes>,
     agv: Query<(&Transform, &Velocity), With<Agv>>,
     uav: Query<&Uav>,
     targets: Query<(Entity, &Cargo, &Transform), Without<Agv>>,
-    tags: Query<&RayTag>,
+    tags: Query<&'static RayTag>,
     mut observation: ResMut<Observation>,
     mut readings: Option<ResMut<RayReadings>>,
 ) {
-    let (Ok(context), Ok((agv_transform, velocity)), Ok(uav)) = (
-        rapier.single(),
-        agv.get(coalition.agv),
-        uav.get(coalition.uav),
-    ) else {
+    let Ok(context) = rapier.single() else {
         return;
     };
-    let agv_pos = agv_transform.translation;
-    let uav_pos = uav_center(&scene, agv_pos, uav);
     let collected: Vec<Entity> = targets
         .iter()
         .filter(|t| t.1.collected)
         .map(|t| t.0)
         .collect();
-    let visible = |e: Entity| !collected.contains(&e);
-    let length = scene.sensors.ray_length_m;
     let obs = &mut observation.0;
     obs.clear();
     if let Some(readings) = readings.as_mut() {
         readings.0.clear();
     }
+    for (i, coalition) in coalitions.iter().enumerate() {
+        let (Ok((agv_transform, velocity)), Ok(uav)) =
+            (agv.get(coalition.agv), uav.get(coalition.uav))
+        else {
+            return;
+        };
+        let at = Place {
+            agv: agv_transform.translation,
+            velocity: velocity.linear,
+            uav,
+        };
+        let sight = Sight {
+            context: &context,
+            scene: &scene,
+            tags: &tags,
+            collected: &collected,
+        };
+        sight.cast_rays(&fans, coalition, &at, obs, readings.as_deref_mut());
+        write_state(&scene, &at, &targets, obs);
+        let step = episodes[i].step;
+        obs.push((step as f32 / scene.episode.max_steps as f32).clamp(0.0, 1.0));
+    }
+}
 
-    // Rays see only the fixed world (never the coalition itself) and uncollected targets.
-    let filter = QueryFilter::only_fixed().predicate(&visible);
-    context.with_query_pipeline(filter, |pipeline| {
-        let rays = fans
-            .agv
-            .iter()
-            .map(|d| (agv_pos, *d))
-            .chain(fans.uav.iter().map(|d| (uav_pos, *d)));
-        for (origin, dir) in rays {
-            let mut fields = [0.0; RAY_FIELDS];
-            let hit = pipeline.cast_ray(origin, dir, length, true);
-            let tag = hit.and_then(|(entity, _)| tags.get(entity).ok().copied());
-            if let Some(readings) = readings.as_mut() {
-                readings.0.push(RayReading {
-                    origin,
-                    direction: dir,
-                    hit_m: hit.map(|h| h.1),
-                    tag,
-                });
-            }
-            match hit {
-                Some((_, toi)) => {
-                    if let Some(tag) = tag {
-                        fields[RayTag::ALL.iter().position(|t| *t == tag).unwrap_or(0)] = 1.0;
+/// Where one coalition is, for its sensors.
+struct Place<'a> {
+    agv: Vec3,
+    velocity: Vec3,
+    uav: &'a Uav,
+}
+
+/// What the rays need to look at the world.
+struct Sight<'a, 'c, 'w, 's> {
+    context: &'a RapierContext<'c>,
+    scene: &'a Scene,
+    tags: &'a Query<'w, 's, &'static RayTag>,
+    collected: &'a [Entity],
+}
+
+impl Sight<'_, '_, '_, '_> {
+    /// Both fans of `coalition`, as ray fields into `obs` (and `readings`, when drawn).
+    fn cast_rays(
+        &self,
+        fans: &RayFans,
+        coalition: &Coalition,
+        at: &Place,
+        obs: &mut Vec<f32>,
+        mut readings: Option<&mut RayReadings>,
+    ) {
+        let uav_pos = uav_center(self.scene, at.agv, at.uav);
+        let visible = |e: Entity| !self.collected.contains(&e);
+        let length = self.scene.sensors.ray_length_m;
+        let tag_order = RayTag::for_scene(self.scene);
+        let fields_len = ray_fields(self.scene);
+        // Rays see the fixed world, uncollected targets and the other coalitions, never
+        // their own coalition (its AGV and the UAV on it are one rigid body).
+        let filter = QueryFilter::new()
+            .exclude_rigid_body(coalition.agv)
+            .predicate(&visible);
+        self.context.with_query_pipeline(filter, |pipeline| {
+            let rays = fans
+                .agv
+                .iter()
+                .map(|d| (at.agv, *d))
+                .chain(fans.uav.iter().map(|d| (uav_pos, *d)));
+            for (origin, dir) in rays {
+                let mut fields = [0.0; 6];
+                let fields = &mut fields[..fields_len];
+                let hit = pipeline.cast_ray(origin, dir, length, true);
+                let tag = hit.and_then(|(entity, _)| self.tags.get(entity).ok().copied());
+                if let Some(readings) = readings.as_mut() {
+                    readings.0.push(RayReading {
+                        origin,
+                        direction: dir,
+                        hit_m: hit.map(|h| h.1),
+                        tag,
+                    });
+                }
+                match hit {
+                    Some((_, toi)) => {
+                        if let Some(tag) = tag {
+                            fields[tag_order.iter().position(|t| *t == tag).unwrap_or(0)] = 1.0;
+                        }
+                        fields[fields_len - 1] = (toi / length).clamp(0.0, 1.0);
                     }
-                    fields[RAY_FIELDS - 1] = (toi / length).clamp(0.0, 1.0);
+                    None => {
+                        fields[fields_len - 2] = 1.0;
+                        fields[fields_len - 1] = 1.0;
+                    }
                 }
-                None => {
-                    fields[RAY_FIELDS - 2] = 1.0;
-                    fields[RAY_FIELDS - 1] = 1.0;
-                }
+                obs.extend_from_slice(fields);
             }
-            obs.extend_from_slice(&fields);
-        }
-    });
+        });
+    }
+}
 
+/// The coalition's own state and its offsets to every target, into `obs`.
+fn write_state(
+    scene: &Scene,
+    at: &Place,
+    targets: &Query<(Entity, &Cargo, &Transform), Without<Agv>>,
+    obs: &mut Vec<f32>,
+) {
+    let agv_pos = at.agv;
+    let uav = at.uav;
+    let uav_pos = uav_center(scene, agv_pos, uav);
     let (half_x, half_z) = (scene.room.size_x_m / 2.0, scene.room.size_z_m / 2.0);
     let unit = |v: f32| v.clamp(-1.0, 1.0);
     let max_speed = scene.agv.max_speed_mps;
     obs.extend([
         unit(agv_pos.x / half_x),
         unit(agv_pos.z / half_z),
-        unit(velocity.linear.x / max_speed),
-        unit(velocity.linear.z / max_speed),
+        unit(at.velocity.x / max_speed),
+        unit(at.velocity.z / max_speed),
         (uav.lift_m / scene.uav.max_lift_m).clamp(0.0, 1.0),
         unit(uav.vertical_speed_mps / scene.uav.max_speed_mps),
         f32::from(uav.lift_m > scene.uav.airborne_threshold_m),
     ]);
     let mut per_target = vec![[0.0f32; 4]; scene.targets.len()];
-    for (_, cargo, transform) in &targets {
+    for (_, cargo, transform) in targets {
         per_target[cargo.index] = if cargo.collected {
             [0.0, 0.0, 0.0, 1.0]
         } else {
@@ -171,5 +235,4 @@ fn sense(
         };
     }
     obs.extend(per_target.into_iter().flatten());
-    obs.push((episode.step as f32 / scene.episode.max_steps as f32).clamp(0.0, 1.0));
 }

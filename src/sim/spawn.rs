@@ -1,4 +1,4 @@
-//! Seeded start layouts: where the AGV and each target appear in an episode. Random
+//! Seeded start layouts: where each coalition's AGV and each target appear in an episode. Random
 //! placements are drawn by rejection, never inside or against a rack or a wall, and every
 //! target stands where the AGV can drive below it. Pure functions, no Bevy.
 
@@ -7,10 +7,11 @@ use crate::rng::Rng;
 use crate::scene::{Placement, Scene};
 use std::fmt;
 
-/// Floor positions (X, Z) of the AGV and of each target, in scene order.
+/// Floor positions (X, Z) of every coalition's AGV and of each target, in order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layout {
-    pub agv_xz: [f32; 2],
+    /// One per coalition: coalition 0 first, drawn exactly as a one-coalition scene draws it.
+    pub agvs_xz: Vec<[f32; 2]>,
     pub targets_xz: Vec<[f32; 2]>,
 }
 
@@ -33,7 +34,9 @@ impl fmt::Display for SpawnError {
 
 impl std::error::Error for SpawnError {}
 
-/// Draws one episode's layout from `rng`.
+/// Draws one episode's layout from `rng`: the first AGV (where `spawn.agv` says), the other
+/// coalitions' AGVs (always at random, each clear of those before it), then the targets
+/// (each far enough from every AGV).
 pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError> {
     let agv_half = [scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]];
     let clearance = scene.spawn.clearance_m;
@@ -47,17 +50,14 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
 
     let agv_xz = match scene.spawn.agv {
         Placement::Fixed(x, z) => [x, z],
-        Placement::Random => {
-            let (mx, mz) = (
-                room_x - agv_half[0] - clearance,
-                room_z - agv_half[1] - clearance,
-            );
-            draw(rng, scene.spawn.max_tries, "the AGV", |rng| {
-                let xz = [rng.range_f32(-mx, mx), rng.range_f32(-mz, mz)];
-                agv_free(xz).then_some(xz)
-            })?
-        }
+        Placement::Random => draw_agv(scene, rng, "the AGV", &[])?,
     };
+    let mut agvs_xz = vec![agv_xz];
+    for i in 1..scene.coalition_count() {
+        let what = format!("coalition {i}'s AGV");
+        let xz = draw_agv(scene, rng, &what, &agvs_xz)?;
+        agvs_xz.push(xz);
+    }
 
     let mut targets_xz: Vec<[f32; 2]> = Vec::with_capacity(scene.targets.len());
     for (i, target) in scene.targets.iter().enumerate() {
@@ -71,7 +71,9 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
                 draw(rng, scene.spawn.max_tries, &what, |rng| {
                     let xz = [rng.range_f32(-mx, mx), rng.range_f32(-mz, mz)];
                     let centre = [xz[0], target.height_m, xz[1]];
-                    let far_from_agv = dist2(xz, agv_xz) >= scene.spawn.min_target_distance_m;
+                    let far_from_agv = agvs_xz
+                        .iter()
+                        .all(|agv| dist2(xz, *agv) >= scene.spawn.min_target_distance_m);
                     let in_rack = scene
                         .racks
                         .iter()
@@ -90,7 +92,39 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
         };
         targets_xz.push(xz);
     }
-    Ok(Layout { agv_xz, targets_xz })
+    Ok(Layout {
+        agvs_xz,
+        targets_xz,
+    })
+}
+
+/// A random AGV place clear of every rack and of the footprints in `others` (by the
+/// scene's clearance).
+fn draw_agv(
+    scene: &Scene,
+    rng: &mut Rng,
+    what: &str,
+    others: &[[f32; 2]],
+) -> Result<[f32; 2], SpawnError> {
+    let agv_half = [scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]];
+    let clearance = scene.spawn.clearance_m;
+    let (room_x, room_z) = (scene.room.size_x_m / 2.0, scene.room.size_z_m / 2.0);
+    let (mx, mz) = (
+        room_x - agv_half[0] - clearance,
+        room_z - agv_half[1] - clearance,
+    );
+    draw(rng, scene.spawn.max_tries, what, |rng| {
+        let xz = [rng.range_f32(-mx, mx), rng.range_f32(-mz, mz)];
+        let free = !scene
+            .racks
+            .iter()
+            .any(|r| footprint_hits_rack(xz, agv_half, clearance, r));
+        let apart = others.iter().all(|o| {
+            (xz[0] - o[0]).abs() >= 2.0 * agv_half[0] + clearance
+                || (xz[1] - o[1]).abs() >= 2.0 * agv_half[1] + clearance
+        });
+        (free && apart).then_some(xz)
+    })
 }
 
 fn draw(

@@ -1,9 +1,10 @@
 //! The cargo: sensor spheres placed at the start of each episode, collected when the AGV
 //! (low targets) or the UAV (high targets) touches one. A collected target leaves the
-//! rays' world until the next episode.
+//! rays' world until the next episode. With several coalitions a target counts for
+//! whoever reaches it; when two reach it in the same step, the lower index has it.
 
 use super::arena::RayTag;
-use super::coalition::{Agv, Coalition, Uav, uav_center};
+use super::coalition::{Agv, Coalitions, Uav, uav_center};
 use super::episode::EpisodeLayout;
 use super::geometry::box_distance_sq;
 use super::{SimScene, SimSet, SimStep};
@@ -29,10 +30,10 @@ pub struct Cargo {
     pub collected: bool,
 }
 
-/// Targets collected in the last step.
-#[derive(Resource, Clone, Copy, Debug, Default)]
+/// Targets collected in the last step, per coalition.
+#[derive(Resource, Clone, Debug, Default)]
 pub struct Pickups {
-    pub new: u32,
+    pub new: Vec<u32>,
 }
 
 fn spawn_targets(mut commands: Commands, scene: Res<SimScene>) {
@@ -68,31 +69,34 @@ fn place_targets(
 fn pick_up(
     mut commands: Commands,
     scene: Res<SimScene>,
-    coalition: Res<Coalition>,
+    coalitions: Res<Coalitions>,
     bodies: Query<&Transform, With<Agv>>,
     uav: Query<&Uav>,
     mut targets: Query<(Entity, &mut Cargo, &Transform), Without<Agv>>,
     mut pickups: ResMut<Pickups>,
 ) {
-    pickups.new = 0;
-    let (Ok(agv), Ok(uav)) = (bodies.get(coalition.agv), uav.get(coalition.uav)) else {
-        return;
-    };
-    let agv_center = agv.translation.to_array();
-    let uav_center = uav_center(&scene, agv.translation, uav).to_array();
+    pickups.new.clear();
+    pickups.new.resize(coalitions.len(), 0);
     let tolerance = scene.physics.contact_tolerance_m;
-    for (entity, mut cargo, transform) in &mut targets {
-        if cargo.collected {
+    for (i, coalition) in coalitions.iter().enumerate() {
+        let (Ok(agv), Ok(uav)) = (bodies.get(coalition.agv), uav.get(coalition.uav)) else {
             continue;
-        }
-        let reach = scene.targets[cargo.index].radius_m + tolerance;
-        let p = transform.translation.to_array();
-        let touched = box_distance_sq(p, agv_center, scene.agv.half_extents_m) <= reach * reach
-            || box_distance_sq(p, uav_center, scene.uav.half_extents_m) <= reach * reach;
-        if touched {
-            cargo.collected = true;
-            pickups.new += 1;
-            commands.entity(entity).insert(ColliderDisabled);
+        };
+        let agv_center = agv.translation.to_array();
+        let uav_center = uav_center(&scene, agv.translation, uav).to_array();
+        for (entity, mut cargo, transform) in &mut targets {
+            if cargo.collected {
+                continue;
+            }
+            let reach = scene.targets[cargo.index].radius_m + tolerance;
+            let p = transform.translation.to_array();
+            let touched = box_distance_sq(p, agv_center, scene.agv.half_extents_m) <= reach * reach
+                || box_distance_sq(p, uav_center, scene.uav.half_extents_m) <= reach * reach;
+            if touched {
+                cargo.collected = true;
+                pickups.new[i] += 1;
+                commands.entity(entity).insert(ColliderDisabled);
+            }
         }
     }
 }

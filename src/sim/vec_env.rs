@@ -4,6 +4,11 @@
 //! instance keeps its unfinished episode's actions: a [`VecEnvSnapshot`] of them rebuilds
 //! the same states in fresh worlds (the simulation is deterministic), which is how a
 //! resumed training run continues exactly.
+//!
+//! A scene with several coalitions makes every instance hold several agents: the buffers,
+//! actions and transitions are per agent, agent `e·C + c` being instance `e`'s coalition
+//! `c` (so with one coalition an agent is an instance). One policy drives them all, which
+//! is ML-Agents' parameter sharing for agents of one behaviour.
 
 use super::env::{Env, Transition};
 use super::obs::ObsLayout;
@@ -12,9 +17,11 @@ use crate::scene::Scene;
 use rayon::prelude::*;
 use std::sync::Arc;
 
-/// N envs and their flat observation buffer (`envs × obs_len`, env-major).
+/// N envs and their flat observation buffer (`agents × obs_len`, agent-major).
 pub struct VecEnv {
     envs: Vec<Slot>,
+    /// Coalitions per instance (agents per env).
+    coalitions: usize,
     obs_len: usize,
     obs: Vec<f32>,
     transitions: Vec<Transition>,
@@ -25,13 +32,15 @@ struct Slot {
     env: Env,
     seed: u64,
     episodes: u64,
-    /// The observation that ended the last episode, when the last step ended one.
+    /// The observations (every coalition's, coalition-major) that ended the last episode,
+    /// when the last step ended one.
     final_obs: Option<Vec<f32>>,
-    /// The actions of the episode under way.
+    /// The actions of the episode under way, step by step, each step's coalitions in order.
     actions: Vec<[f32; 3]>,
 }
 
-/// Where every instance stands: episodes started and the unfinished episode's actions.
+/// Where every instance stands: episodes started and the unfinished episode's actions
+/// (with several coalitions, each step's actions one after another, coalition 0 first).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct VecEnvSnapshot {
     pub episodes_started: Vec<u64>,
@@ -45,22 +54,26 @@ impl Slot {
         s
     }
 
-    /// Holds `action` for up to `period` steps ([`Env::step_held`]), resets a finished env,
-    /// writes the observation to `out`; the summed reward and the steps taken.
-    fn step_held(&mut self, action: [f32; 3], period: u32, out: &mut [f32]) -> (Transition, u32) {
-        let (t, taken) = self.env.step_held(action, period);
+    /// Holds `actions` (one per coalition) for up to `period` steps
+    /// ([`Env::step_held_all`]), resets a finished env, writes the observations to `out`;
+    /// the steps taken. The transitions are in the env's [`Env::transitions`].
+    fn step_held(&mut self, actions: &[[f32; 3]], period: u32, out: &mut [f32]) -> u32 {
+        let taken = self.env.step_held_all(actions, period);
+        let t = self.env.transitions()[0];
         if t.terminated || t.truncated {
-            self.final_obs = Some(self.env.observation().to_vec());
+            self.final_obs = Some(self.env.observations().to_vec());
             let seed = self.next_episode_seed();
+            // The reset leaves the transitions of the step that ended the episode alone.
             self.env.reset_in_place(seed);
             self.actions.clear();
         } else {
             self.final_obs = None;
-            self.actions
-                .extend(std::iter::repeat_n(action, taken as usize));
+            for _ in 0..taken {
+                self.actions.extend_from_slice(actions);
+            }
         }
-        out.copy_from_slice(self.env.observation());
-        (t, taken)
+        out.copy_from_slice(self.env.observations());
+        taken
     }
 }
 
@@ -79,17 +92,30 @@ impl VecEnv {
             })
             .collect();
         let obs_len = ObsLayout::for_scene(&scene).len();
+        let coalitions = scene.coalition_count();
         VecEnv {
             envs,
+            coalitions,
             obs_len,
-            obs: vec![0.0; n * obs_len],
-            transitions: Vec::with_capacity(n),
-            repeated: Vec::with_capacity(n),
+            obs: vec![0.0; n * coalitions * obs_len],
+            transitions: Vec::with_capacity(n * coalitions),
+            repeated: Vec::with_capacity(n * coalitions),
         }
     }
 
+    /// The number of instances (worlds).
     pub fn len(&self) -> usize {
         self.envs.len()
+    }
+
+    /// Coalitions per instance.
+    pub fn coalitions(&self) -> usize {
+        self.coalitions
+    }
+
+    /// The number of agents: instances × coalitions.
+    pub fn agents(&self) -> usize {
+        self.envs.len() * self.coalitions
     }
 
     pub fn is_empty(&self) -> bool {
@@ -104,16 +130,16 @@ impl VecEnv {
         self.envs[0].env.layout()
     }
 
-    /// Resets every instance; returns the observations (`len() × obs_len()`).
+    /// Resets every instance; returns the observations (`agents() × obs_len()`).
     pub fn reset(&mut self) -> &[f32] {
-        let obs_len = self.obs_len;
+        let row = self.obs_len * self.coalitions;
         self.envs
             .par_iter_mut()
-            .zip(self.obs.par_chunks_mut(obs_len))
+            .zip(self.obs.par_chunks_mut(row))
             .for_each(|(slot, out)| {
                 let seed = slot.next_episode_seed();
                 slot.env.reset_in_place(seed);
-                out.copy_from_slice(slot.env.observation());
+                out.copy_from_slice(slot.env.observations());
                 slot.final_obs = None;
                 slot.actions.clear();
             });
@@ -141,11 +167,12 @@ impl VecEnv {
             return Err("the environment snapshot is empty or garbled".into());
         }
         let mut vec_env = VecEnv::new(scene, n, seed);
-        let obs_len = vec_env.obs_len;
+        let coalitions = vec_env.coalitions;
+        let row = vec_env.obs_len * coalitions;
         let results: Vec<Result<(), String>> = vec_env
             .envs
             .par_iter_mut()
-            .zip(vec_env.obs.par_chunks_mut(obs_len))
+            .zip(vec_env.obs.par_chunks_mut(row))
             .enumerate()
             .map(|(i, (slot, out))| {
                 let started = snapshot.episodes_started[i];
@@ -155,8 +182,13 @@ impl VecEnv {
                 slot.episodes = started - 1;
                 let seed = slot.next_episode_seed();
                 slot.env.reset_in_place(seed);
-                for action in &snapshot.actions[i] {
-                    let t = slot.env.step_in_place(*action);
+                if snapshot.actions[i].len() % coalitions != 0 {
+                    return Err(format!(
+                        "environment {i}'s replayed actions do not divide among its {coalitions} coalitions: the snapshot is from another scene"
+                    ));
+                }
+                for step in snapshot.actions[i].chunks(coalitions) {
+                    let t = slot.env.step_all_in_place(step)[0];
                     if t.terminated || t.truncated {
                         return Err(format!(
                             "environment {i}'s replayed episode ended early: the snapshot is from another scene or build"
@@ -164,7 +196,7 @@ impl VecEnv {
                     }
                 }
                 slot.actions = snapshot.actions[i].clone();
-                out.copy_from_slice(slot.env.observation());
+                out.copy_from_slice(slot.env.observations());
                 Ok(())
             })
             .collect();
@@ -172,9 +204,9 @@ impl VecEnv {
         Ok(vec_env)
     }
 
-    /// Steps instance `i` with `actions[i]`, in parallel. A finished instance is reset at
-    /// once: its row of [`VecEnv::observations`] is the new episode's first observation and
-    /// [`VecEnv::final_observation`] holds the one that ended the old episode.
+    /// Steps agent `a` with `actions[a]`, in parallel. A finished instance is reset at
+    /// once: its rows of [`VecEnv::observations`] are the new episode's first observations
+    /// and [`VecEnv::final_observation`] holds the ones that ended the old episode.
     pub fn step(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
         self.step_repeated(actions, 1);
         self.transitions.clear();
@@ -183,31 +215,43 @@ impl VecEnv {
         &self.transitions
     }
 
-    /// Like [`VecEnv::step`], but each instance holds its action for up to `period` steps
+    /// Like [`VecEnv::step`], but each instance holds its actions for up to `period` steps
     /// (a decision period, as ML-Agents' DecisionRequester), stopping early when its
-    /// episode ends. The answer sums the rewards of the steps taken; its `info` is the last
-    /// step's.
+    /// episode ends. The answer, per agent, sums the rewards of the steps taken; its `info`
+    /// is the last step's.
     pub fn step_repeated(&mut self, actions: &[[f32; 3]], period: u32) -> &[(Transition, u32)] {
-        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
-        let obs_len = self.obs_len;
+        assert_eq!(actions.len(), self.agents(), "one action per agent");
+        let c = self.coalitions;
+        let row = self.obs_len * c;
         let period = period.max(1);
-        self.envs
+        let per_env: Vec<u32> = self
+            .envs
             .par_iter_mut()
-            .zip(self.obs.par_chunks_mut(obs_len))
-            .zip(actions.par_iter())
-            .map(|((slot, out), action)| slot.step_held(*action, period, out))
-            .collect_into_vec(&mut self.repeated);
+            .zip(self.obs.par_chunks_mut(row))
+            .zip(actions.par_chunks(c))
+            .map(|((slot, out), actions)| slot.step_held(actions, period, out))
+            .collect();
+        self.repeated.clear();
+        for (slot, taken) in self.envs.iter().zip(per_env) {
+            self.repeated
+                .extend(slot.env.transitions().iter().map(|t| (*t, taken)));
+        }
         &self.repeated
     }
 
-    /// The current observations, env-major.
+    /// The current observations, agent-major.
     pub fn observations(&self) -> &[f32] {
         &self.obs
     }
 
-    /// The observation that ended instance `i`'s episode in the last step, if one ended.
-    pub fn final_observation(&self, i: usize) -> Option<&[f32]> {
-        self.envs[i].final_obs.as_deref()
+    /// The observation that ended agent `a`'s episode in the last step, if one ended.
+    pub fn final_observation(&self, a: usize) -> Option<&[f32]> {
+        let (e, c) = (a / self.coalitions, a % self.coalitions);
+        let len = self.obs_len;
+        self.envs[e]
+            .final_obs
+            .as_deref()
+            .map(|obs| &obs[c * len..(c + 1) * len])
     }
 
     pub fn env(&self, i: usize) -> &Env {

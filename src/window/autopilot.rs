@@ -39,6 +39,10 @@ pub struct Autopilot {
     /// The policy decides every this many steps and holds its action between (as trained).
     decision_period: u32,
     since_decision: u32,
+    /// The last decision was taken at this step (the other coalitions decide with it).
+    decided_now: bool,
+    /// The other coalitions' actions (scenes with several coalitions).
+    others: Vec<[f32; 3]>,
 }
 
 impl Autopilot {
@@ -53,6 +57,8 @@ impl Autopilot {
             reward_scale: policy.trainer.config.reward_scale,
             decision_period: policy.trainer.config.decision_period.max(1),
             since_decision: 0,
+            decided_now: false,
+            others: Vec::new(),
             policy: Mutex::new(policy),
             action: [0.0; 3],
             value: 0.0,
@@ -65,7 +71,8 @@ impl Autopilot {
     /// The step's action: the pilot's while they touch a control, else the policy's
     /// (evaluated either way, so the HUD shows what it would do).
     pub fn decide(&mut self, obs: &[f32], pilot: Option<[f32; 3]>) -> [f32; 3] {
-        if self.since_decision == 0 {
+        self.decided_now = self.since_decision == 0;
+        if self.decided_now {
             let policy = self
                 .policy
                 .lock()
@@ -85,5 +92,19 @@ impl Autopilot {
                 self.action
             }
         }
+    }
+
+    /// The actions of the coalitions after the first, from their observations (`rows`,
+    /// `obs_len` each): the same policy, deciding when [`Autopilot::decide`] did.
+    pub fn decide_others(&mut self, rows: &[f32], obs_len: usize) -> Vec<[f32; 3]> {
+        let count = rows.len() / obs_len.max(1);
+        if self.decided_now || self.others.len() != count {
+            let policy = self
+                .policy
+                .lock()
+                .expect("the policy lock is never poisoned");
+            self.others = rows.chunks(obs_len).map(|obs| policy.action(obs)).collect();
+        }
+        self.others.clone()
     }
 }

@@ -2,7 +2,7 @@
 //! to zoom) or look straight down; `C` cycles between them.
 
 use crate::sim::SimScene;
-use crate::sim::coalition::Agv;
+use crate::sim::coalition::{Agv, CoalitionId};
 use bevy::input::mouse::{AccumulatedMouseMotion, AccumulatedMouseScroll};
 use bevy::prelude::*;
 
@@ -111,7 +111,7 @@ fn orbit_controls(
 fn place_camera(
     mode: Res<CameraMode>,
     scene: Res<SimScene>,
-    agv: Query<&Transform, (With<Agv>, Without<MainCamera>)>,
+    agv: Query<(&Transform, &CoalitionId), (With<Agv>, Without<MainCamera>)>,
     mut camera: Query<&mut Transform, With<MainCamera>>,
 ) {
     let Ok(mut camera) = camera.single_mut() else {
@@ -120,7 +120,11 @@ fn place_camera(
     let size = scene.room.size_x_m.max(scene.room.size_z_m);
     *camera = match *mode {
         CameraMode::Follow => {
-            let target = agv.single().map_or(Vec3::ZERO, |t| t.translation);
+            // The follow camera follows coalition 0, the one the pilot drives.
+            let target = agv
+                .iter()
+                .find(|(_, id)| id.0 == 0)
+                .map_or(Vec3::ZERO, |(t, _)| t.translation);
             // Behind and above, kept inside the walls so they never fill the view.
             let room = &scene.room;
             let mut eye = target + Vec3::new(0.0, 8.0, 10.0);

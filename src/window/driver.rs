@@ -1,14 +1,17 @@
 //! Steps the simulation from `FixedUpdate` at the scene's rate: with the pilot's action
 //! (drive and record modes), the demo's (replay mode) or a trained policy's (watch mode). It starts the next episode when
 //! one ends and handles pause (`P`), reset (`Backspace`) and single steps (`N`, paused).
+//! In a scene with several coalitions the pilot drives coalition 0; in watch mode the
+//! policy drives every other coalition (and coalition 0 while the pilot lets go), else the
+//! others stand still.
 
 use super::autopilot::Autopilot;
 use super::input::PilotInput;
 use super::recorder::Recorder;
 use super::replay::Replayer;
 use crate::rng::derive_seed;
-use crate::sim::episode::EpisodeState;
-use crate::sim::sensors::Observation;
+use crate::sim::episode::{Episodes, StepInfos};
+use crate::sim::sensors::{Observation, ObservationLayout};
 use crate::sim::{Control, SimCommand, SimStep};
 use bevy::prelude::*;
 
@@ -138,7 +141,7 @@ fn step_simulation(world: &mut World) {
         let replay_moves_on = world
             .get_resource::<Replayer>()
             .is_some_and(|r| r.starts_new_episode());
-        if session.reset_requested || world.resource::<EpisodeState>().done() || replay_moves_on {
+        if session.reset_requested || world.resource::<Episodes>()[0].done() || replay_moves_on {
             begin_episode(world);
             return;
         }
@@ -147,7 +150,9 @@ fn step_simulation(world: &mut World) {
             return;
         }
         world.resource_mut::<Session>().single_step = false;
-        let obs_now = world.resource::<Observation>().0.clone();
+        let obs_len = world.resource::<ObservationLayout>().len();
+        let obs_all = world.resource::<Observation>().0.clone();
+        let obs_now = obs_all[..obs_len].to_vec();
         let action = match world.get_resource_mut::<Replayer>() {
             Some(mut replay) => match replay.next_action(&obs_now) {
                 Some(action) => action,
@@ -166,14 +171,23 @@ fn step_simulation(world: &mut World) {
             },
         };
         let obs_before = world.get_resource::<Recorder>().map(|_| obs_now);
-        let step_before = world.resource::<EpisodeState>().step;
+        let step_before = world.resource::<Episodes>()[0].step;
         world.resource_mut::<Session>().last_action = action;
-        world.resource_mut::<Control>().action = action;
+        let others = match world.get_resource_mut::<Autopilot>() {
+            Some(mut autopilot) => autopilot.decide_others(&obs_all[obs_len..], obs_len),
+            None => Vec::new(),
+        };
+        {
+            let mut control = world.resource_mut::<Control>();
+            control.actions.clear();
+            control.actions.push(action);
+            control.actions.extend(others);
+        }
         *world.resource_mut::<SimCommand>() = SimCommand::Step;
         world.run_schedule(SimStep);
         if let Some(obs) = obs_before {
-            let info = *world.resource::<crate::sim::episode::StepInfo>();
-            let episode = *world.resource::<EpisodeState>();
+            let info = world.resource::<StepInfos>()[0];
+            let episode = world.resource::<Episodes>()[0];
             let mut recorder = world.resource_mut::<Recorder>();
             recorder.record(obs, step_before, action, info, episode);
             if recorder.finished() {

@@ -9,7 +9,7 @@ use super::live::LiveTraining;
 use super::recorder::Recorder;
 use super::replay::Replayer;
 use crate::sim::SimScene;
-use crate::sim::episode::{EpisodeState, StepInfo};
+use crate::sim::episode::{Episodes, StepInfos};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 
@@ -34,8 +34,8 @@ fn draw_hud(
     mut contexts: EguiContexts,
     scene: Res<SimScene>,
     session: Res<Session>,
-    episode: Res<EpisodeState>,
-    info: Res<StepInfo>,
+    episodes: Res<Episodes>,
+    infos: Res<StepInfos>,
     pilot: Res<PilotInput>,
     camera: Res<CameraMode>,
     recorder: Option<Res<Recorder>>,
@@ -44,6 +44,8 @@ fn draw_hud(
     live: Option<Res<LiveTraining>>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
+    let (episode, info) = (episodes[0], infos[0]);
+    let team_collected: u32 = episodes.iter().map(|e| e.targets_collected).sum();
     egui::Window::new("agvuav")
         .default_pos([8.0, 8.0])
         .resizable(false)
@@ -109,9 +111,12 @@ fn draw_hud(
             ui.label(format!(
                 "collisions {}   targets left {} / {}",
                 episode.collisions,
-                scene.targets.len() as u32 - episode.targets_collected,
+                (scene.targets.len() as u32).saturating_sub(team_collected),
                 scene.targets.len()
             ));
+            if episodes.len() > 1 {
+                coalition_table(ui, &episodes, &infos);
+            }
             egui::CollapsingHeader::new("last step")
                 .default_open(true)
                 .show(ui, |ui| {
@@ -148,4 +153,32 @@ fn draw_hud(
                 });
         });
     Ok(())
+}
+
+/// One row per coalition (scenes with several): its return, contacts, pick-ups and last
+/// reward. The figures above are coalition 0's, the one the pilot drives.
+fn coalition_table(ui: &mut egui::Ui, episodes: &Episodes, infos: &StepInfos) {
+    egui::CollapsingHeader::new("coalitions")
+        .default_open(true)
+        .show(ui, |ui| {
+            egui::Grid::new("coalitions").show(ui, |ui| {
+                for head in ["", "return", "collisions", "targets", "reward"] {
+                    ui.label(head);
+                }
+                ui.end_row();
+                for (i, (e, s)) in episodes.iter().zip(infos.iter()).enumerate() {
+                    let who = if i == 0 {
+                        "0 (pilot)".to_string()
+                    } else {
+                        i.to_string()
+                    };
+                    ui.label(who);
+                    ui.label(format!("{:.2}", e.episode_return));
+                    ui.label(e.collisions.to_string());
+                    ui.label(e.targets_collected.to_string());
+                    ui.label(format!("{:+.2}", s.reward));
+                    ui.end_row();
+                }
+            });
+        });
 }

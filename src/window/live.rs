@@ -1,10 +1,10 @@
 //! Train mode (`agvuav train` without `--no-render`): the trainer runs on its own thread
-//! and this window shows its env 0 as it goes, mirroring the coalition's transforms, the
+//! and this window shows its env 0 as it goes, mirroring every coalition's transforms, the
 //! targets and the episode into the window's world (whose own simulation does not step),
 //! with the progress line in the HUD. Closing the window stops the run with a checkpoint.
 
-use crate::sim::coalition::{Agv, Uav};
-use crate::sim::episode::{EpisodeState, StepInfo};
+use crate::sim::coalition::{Agv, CoalitionId, Uav};
+use crate::sim::episode::{Episodes, StepInfos};
 use crate::sim::targets::Cargo;
 use crate::train::SharedLiveView;
 use bevy::prelude::*;
@@ -27,11 +27,11 @@ pub fn plugin(app: &mut App) {
 
 fn mirror(
     mut live: ResMut<LiveTraining>,
-    mut agv: Query<&mut Transform, (With<Agv>, Without<Uav>, Without<Cargo>)>,
-    mut uav: Query<(&mut Transform, &mut Uav), (Without<Agv>, Without<Cargo>)>,
+    mut agv: Query<(&mut Transform, &CoalitionId), (With<Agv>, Without<Uav>, Without<Cargo>)>,
+    mut uav: Query<(&mut Transform, &mut Uav, &CoalitionId), (Without<Agv>, Without<Cargo>)>,
     mut cargo: Query<(&mut Transform, &mut Cargo), (Without<Agv>, Without<Uav>)>,
-    mut episode: ResMut<EpisodeState>,
-    mut info: ResMut<StepInfo>,
+    mut episodes: ResMut<Episodes>,
+    mut infos: ResMut<StepInfos>,
 ) {
     let Ok(shared) = live.view.lock() else {
         return;
@@ -47,12 +47,16 @@ fn mirror(
     let Some(view) = view else {
         return;
     };
-    for mut t in &mut agv {
-        *t = view.agv;
+    for (mut t, id) in &mut agv {
+        if let Some(c) = view.coalitions.get(id.0) {
+            *t = c.agv;
+        }
     }
-    for (mut t, mut u) in &mut uav {
-        *t = view.uav;
-        *u = view.uav_state;
+    for (mut t, mut u, id) in &mut uav {
+        if let Some(c) = view.coalitions.get(id.0) {
+            *t = c.uav;
+            *u = c.uav_state;
+        }
     }
     for (mut t, mut c) in &mut cargo {
         if let Some((center, collected)) = view.targets.get(c.index) {
@@ -62,8 +66,12 @@ fn mirror(
             }
         }
     }
-    *episode = view.episode;
-    *info = view.info;
+    for (i, c) in view.coalitions.iter().enumerate() {
+        if let (Some(e), Some(s)) = (episodes.0.get_mut(i), infos.0.get_mut(i)) {
+            *e = c.episode;
+            *s = c.info;
+        }
+    }
 }
 
 fn stop_on_exit(mut exits: MessageReader<AppExit>, live: Res<LiveTraining>) {

@@ -39,6 +39,7 @@ fn draw_rays(
             (Some(d), Some(RayTag::Rack)) => (d, Color::srgb(1.0, 0.55, 0.1)),
             (Some(d), Some(RayTag::Wall)) => (d, Color::WHITE),
             (Some(d), Some(RayTag::Target)) => (d, Color::srgb(1.0, 0.1, 0.9)),
+            (Some(d), Some(RayTag::Coalition)) => (d, Color::srgb(0.2, 0.9, 1.0)),
             (Some(d), None) => (d, Color::srgb(0.5, 0.5, 0.5)),
         };
         gizmos.line(ray.origin, ray.origin + ray.direction * length, color);

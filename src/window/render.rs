@@ -3,8 +3,8 @@
 //! are hidden.
 
 use crate::sim::SimScene;
-use crate::sim::arena::{Obstacle, RayTag, Solid};
-use crate::sim::coalition::{Agv, Uav};
+use crate::sim::arena::{RayTag, Solid};
+use crate::sim::coalition::{Agv, CoalitionId, Uav};
 use crate::sim::targets::Cargo;
 use bevy::light::GlobalAmbientLight;
 use bevy::prelude::*;
@@ -55,15 +55,17 @@ fn dress_solids(
             Has<Agv>,
             Has<Uav>,
             Option<&RayTag>,
-            Has<Obstacle>,
+            Option<&CoalitionId>,
         ),
         Added<Solid>,
     >,
 ) {
-    for (entity, solid, name, is_agv, is_uav, tag, _) in &solids {
+    for (entity, solid, name, is_agv, is_uav, tag, coalition) in &solids {
+        // Every coalition after the first in its own hue.
+        let hue = 67.0 * coalition.map_or(0, |c| c.0) as f32;
         let color = match (is_agv, is_uav, tag) {
-            (true, _, _) => AGV_COLOR,
-            (_, true, _) => UAV_COLOR,
+            (true, _, _) => AGV_COLOR.rotate_hue(hue),
+            (_, true, _) => UAV_COLOR.rotate_hue(hue),
             (_, _, Some(RayTag::Rack)) => RACK_COLOR,
             (_, _, Some(RayTag::Wall)) => WALL_COLOR,
             _ if name.as_str() == "floor" => FLOOR_COLOR,
