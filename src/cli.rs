@@ -1179,7 +1179,9 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
     let scene = load_scene(&args.scene)?;
     if scene.coalitions > 1 && (args.record.is_some() || args.replay.is_some()) {
         return Err(format!(
-            "error: scene {:?} has {} coalitions: demos hold one coalition's steps, so record              and replay them on a one-coalition scene (play and watch show every coalition)",
+            "error: scene {:?} has {} coalitions: record and replay drive one (the pilot, \
+             a demo's actions); record the planner on it with `agvuav expert`, or play and \
+             watch it",
             scene.name, scene.coalitions
         ));
     }

@@ -49,10 +49,20 @@ pub struct DemoHeader {
     /// file at period 5, enough for learning, not for `replay`, which repeats every step.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub decisions_only: bool,
+    /// Coalitions in the scene. With several, each demo episode is one coalition's steps:
+    /// episode `e·N + c` is coalition `c` in the run's episode `e` (learners take the
+    /// pairs; `replay`, which drives one coalition, refuses such a scene). Not written
+    /// when 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub coalitions: u32,
 }
 
 fn one() -> u32 {
     1
+}
+
+fn is_one(n: &u32) -> bool {
+    *n == 1
 }
 
 impl DemoHeader {
@@ -70,6 +80,7 @@ impl DemoHeader {
             source: source.to_string(),
             decision_period: 1,
             decisions_only: false,
+            coalitions: scene.coalitions,
         }
     }
 }

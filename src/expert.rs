@@ -573,15 +573,10 @@ pub fn run_expert(
     out: Option<&Path>,
     dagger: Option<Dagger>,
 ) -> std::io::Result<ExpertStats> {
-    if scene.coalitions > 1 {
-        return Err(std::io::Error::other(format!(
-            "scene {:?} has {} coalitions: demos hold one coalition's steps, so record them on a one-coalition scene (several coalitions train without demos: ppo, ppo-cma)",
-            scene.name, scene.coalitions
-        )));
-    }
     let period = run.decision_period.max(1);
     let mut env = Env::new(scene.clone());
-    let mut expert = Expert::new(scene.clone());
+    let coalitions = env.coalitions();
+    let mut team = Expert::team(scene.clone());
     let mut writer = match out {
         Some(path) => {
             let source = if dagger.is_some() {
@@ -592,7 +587,10 @@ pub fn run_expert(
             let mut header = DemoHeader::new(&scene, seed, source);
             header.decision_period = period;
             header.decisions_only = run.decisions_only;
-            Some(DemoWriter::create(path, &header)?)
+            Some(TeamWriter::new(
+                DemoWriter::create(path, &header)?,
+                coalitions,
+            ))
         }
         None => None,
     };
@@ -603,20 +601,21 @@ pub fn run_expert(
     };
     let (mut returns, mut lengths) = (0.0, 0.0);
     let mut need_reset = true;
-    let mut obs = Vec::new();
-    let mut action = [0.0; 3];
-    let mut label = [0.0; 3];
+    let mut obs: Vec<f32> = Vec::new();
+    let mut actions = vec![[0.0; 3]; coalitions];
+    let mut labels = vec![[0.0; 3]; coalitions];
     let mut noise_rng = Rng::new(derive_seed(seed, 0xda27));
     let mut beta_rng = Rng::new(derive_seed(seed, 0xda66));
     let done = |stats: &ExpertStats| match run.episodes {
         Some(n) => stats.finished_episodes + stats.cut_episodes >= n,
         None => stats.steps >= run.steps,
     };
+    let obs_len = env.layout().len();
     while !done(&stats) {
         if need_reset {
             let episode_seed = derive_seed(seed, stats.episodes);
             env.reset_in_place(episode_seed);
-            expert.begin_episode(&mut env);
+            Expert::begin_team(&mut team, &mut env);
             if let Some(w) = writer.as_mut() {
                 w.begin_episode(stats.episodes, episode_seed)?;
             }
@@ -624,21 +623,25 @@ pub fn run_expert(
             need_reset = false;
         }
         obs.clear();
-        obs.extend_from_slice(env.observation());
+        obs.extend_from_slice(env.observations());
         let step_in_episode = env.episode().step;
         if step_in_episode.is_multiple_of(period) {
-            label = expert.act(&mut env);
-            action = match dagger {
-                Some(d) if beta_rng.range_f32(0.0, 1.0) >= d.beta => d.policy.action(&obs),
-                _ => label,
-            };
-            if run.noise > 0.0 {
-                for a in &mut action {
-                    *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
+            labels = Expert::act_team(&mut team, &mut env);
+            for (c, action) in actions.iter_mut().enumerate() {
+                let own = &obs[c * obs_len..(c + 1) * obs_len];
+                *action = match dagger {
+                    Some(d) if beta_rng.range_f32(0.0, 1.0) >= d.beta => d.policy.action(own),
+                    _ => labels[c],
+                };
+                if run.noise > 0.0 {
+                    for a in action.iter_mut() {
+                        *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
+                    }
                 }
             }
         }
-        let t = env.step_in_place(action);
+        let transitions = env.step_all_in_place(&actions).to_vec();
+        let t = transitions[0];
         let cut = !(t.terminated || t.truncated)
             && run
                 .max_episode_steps
@@ -649,39 +652,120 @@ pub fn run_expert(
             || t.truncated
             || cut;
         if let Some(w) = writer.as_mut().filter(|_| kept) {
-            w.step(&DemoStep {
-                episode: stats.episodes - 1,
-                step: step_in_episode,
-                obs: obs.clone(),
-                action,
-                reward: t.reward,
-                terms: t.info,
-                terminated: t.terminated,
-                truncated: t.truncated,
-                label: (run.noise > 0.0 || dagger.is_some()).then_some(label),
-            })?;
+            for (c, t) in transitions.iter().enumerate() {
+                w.step(
+                    c,
+                    DemoStep {
+                        episode: 0,
+                        step: step_in_episode,
+                        obs: obs[c * obs_len..(c + 1) * obs_len].to_vec(),
+                        action: actions[c],
+                        reward: t.reward,
+                        terms: t.info,
+                        terminated: t.terminated,
+                        truncated: t.truncated,
+                        label: (run.noise > 0.0 || dagger.is_some()).then_some(labels[c]),
+                    },
+                )?;
+            }
         }
         stats.steps += 1;
-        stats.collisions += u64::from(t.info.new_collisions);
+        stats.collisions += transitions
+            .iter()
+            .map(|t| u64::from(t.info.new_collisions))
+            .sum::<u64>();
         if t.terminated || t.truncated {
             stats.finished_episodes += 1;
             stats.completed_episodes += u64::from(t.terminated);
-            returns += t.episode.episode_return;
+            // With several coalitions, the team's return (as `eval` reports it).
+            returns += transitions
+                .iter()
+                .map(|t| t.episode.episode_return)
+                .sum::<f64>();
             lengths += f64::from(t.episode.step);
             need_reset = true;
         } else if cut {
             stats.cut_episodes += 1;
             need_reset = true;
         }
+        if need_reset && let Some(w) = writer.as_mut() {
+            w.end_episode()?;
+        }
     }
-    if let Some(mut w) = writer {
-        w.flush()?;
+    if let Some(w) = writer {
+        w.finish()?;
     }
     if stats.finished_episodes > 0 {
         stats.mean_episode_return = returns / stats.finished_episodes as f64;
         stats.mean_episode_steps = lengths / stats.finished_episodes as f64;
     }
     Ok(stats)
+}
+
+/// Writes the steps of every coalition into one demo: with one coalition each step as it
+/// comes (a killed run keeps every step written); with several, each episode's steps
+/// gathered per coalition and written at its end as episodes `e·N + c`, one after another.
+struct TeamWriter {
+    writer: DemoWriter,
+    coalitions: usize,
+    /// The run's episode under way and its seed.
+    episode: (u64, u64),
+    /// Several coalitions: each one's steps of the episode under way.
+    pending: Vec<Vec<DemoStep>>,
+}
+
+impl TeamWriter {
+    fn new(writer: DemoWriter, coalitions: usize) -> Self {
+        TeamWriter {
+            writer,
+            coalitions,
+            episode: (0, 0),
+            pending: vec![Vec::new(); coalitions],
+        }
+    }
+
+    fn begin_episode(&mut self, index: u64, seed: u64) -> std::io::Result<()> {
+        self.episode = (index, seed);
+        if self.coalitions == 1 {
+            self.writer.begin_episode(index, seed)?;
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, coalition: usize, mut step: DemoStep) -> std::io::Result<()> {
+        let n = self.coalitions as u64;
+        step.episode = self.episode.0 * n + coalition as u64;
+        if self.coalitions == 1 {
+            return self.writer.step(&step);
+        }
+        self.pending[coalition].push(step);
+        Ok(())
+    }
+
+    /// Several coalitions: writes the episode's gathered steps.
+    fn end_episode(&mut self) -> std::io::Result<()> {
+        if self.coalitions == 1 {
+            return Ok(());
+        }
+        let n = self.coalitions as u64;
+        let (index, seed) = self.episode;
+        for (c, steps) in self.pending.iter_mut().enumerate() {
+            if steps.is_empty() {
+                continue;
+            }
+            self.writer.begin_episode(index * n + c as u64, seed)?;
+            for step in steps.drain(..) {
+                self.writer.step(&step)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes what is pending (a run that stopped inside an episode) and flushes.
+    fn finish(mut self) -> std::io::Result<()> {
+        self.end_episode()?;
+        self.writer.flush()
+    }
 }
 
 #[cfg(test)]

@@ -1405,3 +1405,58 @@ fn a_scene_with_no_or_too_many_coalitions_is_refused_at_its_line() {
         );
     }
 }
+
+/// The planner drives both coalitions of a scene and the demo holds each coalition's
+/// episode on its own (episode `e·2 + c`), each step seen from that coalition: what a
+/// learner takes are both coalitions' pairs.
+#[test]
+fn the_expert_records_every_coalition_as_an_episode_of_its_own() {
+    let s = Arc::new(
+        Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/small-2x.ron"))
+            .unwrap(),
+    );
+    let path = temp("team.ron");
+    let run = ExpertRun {
+        steps: 0,
+        episodes: Some(2),
+        decision_period: 5,
+        noise: 0.2,
+        max_episode_steps: None,
+        decisions_only: true,
+    };
+    let stats = run_expert(s.clone(), run, 6, Some(&path), None).unwrap();
+    assert_eq!((stats.finished_episodes, stats.completed_episodes), (2, 2));
+    let demo = Demo::load(&path).unwrap();
+    assert_eq!(demo.header.coalitions, 2);
+    let indices: Vec<u64> = demo.episodes.iter().map(|e| e.0).collect();
+    assert_eq!(indices, [0, 1, 2, 3]);
+    assert_eq!(
+        demo.episodes[0].1, demo.episodes[1].1,
+        "one run episode, one seed"
+    );
+    // Each coalition's first step is what that coalition observed at the episode's start.
+    let mut env = Env::new(s.clone());
+    for (index, seed) in &demo.episodes {
+        env.reset(*seed);
+        let first = demo.steps.iter().find(|st| st.episode == *index).unwrap();
+        assert_eq!(first.step, 0);
+        // The file keeps 4 decimals.
+        let seen = env.observation_of((*index % 2) as usize);
+        let gap = first
+            .obs
+            .iter()
+            .zip(seen)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
+        assert!(gap <= 1e-4, "episode {index}: {gap}");
+    }
+    // Both coalitions end with the team: their last steps terminate together.
+    for pair in demo.episodes.chunks(2) {
+        let last = |i: u64| demo.steps.iter().rfind(|st| st.episode == i).unwrap();
+        let (a, b) = (last(pair[0].0), last(pair[1].0));
+        assert!(a.terminated && b.terminated && a.step == b.step);
+    }
+    let expert = agvuav::train::load_expert(&path, &ObsLayout::for_scene(&s)).unwrap();
+    let decisions = demo.steps.iter().filter(|st| st.step % 5 == 0).count();
+    assert_eq!(expert.actions.len(), 3 * decisions);
+}
