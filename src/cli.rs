@@ -1177,6 +1177,14 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
     use crate::window::camera::CameraChoice;
     use crate::window::{ModeOptions, WindowOptions};
     let scene = load_scene(&args.scene)?;
+    if scene.coalitions > 1 && (args.record.is_some() || args.replay.is_some()) {
+        return Err(format!(
+            "error: scene {:?} has {} coalitions: record and replay drive one (the pilot, \
+             a demo's actions); record the planner on it with `agvuav expert`, or play and \
+             watch it",
+            scene.name, scene.coalitions
+        ));
+    }
     let mode = match (args.record, args.replay, args.watch, args.live) {
         (Some((out, steps)), ..) => ModeOptions::Record { out, steps },
         (None, Some((demo, speed)), ..) => ModeOptions::Replay {

@@ -572,7 +572,7 @@ fn bad_configs_and_missing_demos_are_refused_with_a_reason() {
 #[test]
 fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
     let mut seen = 0;
-    for folder in ["configs/small", "configs/warehouse"] {
+    for folder in ["configs/small", "configs/warehouse", "configs/warehouse-2x"] {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
@@ -1667,4 +1667,66 @@ fn a_disk_that_fills_during_a_checkpoint_write_ends_the_run_with_a_sentence_and_
         &["--seed", "3", "--resume", "--steps", "8192"],
     );
     assert!(resumed["env_steps"].as_u64().unwrap() >= 8192, "{resumed}");
+}
+
+/// Two coalitions on the small room: 4 envs hold 8 agents that one policy drives
+/// (parameter sharing); a run stopped and resumed equals an uninterrupted one (the env
+/// snapshot holds both coalitions' actions); `eval` drives both and reports the team.
+#[test]
+fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
+    let scene = "tests/fixtures/small-2x.ron";
+    let run = |out: &Path, steps: &str, resume: bool| {
+        let mut args = vec![
+            "train",
+            "--algo",
+            "ppo-cma",
+            "--scene",
+            scene,
+            "--config",
+            "configs/ci/ppo-cma.ron",
+            "--no-render",
+            "--json",
+            "--steps",
+            steps,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        json(&ok(&args))
+    };
+    let (whole, split) = (temp("2x-whole"), temp("2x-split"));
+    let done = run(&whole, "3840", false);
+    assert_eq!(done["iterations"], 3);
+    run(&split, "2560", false);
+    run(&split, "3840", true);
+    assert_eq!(progress(&whole), progress(&split));
+    // 256 samples an iteration over 8 agents: 32 decisions of 5 steps each, per agent.
+    let first: serde_json::Value =
+        serde_json::from_str(progress(&whole).lines().next().unwrap()).unwrap();
+    assert_eq!(first["env_steps"], 256 * 5);
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        whole.to_str().unwrap(),
+        "--scene",
+        scene,
+        "--episodes",
+        "2",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "small-2x");
+    assert_eq!(report["episodes"], 2);
+    // The planner splits the targets between the two coalitions and finishes.
+    let planner = json(&ok(&[
+        "eval",
+        "--planner",
+        "--scene",
+        scene,
+        "--episodes",
+        "3",
+        "--json",
+    ]));
+    assert_eq!(planner["completion_rate"], 1.0, "{planner}");
 }
