@@ -131,6 +131,12 @@ def test_bad_arguments_raise_clear_python_exceptions(tmp_path):
         agvuav.Env("small", decision_period=0)
     with pytest.raises(ValueError, match="render_mode"):
         agvuav.Env("small", render_mode="human")
+    # The envs are single-agent: a scene with two coalitions is refused, saying why.
+    two = str(REPO / "scenes/warehouse-2x.ron")
+    with pytest.raises(ValueError, match="2 coalitions"):
+        agvuav.Env(two)
+    with pytest.raises(ValueError, match="2 coalitions"):
+        agvuav.VectorEnv(two, num_envs=2)
     env = agvuav.Env("small")
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(3, np.float32))

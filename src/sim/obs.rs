@@ -49,7 +49,9 @@ impl ObsLayout {
     /// 5. the episode's progress towards its step limit.
     ///
     /// With several coalitions every coalition observes this layout from its own place,
-    /// and the rays' one-hot has a fourth tag, `coalition` (another coalition's AGV or UAV).
+    /// the rays' one-hot has a fourth tag, `coalition` (another coalition's AGV or UAV), and
+    /// before the progress come the other coalitions' AGV offsets (`coalition/+k/dx`, `dz`:
+    /// coalition `(i + k) mod N` minus one's own, over the floor size).
     pub fn for_scene(scene: &Scene) -> Self {
         let mut entries = Vec::new();
         let mut push =
@@ -80,6 +82,12 @@ impl ObsLayout {
                 push(format!("target/{}/{axis}", target.name), -1.0, 1.0);
             }
             push(format!("target/{}/collected", target.name), 0.0, 1.0);
+        }
+        // The other coalitions, nearest index first after one's own (k = 1 is the next).
+        for k in 1..scene.coalition_count() {
+            for axis in ["dx", "dz"] {
+                push(format!("coalition/+{k}/{axis}"), -1.0, 1.0);
+            }
         }
         push("episode/progress".into(), 0.0, 1.0);
         ObsLayout {

@@ -101,6 +101,10 @@ fn sense(
     if let Some(readings) = readings.as_mut() {
         readings.0.clear();
     }
+    let agvs: Vec<Vec3> = coalitions
+        .iter()
+        .map(|c| agv.get(c.agv).map_or(Vec3::ZERO, |(t, _)| t.translation))
+        .collect();
     for (i, coalition) in coalitions.iter().enumerate() {
         let (Ok((agv_transform, velocity)), Ok(uav)) =
             (agv.get(coalition.agv), uav.get(coalition.uav))
@@ -120,6 +124,7 @@ fn sense(
         };
         sight.cast_rays(&fans, coalition, &at, obs, readings.as_deref_mut());
         write_state(&scene, &at, &targets, obs);
+        write_others(&scene, i, &agvs, obs);
         let step = episodes[i].step;
         obs.push((step as f32 / scene.episode.max_steps as f32).clamp(0.0, 1.0));
     }
@@ -235,4 +240,14 @@ fn write_state(
         };
     }
     obs.extend(per_target.into_iter().flatten());
+}
+
+/// The other coalitions' AGVs relative to coalition `i`'s, `(i + k) mod N` for k = 1…N−1.
+fn write_others(scene: &Scene, i: usize, agvs: &[Vec3], obs: &mut Vec<f32>) {
+    let n = agvs.len();
+    for k in 1..n {
+        let d = agvs[(i + k) % n] - agvs[i];
+        obs.push((d.x / scene.room.size_x_m).clamp(-1.0, 1.0));
+        obs.push((d.z / scene.room.size_z_m).clamp(-1.0, 1.0));
+    }
 }
