@@ -1186,9 +1186,14 @@ fn a_one_coalition_scene_is_the_paper_scene_to_the_byte() {
     assert_eq!(layout.names()[3], "agv/ray/00/coalition");
     let rays = two.sensors.agv_rays
         + two.sensors.uav_azimuths * two.sensors.uav_elevations_deg.len() as u32;
+    // A fourth tag per ray, and the other coalition's offset before the progress.
     assert_eq!(
         layout.len(),
-        ObsLayout::for_scene(&scene("warehouse.ron")).len() + rays as usize
+        ObsLayout::for_scene(&scene("warehouse.ron")).len() + rays as usize + 2
+    );
+    assert_eq!(
+        &layout.names()[layout.len() - 3..],
+        ["coalition/+1/dx", "coalition/+1/dz", "episode/progress"]
     );
     let mut env = Env::new(Arc::new(two));
     env.reset(3);
