@@ -22,12 +22,17 @@ fn scene(name: &str) -> Scene {
 /// The small room with the AGV and the targets at fixed places.
 fn fixed_small(agv: (f32, f32), targets: &[(f32, f32)]) -> Scene {
     let mut s = scene("small.ron");
+    place(&mut s, agv, targets);
+    agvuav::scene::validate(&s, "").unwrap_or_else(|(_, e)| panic!("{e}"));
+    s
+}
+
+/// Fixes the AGV's start and the targets' places in `s`.
+fn place(s: &mut Scene, agv: (f32, f32), targets: &[(f32, f32)]) {
     s.spawn.agv = Placement::Fixed(agv.0, agv.1);
     for (t, xz) in s.targets.iter_mut().zip(targets) {
         t.placement = Placement::Fixed(xz.0, xz.1);
     }
-    agvuav::scene::validate(&s, "").unwrap_or_else(|(_, e)| panic!("{e}"));
-    s
 }
 
 /// Drives the AGV towards `goal` (X, Z) with a PD law and the UAV towards `lift` metres.
@@ -1142,10 +1147,7 @@ fn open_floor(n: u32, agv: (f32, f32), targets: &[(f32, f32)]) -> Scene {
     let mut s = scene("small.ron");
     s.racks.clear();
     s.coalitions = n;
-    s.spawn.agv = Placement::Fixed(agv.0, agv.1);
-    for (t, xz) in s.targets.iter_mut().zip(targets) {
-        t.placement = Placement::Fixed(xz.0, xz.1);
-    }
+    place(&mut s, agv, targets);
     agvuav::scene::validate(&s, "").unwrap_or_else(|(_, e)| panic!("{e}"));
     s
 }

@@ -119,6 +119,8 @@ pub struct Env {
     layout: ObsLayout,
     coalitions: Vec<Coalition>,
     transitions: Vec<Transition>,
+    /// [`Env::step_held_all`]'s per-coalition sums, kept to reuse the allocation.
+    held_rewards: Vec<f32>,
     steps_since_tick_check: u64,
 }
 
@@ -147,6 +149,7 @@ impl Env {
             scene,
             layout,
             transitions: Vec::with_capacity(coalitions.len()),
+            held_rewards: Vec::with_capacity(coalitions.len()),
             coalitions,
             steps_since_tick_check: 0,
         }
@@ -255,7 +258,9 @@ impl Env {
     /// transitions (each with its summed reward) are in [`Env::transitions`].
     pub fn step_held_all(&mut self, actions: &[[f32; 3]], period: u32) -> u32 {
         let period = period.max(1);
-        let mut rewards = vec![0.0f32; self.coalitions.len()];
+        let mut rewards = std::mem::take(&mut self.held_rewards);
+        rewards.clear();
+        rewards.resize(self.coalitions.len(), 0.0);
         let mut taken = 0;
         loop {
             let last = taken + 1 >= period;
@@ -279,9 +284,10 @@ impl Env {
                 break;
             }
         }
-        for (t, reward) in self.transitions.iter_mut().zip(rewards) {
-            t.reward = reward;
+        for (t, reward) in self.transitions.iter_mut().zip(&rewards) {
+            t.reward = *reward;
         }
+        self.held_rewards = rewards;
         taken
     }
 

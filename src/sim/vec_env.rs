@@ -26,6 +26,8 @@ pub struct VecEnv {
     obs: Vec<f32>,
     transitions: Vec<Transition>,
     repeated: Vec<(Transition, u32)>,
+    /// Steps each instance took in the last [`VecEnv::step_repeated`].
+    taken: Vec<u32>,
 }
 
 struct Slot {
@@ -100,6 +102,7 @@ impl VecEnv {
             obs: vec![0.0; n * coalitions * obs_len],
             transitions: Vec::with_capacity(n * coalitions),
             repeated: Vec::with_capacity(n * coalitions),
+            taken: Vec::with_capacity(n),
         }
     }
 
@@ -224,15 +227,14 @@ impl VecEnv {
         let c = self.coalitions;
         let row = self.obs_len * c;
         let period = period.max(1);
-        let per_env: Vec<u32> = self
-            .envs
+        self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
             .zip(actions.par_chunks(c))
             .map(|((slot, out), actions)| slot.step_held(actions, period, out))
-            .collect();
+            .collect_into_vec(&mut self.taken);
         self.repeated.clear();
-        for (slot, taken) in self.envs.iter().zip(per_env) {
+        for (slot, &taken) in self.envs.iter().zip(&self.taken) {
             self.repeated
                 .extend(slot.env.transitions().iter().map(|t| (*t, taken)));
         }
