@@ -62,7 +62,7 @@ pub fn bench_env(scene: Arc<Scene>, envs: usize, period: u32, seconds: f64) -> E
 
 /// Steps per second of `env` alone under random actions drawn from `seed`.
 fn single_env(env: &mut Env, seed: u64, budget: Duration) -> f64 {
-    let mut actions = PolicyActions::new(Policy::Random, seed);
+    let mut actions = PolicyActions::new(Policy::Random, seed, env.scene());
     env.reset_in_place(seed);
     let (mut steps, mut episode) = (0u64, 0u64);
     let start = Instant::now();
@@ -82,10 +82,10 @@ fn single_env(env: &mut Env, seed: u64, budget: Duration) -> f64 {
 /// Steps per second of a [`VecEnv`] of `envs` on the current rayon pool: `bench env`'s
 /// `vectorized_steps_per_s` (the Python bindings' benchmark calls it in its own process).
 pub fn vectorized_rate(scene: &Arc<Scene>, envs: usize, period: u32, budget: Duration) -> f64 {
-    let mut actions = PolicyActions::new(Policy::Random, 1);
+    let mut actions = PolicyActions::new(Policy::Random, 1, scene);
     let mut vec_env = VecEnv::new(scene.clone(), envs, 2);
     vec_env.reset();
-    let mut batch = vec![[0.0f32; 3]; envs];
+    let mut batch = vec![crate::sim::NO_ACTION; envs];
     // The loop runs on a rayon worker, as a trainer's does: each step's fork-join then
     // takes the pool's fast path instead of waking it from outside.
     rayon::scope(|_| {

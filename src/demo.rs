@@ -7,7 +7,7 @@
 use crate::scene::Scene;
 use crate::sim::episode::StepInfo;
 use crate::sim::obs::{OBS_LAYOUT_VERSION, ObsLayout};
-use crate::sim::{ACTION_LEN, ACTION_NAMES};
+use crate::sim::{ACTION_MAX, Action};
 use serde::{Deserialize, Serialize};
 use std::fmt::{self, Write as _};
 use std::fs::File;
@@ -72,9 +72,9 @@ impl DemoHeader {
             scene: scene.name.clone(),
             scene_hash: scene.content_hash(),
             layout: ObsLayout::for_scene(scene),
-            action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
-            action_low: vec![-1.0; ACTION_LEN],
-            action_high: vec![1.0; ACTION_LEN],
+            action_names: scene.action_names().iter().map(|s| s.to_string()).collect(),
+            action_low: vec![-1.0; scene.action_len()],
+            action_high: vec![1.0; scene.action_len()],
             seed,
             date: utc_now_iso8601(),
             source: source.to_string(),
@@ -108,22 +108,106 @@ pub struct DemoStep {
     pub step: u32,
     /// The observation the action was chosen on.
     pub obs: Vec<f32>,
-    /// The action executed (what replay repeats).
-    pub action: [f32; ACTION_LEN],
+    /// The action executed (what replay repeats). Written as a tuple of 3 entries when its
+    /// last two (a `Free` scene's horizontal UAV entries) are zero, else of 5.
+    #[serde(with = "action_tuple")]
+    pub action: Action,
     pub reward: f32,
     pub terms: StepInfo,
     pub terminated: bool,
     pub truncated: bool,
     /// The driver's own choice when the executed action was perturbed (the planner's
     /// noise injection, DART): learners imitate this label. `None`: the action itself.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub label: Option<[f32; ACTION_LEN]>,
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        with = "action_tuple::option"
+    )]
+    pub label: Option<Action>,
 }
 
 impl DemoStep {
     /// The action to imitate: the label when there is one, else the executed action.
-    pub fn imitated_action(&self) -> [f32; ACTION_LEN] {
+    pub fn imitated_action(&self) -> Action {
         self.label.unwrap_or(self.action)
+    }
+}
+
+/// Actions in demo files: a tuple of the first 3 entries when the last two are (positive)
+/// zeros, which every tethered scene's are, so those files read and write as before; else
+/// all 5. Reading takes 3 to 5 entries, the missing ones 0.
+mod action_tuple {
+    use super::{ACTION_MAX, Action};
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::ser::SerializeTuple;
+    use serde::{Deserializer, Serializer};
+
+    fn written_len(action: &Action) -> usize {
+        if action[3..].iter().all(|v| v.to_bits() == 0) {
+            3
+        } else {
+            ACTION_MAX
+        }
+    }
+
+    pub fn serialize<S: Serializer>(action: &Action, serializer: S) -> Result<S::Ok, S::Error> {
+        let len = written_len(action);
+        let mut tuple = serializer.serialize_tuple(len)?;
+        for v in &action[..len] {
+            tuple.serialize_element(v)?;
+        }
+        tuple.end()
+    }
+
+    struct ActionVisitor;
+
+    impl<'de> Visitor<'de> for ActionVisitor {
+        type Value = Action;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "an action of 3 to {ACTION_MAX} numbers")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Action, A::Error> {
+            let mut action = [0.0; ACTION_MAX];
+            let mut len = 0;
+            while let Some(v) = seq.next_element::<f32>()? {
+                if len == ACTION_MAX {
+                    return Err(A::Error::invalid_length(len + 1, &self));
+                }
+                action[len] = v;
+                len += 1;
+            }
+            if len < 3 {
+                return Err(A::Error::invalid_length(len, &self));
+            }
+            Ok(action)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Action, D::Error> {
+        deserializer.deserialize_tuple(ACTION_MAX, ActionVisitor)
+    }
+
+    pub mod option {
+        use super::Action;
+        use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+        #[derive(Serialize, Deserialize)]
+        struct Wrapped(#[serde(with = "super")] Action);
+
+        pub fn serialize<S: Serializer>(
+            action: &Option<Action>,
+            serializer: S,
+        ) -> Result<S::Ok, S::Error> {
+            action.map(Wrapped).serialize(serializer)
+        }
+
+        pub fn deserialize<'de, D: Deserializer<'de>>(
+            deserializer: D,
+        ) -> Result<Option<Action>, D::Error> {
+            Ok(Option::<Wrapped>::deserialize(deserializer)?.map(|w| w.0))
+        }
     }
 }
 

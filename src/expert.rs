@@ -7,7 +7,8 @@ use crate::demo::{DemoHeader, DemoStep, DemoWriter};
 use crate::learn::updates::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
-use crate::sim::env::Env;
+use crate::sim::env::{CoalitionState, Env, TargetView};
+use crate::sim::{Action, NO_ACTION};
 use crate::train::LoadedPolicy;
 use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
@@ -43,6 +44,16 @@ const REPLAN_M: f32 = 1.0;
 /// Below a target: close enough to lift, metres and m/s.
 const SETTLE_M: f32 = 0.15;
 const SETTLE_MPS: f32 = 0.15;
+/// Free flight: cruise speed as a share of the UAV's limit.
+const FLY_SHARE: f32 = 0.9;
+/// Free flight: airborne time a flight costs beyond its legs (take-off, docking), seconds;
+/// it keeps the planner from flights that save less than that.
+const FLIGHT_OVERHEAD_S: f32 = 1.5;
+/// Free flight: the UAV starts across once its lift is this close to its flight level, m.
+const TAKEOFF_MARGIN_M: f32 = 0.2;
+/// Free flight: above the AGV within this distance and slower than this, it lands (m, m/s).
+const LAND_ALIGN_M: f32 = 0.08;
+const LAND_ALIGN_MPS: f32 = 0.1;
 
 /// The floor as free cells with their clearance.
 #[derive(Clone, Debug)]
@@ -55,14 +66,27 @@ pub struct FloorGrid {
 }
 
 impl FloorGrid {
+    /// The AGV's grid: every rack blocks.
     pub fn new(scene: &Scene) -> Self {
+        let half = Vec2::new(scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]);
+        Self::for_footprint(scene, half, 0.0)
+    }
+
+    /// The free UAV's grid at a flight level whose box bottom is `bottom_m` above the
+    /// floor: only racks reaching above that level (less the hard clearance) block.
+    pub fn at_altitude(scene: &Scene, bottom_m: f32) -> Self {
+        let half = Vec2::new(scene.uav.half_extents_m[0], scene.uav.half_extents_m[2]);
+        Self::for_footprint(scene, half, bottom_m - HARD_CLEARANCE_M)
+    }
+
+    /// Cells for a footprint of half size `half`, among the racks taller than `above_m`.
+    fn for_footprint(scene: &Scene, half: Vec2, above_m: f32) -> Self {
         let (sx, sz) = (scene.room.size_x_m, scene.room.size_z_m);
         let (nx, nz) = (
             (sx / CELL_M).floor() as usize,
             (sz / CELL_M).floor() as usize,
         );
         let origin = Vec2::new(-sx / 2.0, -sz / 2.0);
-        let half = Vec2::new(scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]);
         let mut clearance = vec![0.0; nx * nz];
         for j in 0..nz {
             for i in 0..nx {
@@ -71,6 +95,7 @@ impl FloorGrid {
                 let to_racks = scene
                     .racks
                     .iter()
+                    .filter(|r| r.size_m[1] > above_m)
                     .map(|r| {
                         let rc = Vec2::new(r.center_m.0, r.center_m.1);
                         let rh = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0;
@@ -148,33 +173,7 @@ impl FloorGrid {
                 return Some((path, best[index(goal)]));
             }
             let g = best[index(cell)];
-            for (di, dj) in [
-                (-1, 0),
-                (1, 0),
-                (0, -1),
-                (0, 1),
-                (-1, -1),
-                (-1, 1),
-                (1, -1),
-                (1, 1),
-            ] {
-                let (ni, nj) = (cell.0 as i64 + di, cell.1 as i64 + dj);
-                if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
-                    continue;
-                }
-                let next = (ni as usize, nj as usize);
-                let diagonal = di != 0 && dj != 0;
-                let cuts_corner =
-                    diagonal && !(self.free((next.0, cell.1)) && self.free((cell.0, next.1)));
-                // The start and goal cells may sit in the soft margin; never in a rack.
-                if !(self.free(next) || next == goal) || cuts_corner {
-                    continue;
-                }
-                let step = if diagonal {
-                    std::f32::consts::SQRT_2
-                } else {
-                    1.0
-                } * CELL_M;
+            for (next, step) in self.steps(cell, goal) {
                 let cost = g + step * self.cost(next);
                 if cost < best[index(next)] {
                     best[index(next)] = cost;
@@ -187,6 +186,82 @@ impl FloorGrid {
             }
         }
         None
+    }
+
+    /// The cells one move from `cell`, 8-connected without cutting corners, with the
+    /// move's length; the cell `goal` may sit in the soft margin, never in a rack.
+    fn steps(
+        &self,
+        cell: (usize, usize),
+        goal: (usize, usize),
+    ) -> impl Iterator<Item = ((usize, usize), f32)> + '_ {
+        const MOVES: [(i64, i64); 8] = [
+            (-1, 0),
+            (1, 0),
+            (0, -1),
+            (0, 1),
+            (-1, -1),
+            (-1, 1),
+            (1, -1),
+            (1, 1),
+        ];
+        MOVES.into_iter().filter_map(move |(di, dj)| {
+            let (ni, nj) = (cell.0 as i64 + di, cell.1 as i64 + dj);
+            if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
+                return None;
+            }
+            let next = (ni as usize, nj as usize);
+            let diagonal = di != 0 && dj != 0;
+            let cuts_corner =
+                diagonal && !(self.free((next.0, cell.1)) && self.free((cell.0, next.1)));
+            if !(self.free(next) || next == goal) || cuts_corner {
+                return None;
+            }
+            let step = if diagonal {
+                std::f32::consts::SQRT_2
+            } else {
+                1.0
+            } * CELL_M;
+            Some((next, step))
+        })
+    }
+
+    /// The cost (as [`FloorGrid::plan`] counts it) of the cheapest path from every cell to
+    /// `to`, at most `limit` (cells beyond it stay infinite): a Dijkstra from `to`.
+    pub fn costs_to(&self, to: Vec2, limit: f32) -> Vec<f32> {
+        let start = self.cell_of(to);
+        let index = |c: (usize, usize)| c.1 * self.nx + c.0;
+        let mut best = vec![f32::INFINITY; self.nx * self.nz];
+        let mut open = BinaryHeap::new();
+        best[index(start)] = 0.0;
+        open.push(Open {
+            f: 0.0,
+            cell: start,
+        });
+        while let Some(Open { f, cell }) = open.pop() {
+            if f > best[index(cell)] {
+                continue;
+            }
+            for (next, step) in self.steps(cell, start) {
+                // Moves are symmetric but for the cost of the cell entered: charge the
+                // cell left, as the path from `next` towards `to` does.
+                let cost = f + step * self.cost(cell);
+                if cost <= limit && cost < best[index(next)] {
+                    best[index(next)] = cost;
+                    open.push(Open {
+                        f: cost,
+                        cell: next,
+                    });
+                }
+            }
+        }
+        best
+    }
+
+    /// [`FloorGrid::costs_to`]'s entry for the cell holding `p`.
+    fn cost_at(&self, costs: &[f32], p: Vec2) -> f32 {
+        let (i, j) = self.cell_of(p);
+        costs[j * self.nx + i]
     }
 }
 
@@ -225,6 +300,31 @@ pub struct Expert {
     order: Vec<usize>,
     path: Vec<Vec2>,
     path_target: Option<usize>,
+    /// In a `Free` scene: the free UAV's grid per flight level (its box's bottom, metres).
+    flight_grids: Vec<(f32, FloorGrid)>,
+    /// In a `Free` scene: the flight planned or under way for the current target.
+    flight: Option<FlightPlan>,
+}
+
+/// A flight leg: the AGV waits at `staging`, the UAV flies `path` to the target at its
+/// height and back, then lands on the AGV.
+#[derive(Clone, Debug)]
+struct FlightPlan {
+    target: usize,
+    staging: Vec2,
+    /// The UAV's A* path at its flight level, from the staging point to the target.
+    path: Vec<Vec2>,
+    /// The lift it flies at: its centre at the target's height.
+    lift_m: f32,
+}
+
+/// How a vehicle is steered along a path: its limits and the share of its top speed to
+/// cruise at.
+struct Mover {
+    max_speed_mps: f32,
+    max_accel_mps2: f32,
+    drag_per_s: f32,
+    cruise_share: f32,
 }
 
 impl Expert {
@@ -238,6 +338,8 @@ impl Expert {
             order: Vec::new(),
             path: Vec::new(),
             path_target: None,
+            flight_grids: Vec::new(),
+            flight: None,
         }
     }
 
@@ -290,7 +392,7 @@ impl Expert {
     }
 
     /// Every coalition's action for `env`'s current state.
-    pub fn act_team(team: &mut [Expert], env: &mut Env) -> Vec<[f32; 3]> {
+    pub fn act_team(team: &mut [Expert], env: &mut Env) -> Vec<Action> {
         team.iter_mut().map(|e| e.act(env)).collect()
     }
 
@@ -341,6 +443,7 @@ impl Expert {
         self.order = best.1.into_iter().map(|i| left[i]).collect();
         self.path.clear();
         self.path_target = None;
+        self.flight = None;
     }
 
     /// Distance from `pos` to the nearest point of the current path (infinite without one).
@@ -352,10 +455,13 @@ impl Expert {
     }
 
     /// The action of its coalition for `env`'s current state.
-    pub fn act(&mut self, env: &mut Env) -> [f32; 3] {
+    pub fn act(&mut self, env: &mut Env) -> Action {
         let targets = env.targets();
         self.order.retain(|&i| !targets[i].collected);
         let state = env.state_of(self.coalition);
+        if let Some(action) = self.act_in_flight(&state, &targets) {
+            return action;
+        }
         let (pos, vel) = (xz(state.agv_position), xz(state.agv_velocity));
         let Some(&next) = self.order.first() else {
             return brake(
@@ -373,15 +479,24 @@ impl Expert {
             next
         };
         let target = targets[next];
-        let goal = xz(target.center);
+        let needs_uav = target.center.y - target.radius_m >= self.scene.agv_top_m();
         if self.path_target != Some(next) {
             self.path = self
                 .grid
-                .plan(pos, goal)
-                .map_or_else(|| vec![pos, goal], |p| p.0);
+                .plan(pos, xz(target.center))
+                .map_or_else(|| vec![pos, xz(target.center)], |p| p.0);
             self.path_target = Some(next);
+            self.flight = if needs_uav {
+                self.plan_flight(next, &target)
+            } else {
+                None
+            };
         }
-        let needs_uav = target.center.y - target.radius_m >= self.scene.agv_top_m();
+        // With a flight planned the AGV drives to its staging point, else below the target.
+        let goal = self
+            .flight
+            .as_ref()
+            .map_or(xz(target.center), |f| f.staging);
         let settled = pos.distance(goal) < SETTLE_M && vel.length() < SETTLE_MPS;
         if needs_uav && settled {
             // Below the target: hold the AGV, lift the UAV's centre to the target's height.
@@ -402,80 +517,214 @@ impl Expert {
         } else {
             0.0
         };
-        let [_, _, ay] = brake(
+        let ay = brake(
             &self.scene,
             Vec2::ZERO,
             state.uav_lift_m,
             state.uav_vertical_speed_mps,
             lift_goal,
-        );
-        [ax, az, ay]
+        )[2];
+        [ax, az, ay, 0.0, 0.0]
     }
 
-    /// Pure pursuit along the path with a speed profile: cruise, slow for sharp turns,
-    /// brake to stop at the goal.
+    /// The flight's action while one is under way: take-off at the staging point, out
+    /// along its path, back over the AGV, landing. `None` when the AGV should drive.
+    fn act_in_flight(&mut self, state: &CoalitionState, targets: &[TargetView]) -> Option<Action> {
+        if self.flight.is_none() && !state.uav_carried {
+            // Off the AGV with no flight of its own (noise flew it off): home, and land.
+            self.flight = Some(FlightPlan {
+                target: usize::MAX,
+                staging: xz(state.agv_position),
+                path: vec![xz(state.uav_position)],
+                lift_m: state.uav_lift_m,
+            });
+        }
+        let flight = self.flight.as_ref()?;
+        let scene = &self.scene;
+        let (agv, agv_vel) = (xz(state.agv_position), xz(state.agv_velocity));
+        let (uav, uav_vel) = (xz(state.uav_position), state.uav_horizontal_velocity_mps);
+        let (lift, lift_speed) = (state.uav_lift_m, state.uav_vertical_speed_mps);
+        // A stray flight (no target of its own) only goes home.
+        let collected = targets.get(flight.target).is_none_or(|t| t.collected);
+        let uav_mover = Mover {
+            max_speed_mps: scene.uav.max_speed_mps,
+            max_accel_mps2: scene.uav.max_accel_mps2,
+            drag_per_s: 0.0,
+            cruise_share: FLY_SHARE,
+        };
+        if state.uav_carried {
+            if collected {
+                // Back on the AGV with the target: the flight is over.
+                self.flight = None;
+                return None;
+            }
+            let at_staging =
+                agv.distance(flight.staging) < SETTLE_M && agv_vel.length() < SETTLE_MPS;
+            if !at_staging {
+                return None;
+            }
+            let mut a = brake(
+                scene,
+                agv_vel - (flight.staging - agv),
+                lift,
+                lift_speed,
+                flight.lift_m,
+            );
+            if lift >= flight.lift_m - TAKEOFF_MARGIN_M {
+                let goal = *flight.path.last().unwrap_or(&uav);
+                [a[3], a[4]] = pursue(&flight.path, uav, uav_vel, goal, &uav_mover);
+            }
+            return Some(a);
+        }
+        // Flying: the AGV waits (its action is ignored), the UAV goes out, then home.
+        let (path, goal, lift_goal) = if collected {
+            let mut home: Vec<Vec2> = flight.path.iter().rev().copied().collect();
+            home.push(agv);
+            let over_agv = uav.distance(agv) < LAND_ALIGN_M && uav_vel.length() < LAND_ALIGN_MPS;
+            (home, agv, if over_agv { 0.0 } else { flight.lift_m })
+        } else {
+            let goal = *flight.path.last().unwrap_or(&uav);
+            (flight.path.clone(), goal, flight.lift_m)
+        };
+        let mut a = brake(scene, Vec2::ZERO, lift, lift_speed, lift_goal);
+        [a[0], a[1]] = [0.0, 0.0];
+        [a[3], a[4]] = pursue(&path, uav, uav_vel, goal, &uav_mover);
+        Some(a)
+    }
+
+    /// In a `Free` scene, the cheapest way to a high target: a flight from a point of the
+    /// AGV's path (the AGV drives there, the UAV flies the rest and back), when its
+    /// expected cost beats driving all the way below the target. Costs are the scene's
+    /// step penalties over the time each leg takes at cruise speed.
+    fn plan_flight(&mut self, index: usize, target: &TargetView) -> Option<FlightPlan> {
+        let range = self.scene.uav.mode.range_m()?;
+        let scene = self.scene.clone();
+        let hz = scene.physics.step_hz;
+        let drive_per_m =
+            scene.rewards.agv_step.abs() * hz / (CRUISE_SHARE * scene.agv.max_speed_mps);
+        let airborne_per_s =
+            (scene.rewards.agv_step.abs() + scene.rewards.uav_airborne_step.abs()) * hz;
+        let fly_per_m = airborne_per_s / (FLY_SHARE * scene.uav.max_speed_mps);
+        let goal = xz(target.center);
+        let bottom = target.center.y - scene.uav.half_extents_m[1];
+        let level = self.flight_grid(bottom);
+        let grid = &self.flight_grids[level].1;
+        let costs = grid.costs_to(goal, range);
+        // Walk the AGV's path from its end: `to_go` is what is left to drive from a point.
+        let mut best: Option<(f32, usize)> = None;
+        let mut driven = 0.0;
+        let total: f32 = self.path.windows(2).map(|w| w[0].distance(w[1])).sum();
+        for (k, p) in self.path.iter().enumerate() {
+            if k > 0 {
+                driven += self.path[k - 1].distance(*p);
+            }
+            let flight = grid.cost_at(&costs, *p);
+            if !flight.is_finite() || p.distance(goal) > range {
+                continue;
+            }
+            let saved = drive_per_m * (total - driven);
+            let spent = 2.0 * fly_per_m * flight + airborne_per_s * FLIGHT_OVERHEAD_S;
+            if saved > spent && best.is_none_or(|(gain, _)| saved - spent > gain) {
+                best = Some((saved - spent, k));
+            }
+        }
+        let (_, k) = best?;
+        let staging = self.path[k];
+        let (path, _) = grid.plan(staging, goal)?;
+        self.path.truncate(k + 1);
+        Some(FlightPlan {
+            target: index,
+            staging,
+            path,
+            lift_m: target.center.y - scene.uav_docked_center_m(),
+        })
+    }
+
+    /// The index in `flight_grids` of the free UAV's grid at the flight level `bottom_m`,
+    /// built once per level.
+    fn flight_grid(&mut self, bottom_m: f32) -> usize {
+        let found = self.flight_grids.iter().position(|(b, _)| *b == bottom_m);
+        found.unwrap_or_else(|| {
+            let grid = FloorGrid::at_altitude(&self.scene, bottom_m);
+            self.flight_grids.push((bottom_m, grid));
+            self.flight_grids.len() - 1
+        })
+    }
+
+    /// Pure pursuit along the AGV's path (see [`pursue`]).
     fn follow(&self, pos: Vec2, vel: Vec2, goal: Vec2) -> [f32; 2] {
         let agv = &self.scene.agv;
-        // Closest path point, then the point LOOKAHEAD_M further along.
-        let closest = (0..self.path.len())
-            .min_by(|&a, &b| {
-                self.path[a]
-                    .distance(pos)
-                    .total_cmp(&self.path[b].distance(pos))
-            })
-            .unwrap_or(0);
-        let rest = &self.path[closest..];
-        let mut ahead = goal;
-        let mut along = 0.0;
-        for w in rest.windows(2) {
-            along += w[0].distance(w[1]);
-            if along >= LOOKAHEAD_M {
-                ahead = w[1];
-                break;
-            }
-        }
-        // The sharpest turn within the next 3 m.
-        let mut turn = 0.0f32;
-        let mut along = 0.0;
-        for w in rest.windows(3) {
-            let (a, b) = (w[1] - w[0], w[2] - w[1]);
-            along += a.length();
-            if along > 3.0 {
-                break;
-            }
-            if a.length() > 0.0 && b.length() > 0.0 {
-                turn = turn.max(a.angle_to(b).abs());
-            }
-        }
-        let remaining: f32 = pos.distance(self.path[closest])
-            + self.path[closest..]
-                .windows(2)
-                .map(|w| w[0].distance(w[1]))
-                .sum::<f32>();
-        let brake_speed = (2.0 * BRAKE_SHARE * agv.max_accel_mps2 * remaining).sqrt();
-        let turn_speed = if turn > 0.6 {
-            TURN_SPEED_MPS
-        } else {
-            f32::INFINITY
+        let mover = Mover {
+            max_speed_mps: agv.max_speed_mps,
+            max_accel_mps2: agv.max_accel_mps2,
+            drag_per_s: agv.drag_per_s,
+            cruise_share: CRUISE_SHARE,
         };
-        let speed = (CRUISE_SHARE * agv.max_speed_mps)
-            .min(brake_speed)
-            .min(turn_speed);
-        let to = ahead - pos;
-        let desired = if to.length() > 1e-3 {
-            to.normalize() * speed.min(to.length() * VELOCITY_GAIN)
-        } else {
-            Vec2::ZERO
-        };
-        // Track the desired velocity and cancel the drag.
-        let accel = (desired - vel) * VELOCITY_GAIN + vel * agv.drag_per_s;
-        let a = accel / agv.max_accel_mps2;
-        [a.x.clamp(-1.0, 1.0), a.y.clamp(-1.0, 1.0)]
+        pursue(&self.path, pos, vel, goal, &mover)
     }
 }
 
+/// Pure pursuit along `path` with a speed profile: cruise, slow for sharp turns, brake to
+/// stop at `goal`; the horizontal action, in [−1, 1].
+fn pursue(path: &[Vec2], pos: Vec2, vel: Vec2, goal: Vec2, mover: &Mover) -> [f32; 2] {
+    if path.is_empty() {
+        return [0.0, 0.0];
+    }
+    // Closest path point, then the point LOOKAHEAD_M further along.
+    let closest = (0..path.len())
+        .min_by(|&a, &b| path[a].distance(pos).total_cmp(&path[b].distance(pos)))
+        .unwrap_or(0);
+    let rest = &path[closest..];
+    let mut ahead = goal;
+    let mut along = 0.0;
+    for w in rest.windows(2) {
+        along += w[0].distance(w[1]);
+        if along >= LOOKAHEAD_M {
+            ahead = w[1];
+            break;
+        }
+    }
+    // The sharpest turn within the next 3 m.
+    let mut turn = 0.0f32;
+    let mut along = 0.0;
+    for w in rest.windows(3) {
+        let (a, b) = (w[1] - w[0], w[2] - w[1]);
+        along += a.length();
+        if along > 3.0 {
+            break;
+        }
+        if a.length() > 0.0 && b.length() > 0.0 {
+            turn = turn.max(a.angle_to(b).abs());
+        }
+    }
+    let remaining: f32 = pos.distance(path[closest])
+        + path[closest..]
+            .windows(2)
+            .map(|w| w[0].distance(w[1]))
+            .sum::<f32>();
+    let brake_speed = (2.0 * BRAKE_SHARE * mover.max_accel_mps2 * remaining).sqrt();
+    let turn_speed = if turn > 0.6 {
+        TURN_SPEED_MPS
+    } else {
+        f32::INFINITY
+    };
+    let speed = (mover.cruise_share * mover.max_speed_mps)
+        .min(brake_speed)
+        .min(turn_speed);
+    let to = ahead - pos;
+    let desired = if to.length() > 1e-3 {
+        to.normalize() * speed.min(to.length() * VELOCITY_GAIN)
+    } else {
+        Vec2::ZERO
+    };
+    // Track the desired velocity and cancel the drag.
+    let accel = (desired - vel) * VELOCITY_GAIN + vel * mover.drag_per_s;
+    let a = accel / mover.max_accel_mps2;
+    [a.x.clamp(-1.0, 1.0), a.y.clamp(-1.0, 1.0)]
+}
+
 /// Stops the AGV (the velocity error `vel` → 0) and drives the UAV's lift to `lift_goal`.
-fn brake(scene: &Scene, vel: Vec2, lift: f32, lift_speed: f32, lift_goal: f32) -> [f32; 3] {
+fn brake(scene: &Scene, vel: Vec2, lift: f32, lift_speed: f32, lift_goal: f32) -> Action {
     let a = (-vel * VELOCITY_GAIN + vel * scene.agv.drag_per_s) / scene.agv.max_accel_mps2;
     let uav = &scene.uav;
     let error = lift_goal - lift;
@@ -488,6 +737,8 @@ fn brake(scene: &Scene, vel: Vec2, lift: f32, lift_speed: f32, lift_goal: f32) -
         a.x.clamp(-1.0, 1.0),
         a.y.clamp(-1.0, 1.0),
         az.clamp(-1.0, 1.0),
+        0.0,
+        0.0,
     ]
 }
 
@@ -602,8 +853,9 @@ pub fn run_expert(
     let (mut returns, mut lengths) = (0.0, 0.0);
     let mut need_reset = true;
     let mut obs: Vec<f32> = Vec::new();
-    let mut actions = vec![[0.0; 3]; coalitions];
-    let mut labels = vec![[0.0; 3]; coalitions];
+    let action_len = scene.action_len();
+    let mut actions = vec![NO_ACTION; coalitions];
+    let mut labels = vec![NO_ACTION; coalitions];
     let mut noise_rng = Rng::new(derive_seed(seed, 0xda27));
     let mut beta_rng = Rng::new(derive_seed(seed, 0xda66));
     let done = |stats: &ExpertStats| match run.episodes {
@@ -634,7 +886,7 @@ pub fn run_expert(
                     _ => labels[c],
                 };
                 if run.noise > 0.0 {
-                    for a in action.iter_mut() {
+                    for a in action[..action_len].iter_mut() {
                         *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
                     }
                 }

@@ -5,6 +5,7 @@
 use crate::rng::{Hasher, Rng, derive_seed};
 use crate::scene::Scene;
 use crate::sim::env::Env;
+use crate::sim::{ACTION_MAX, Action, NO_ACTION};
 use serde::Serialize;
 use std::sync::Arc;
 
@@ -44,28 +45,40 @@ pub struct RolloutStats {
 pub struct PolicyActions {
     policy: Policy,
     rng: Rng,
+    /// Entries drawn per action (the scene's [`Scene::action_len`]).
+    len: usize,
 }
 
 impl PolicyActions {
-    pub fn new(policy: Policy, seed: u64) -> Self {
+    /// Actions for `scene` (as many entries as its action has), drawn from `seed`.
+    pub fn new(policy: Policy, seed: u64, scene: &Scene) -> Self {
+        Self::with_len(policy, seed, scene.action_len())
+    }
+
+    /// Actions of `len` entries (the rest 0), drawn from `seed`.
+    pub fn with_len(policy: Policy, seed: u64, len: usize) -> Self {
         Self {
             policy,
             rng: Rng::new(seed ^ 0xA11C_E5ED),
+            len: len.min(ACTION_MAX),
         }
     }
 
-    pub fn action(&mut self) -> [f32; 3] {
-        match self.policy {
-            Policy::Zero => [0.0; 3],
-            Policy::Random => std::array::from_fn(|_| self.rng.range_f32(-1.0, 1.0)),
+    pub fn action(&mut self) -> Action {
+        let mut action = NO_ACTION;
+        if let Policy::Random = self.policy {
+            for v in &mut action[..self.len] {
+                *v = self.rng.range_f32(-1.0, 1.0);
+            }
         }
+        action
     }
 }
 
 /// Runs `steps` steps of `policy` on one env, episode `e` seeded `derive_seed(seed, e)`.
 pub fn rollout(scene: Arc<Scene>, policy: Policy, steps: u64, seed: u64) -> RolloutStats {
     let mut env = Env::new(scene.clone());
-    let mut actions = PolicyActions::new(policy, seed);
+    let mut actions = PolicyActions::new(policy, seed, &scene);
     let mut hasher = Hasher::default();
     let mut stats = RolloutStats {
         scene: scene.name.clone(),

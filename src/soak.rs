@@ -94,10 +94,10 @@ pub fn soak_envs(
     period: u32,
     steps: u64,
 ) -> (MemoryTrace, f64, u64) {
-    let mut actions = PolicyActions::new(Policy::Random, 1);
+    let mut actions = PolicyActions::new(Policy::Random, 1, &scene);
     let mut vec_env = VecEnv::new(scene, envs, 3);
     vec_env.reset();
-    let mut batch = vec![[0.0f32; 3]; envs];
+    let mut batch = vec![crate::sim::NO_ACTION; envs];
     let mut trace = MemoryTrace::default();
     let every = (steps / 50).max(1);
     let (mut done, mut next_sample, mut episodes) = (0u64, 0u64, 0u64);

@@ -18,10 +18,10 @@ use crate::learn::trainer::{
 };
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
-use crate::sim::ACTION_LEN;
 use crate::sim::env::Env;
 use crate::sim::obs::ObsLayout;
 use crate::sim::vec_env::{VecEnv, VecEnvSnapshot};
+use crate::sim::{Action, action_from};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
@@ -49,6 +49,8 @@ pub struct WarehouseEnvs {
     targets: usize,
     path: Vec<[[f32; 3]; 2]>,
     decision_period: u32,
+    /// Entries of the scene's action (3, or 5 with `Free` flight).
+    action_len: usize,
     /// Where env 0's state goes after each step, when a window watches.
     pub live: Option<SharedLiveView>,
 }
@@ -56,6 +58,7 @@ pub struct WarehouseEnvs {
 impl WarehouseEnvs {
     pub fn new(scene: Arc<Scene>, n: usize, seed: u64, decision_period: u32) -> Self {
         let targets = scene.targets.len();
+        let action_len = scene.action_len();
         let mut vec_env = VecEnv::new(scene, n, seed);
         vec_env.reset();
         WarehouseEnvs {
@@ -63,6 +66,7 @@ impl WarehouseEnvs {
             targets,
             path: Vec::new(),
             decision_period,
+            action_len,
             live: None,
         }
     }
@@ -75,11 +79,13 @@ impl WarehouseEnvs {
         snapshot: &VecEnvSnapshot,
     ) -> Result<Self, String> {
         let targets = scene.targets.len();
+        let action_len = scene.action_len();
         Ok(WarehouseEnvs {
             vec_env: VecEnv::restore(scene, seed, snapshot)?,
             targets,
             path: Vec::new(),
             decision_period,
+            action_len,
             live: None,
         })
     }
@@ -99,13 +105,19 @@ impl WarehouseEnvs {
                 .collect(),
         ];
         for actions in &snapshot.actions {
-            arrays.push(actions.iter().flatten().copied().collect());
+            arrays.push(
+                actions
+                    .iter()
+                    .flat_map(|a| a[..self.action_len].iter().copied())
+                    .collect(),
+            );
         }
         let refs: Vec<&[f32]> = arrays.iter().map(|a| &a[..]).collect();
         write_arrays(path, &refs)
     }
 
-    fn load_snapshot(path: &Path) -> Result<VecEnvSnapshot, String> {
+    /// Reads what [`WarehouseEnvs::save`] wrote, for a scene with `action_len` entries.
+    fn load_snapshot(path: &Path, action_len: usize) -> Result<VecEnvSnapshot, String> {
         let arrays = read_arrays(path)?;
         let garbled = || format!("{}: not an environment snapshot", path.display());
         let counts = arrays.first().ok_or_else(garbled)?;
@@ -113,9 +125,9 @@ impl WarehouseEnvs {
             .chunks_exact(2)
             .map(|c| ((c[0] as u64) << 24) | c[1] as u64)
             .collect();
-        let actions: Vec<Vec<[f32; 3]>> = arrays[1..]
+        let actions: Vec<Vec<Action>> = arrays[1..]
             .iter()
-            .map(|a| a.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+            .map(|a| a.chunks_exact(action_len).map(action_from).collect())
             .collect();
         if actions.len() != episodes_started.len() {
             return Err(garbled());
@@ -135,15 +147,15 @@ impl Envs for WarehouseEnvs {
         self.vec_env.obs_len()
     }
     fn act_dim(&self) -> usize {
-        ACTION_LEN
+        self.action_len
     }
     fn observations(&self) -> &[f32] {
         self.vec_env.observations()
     }
     fn step(&mut self, actions: &[f32]) -> Vec<EnvOutcome> {
-        let batch: Vec<[f32; 3]> = actions
-            .chunks_exact(ACTION_LEN)
-            .map(|a| [a[0], a[1], a[2]])
+        let batch: Vec<Action> = actions
+            .chunks_exact(self.action_len)
+            .map(action_from)
             .collect();
         // The state before the step: after it, a finished env is already reset.
         let before = self.vec_env.env(0).state();
@@ -307,13 +319,23 @@ fn load_expert_steps(
     let period = demo.header.decision_period.max(1);
     let decisions = || demo.steps.iter().filter(move |s| s.step % period == 0);
     let obs: Vec<f32> = decisions().flat_map(|s| s.obs.iter().copied()).collect();
-    let actions: Vec<f32> = decisions().flat_map(|s| s.imitated_action()).collect();
+    let action_len = demo.header.action_names.len();
+    if !(3..=crate::sim::ACTION_MAX).contains(&action_len) {
+        return Err(format!(
+            "{}: the demo names {action_len} action entries; this build reads 3 or {}",
+            path.display(),
+            crate::sim::ACTION_MAX
+        ));
+    }
+    let actions: Vec<f32> = decisions()
+        .flat_map(|s| s.imitated_action()[..action_len].to_vec())
+        .collect();
     // A DAgger demo's states are the policy's, not the expert's: BC learns from its
     // labels, the discriminator must not take its states for demonstrations.
     let demonstrated = if demo.header.source == crate::expert::DAGGER_SOURCE {
         0
     } else {
-        actions.len() / ACTION_LEN
+        actions.len() / action_len
     };
     Ok((
         ExpertData {
@@ -529,18 +551,22 @@ impl LoadedPolicy {
     }
 
     /// The deterministic action (the policy's mean, clipped) for one raw observation.
-    pub fn action(&self, obs: &[f32]) -> [f32; 3] {
+    pub fn action(&self, obs: &[f32]) -> Action {
         let (mean, _) = self.trainer.act(obs);
-        std::array::from_fn(|j| mean[j].clamp(-1.0, 1.0))
+        let clipped: Vec<f32> = mean.iter().map(|m| m.clamp(-1.0, 1.0)).collect();
+        action_from(&clipped)
     }
 
     /// An action drawn from the policy's Gaussian, clipped, as in training (and as
     /// ML-Agents runs a policy unless told to be deterministic).
-    pub fn sampled_action(&self, obs: &[f32], rng: &mut Rng) -> [f32; 3] {
+    pub fn sampled_action(&self, obs: &[f32], rng: &mut Rng) -> Action {
         let (mean, var) = self.trainer.act(obs);
-        std::array::from_fn(|j| {
-            (mean[j] + var[j].sqrt() * crate::learn::updates::normal(rng)).clamp(-1.0, 1.0)
-        })
+        let drawn: Vec<f32> = mean
+            .iter()
+            .zip(&var)
+            .map(|(m, v)| (m + v.sqrt() * crate::learn::updates::normal(rng)).clamp(-1.0, 1.0))
+            .collect();
+        action_from(&drawn)
     }
 }
 
@@ -562,7 +588,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     let names = layout.names();
     let mut trainer =
         // A resumed run loads its cloned networks from the checkpoint: no second clone.
-        Trainer::for_layout(config.clone(), &names, ACTION_LEN, expert, options.seed, !options.resume && options.init_from.is_none())?;
+        Trainer::for_layout(config.clone(), &names, options.scene.action_len(), expert, options.seed, !options.resume && options.init_from.is_none())?;
     trainer.hide_from_discriminator(&names)?;
     if let Some(from) = options.init_from.as_ref().filter(|_| !options.resume) {
         let dir = checkpoint_folder(from);
@@ -613,7 +639,8 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         let trainer = trainer
             .load(&checkpoint)
             .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-        let snapshot = WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"))?;
+        let snapshot =
+            WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"), options.scene.action_len())?;
         let envs = WarehouseEnvs::restore(
             options.scene.clone(),
             env_seed,
@@ -873,7 +900,7 @@ pub fn evaluate(
                 Expert::begin_team(&mut team, &mut env);
                 team
             });
-            let mut actions = vec![[0.0; 3]; coalitions];
+            let mut actions = vec![crate::sim::NO_ACTION; coalitions];
             for step in 0.. {
                 if step % period == 0 {
                     if let Some(team) = planners.as_mut() {
@@ -982,7 +1009,7 @@ mod tests {
         let steps = Demo::load(&demo[0]).unwrap().steps;
         let decisions = steps[..1000].iter().filter(|s| s.step % 5 == 0).count();
         assert!((195..=205).contains(&decisions), "{decisions}");
-        assert_eq!(first.actions.len(), decisions * ACTION_LEN);
+        assert_eq!(first.actions.len(), decisions * 3);
         assert_eq!(first.demonstrated, decisions);
         assert_eq!(first.obs[..], all.obs[..first.obs.len()]);
         assert!(all.actions.len() > first.actions.len());

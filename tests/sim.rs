@@ -3,12 +3,13 @@
 
 use agvuav::rng::Rng;
 use agvuav::rollout::{Policy, rollout};
-use agvuav::scene::{Placement, Scene};
+use agvuav::scene::{Placement, Scene, UavMode};
 use agvuav::sim::env::Env;
 use agvuav::sim::geometry::{box_distance_sq, rack_box};
-use agvuav::sim::obs::{OBS_LAYOUT_VERSION, ObsLayout};
+use agvuav::sim::obs::{OBS_LAYOUT_VERSION, OBS_LAYOUT_VERSION_FREE, ObsLayout};
 use agvuav::sim::vec_env::VecEnv;
-use bevy::math::Vec2;
+use agvuav::sim::{Action, NO_ACTION, tethered};
+use bevy::math::{Vec2, Vec3};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -36,16 +37,16 @@ fn place(s: &mut Scene, agv: (f32, f32), targets: &[(f32, f32)]) {
 }
 
 /// Drives the AGV towards `goal` (X, Z) with a PD law and the UAV towards `lift` metres.
-fn steer(env: &Env, goal: (f32, f32), lift: f32) -> [f32; 3] {
+fn steer(env: &Env, goal: (f32, f32), lift: f32) -> Action {
     let s = env.state();
     let ax = 2.0 * (goal.0 - s.agv_position.x) - 2.0 * s.agv_velocity.x;
     let az = 2.0 * (goal.1 - s.agv_position.z) - 2.0 * s.agv_velocity.z;
     let ay = 2.0 * (lift - s.uav_lift_m) - 2.0 * s.uav_vertical_speed_mps;
-    [
+    tethered([
         ax.clamp(-1.0, 1.0),
         az.clamp(-1.0, 1.0),
         ay.clamp(-1.0, 1.0),
-    ]
+    ])
 }
 
 #[test]
@@ -54,7 +55,7 @@ fn driving_into_a_wall_costs_30_once_per_contact() {
     let mut env = Env::new(fixed_small((5.4, -6.0), &[(-6.0, -6.0), (-6.0, 6.0)]));
     env.reset(0);
     let mut collision_steps = Vec::new();
-    let run = |env: &mut Env, collision_steps: &mut Vec<u32>, action: [f32; 3], steps: usize| {
+    let run = |env: &mut Env, collision_steps: &mut Vec<u32>, action: Action, steps: usize| {
         for _ in 0..steps {
             let t = env.step(action);
             assert_eq!(
@@ -69,7 +70,12 @@ fn driving_into_a_wall_costs_30_once_per_contact() {
         }
     };
     // Push into the wall for 4 s: one contact, however long it lasts.
-    run(&mut env, &mut collision_steps, [1.0, 0.0, 0.0], 200);
+    run(
+        &mut env,
+        &mut collision_steps,
+        tethered([1.0, 0.0, 0.0]),
+        200,
+    );
     assert_eq!(
         collision_steps.len(),
         1,
@@ -81,15 +87,30 @@ fn driving_into_a_wall_costs_30_once_per_contact() {
         "the AGV rests against the wall, x = {x}"
     );
     // Sliding along it keeps the same contact.
-    run(&mut env, &mut collision_steps, [1.0, 0.5, 0.0], 100);
+    run(
+        &mut env,
+        &mut collision_steps,
+        tethered([1.0, 0.5, 0.0]),
+        100,
+    );
     assert_eq!(
         collision_steps.len(),
         1,
         "sliding along the wall is the same contact"
     );
     // Back off, then hit it again: a second contact.
-    run(&mut env, &mut collision_steps, [-1.0, 0.0, 0.0], 60);
-    run(&mut env, &mut collision_steps, [1.0, 0.0, 0.0], 150);
+    run(
+        &mut env,
+        &mut collision_steps,
+        tethered([-1.0, 0.0, 0.0]),
+        60,
+    );
+    run(
+        &mut env,
+        &mut collision_steps,
+        tethered([1.0, 0.0, 0.0]),
+        150,
+    );
     assert_eq!(collision_steps.len(), 2);
     assert_eq!(env.episode().collisions, 2);
     let expected = -30.0 * 2.0 - 0.01 * 510.0;
@@ -135,11 +156,11 @@ fn collecting_targets_pays_120_and_the_last_120_more_and_terminates() {
 fn an_airborne_uav_step_costs_0_06_more_than_a_docked_one() {
     let mut env = Env::new(fixed_small((0.0, -5.0), &[(-6.0, 6.0), (6.0, 6.0)]));
     env.reset(0);
-    let docked = env.step([0.0, 0.0, 0.0]);
+    let docked = env.step(tethered([0.0, 0.0, 0.0]));
     assert!(!docked.info.airborne);
     let mut airborne = docked.clone();
     for _ in 0..50 {
-        airborne = env.step([0.0, 0.0, 1.0]);
+        airborne = env.step(tethered([0.0, 0.0, 1.0]));
     }
     assert!(airborne.info.airborne);
     assert!((docked.reward - -0.01).abs() < 1e-7);
@@ -152,7 +173,7 @@ fn an_airborne_uav_step_costs_0_06_more_than_a_docked_one() {
     // Back down: docked again, and the extra cost stops.
     let mut last = airborne;
     for _ in 0..300 {
-        last = env.step([0.0, 0.0, -1.0]);
+        last = env.step(tethered([0.0, 0.0, -1.0]));
     }
     assert_eq!(env.state().uav_lift_m, 0.0);
     assert!(!last.info.airborne && (last.reward - -0.01).abs() < 1e-7);
@@ -172,7 +193,7 @@ fn the_uav_stays_exactly_above_the_agv_under_random_actions() {
                 rng.range_f32(-1.0, 1.0),
                 rng.range_f32(-1.0, 1.0),
             ];
-            env.step(a);
+            env.step(tethered(a));
             let st = env.state();
             assert_eq!(st.uav_position.x, st.agv_position.x);
             assert_eq!(st.uav_position.z, st.agv_position.z);
@@ -210,7 +231,7 @@ fn full_throttle_random_driving_never_ends_inside_a_rack_or_outside_the_walls() 
         let mut rng = Rng::new(100 + seed);
         // Full-scale accelerations, held for a random number of steps: enough to cross
         // aisles and hit racks and walls at full speed.
-        let mut action = [0.0f32; 3];
+        let mut action = NO_ACTION;
         for step in 0..1000 {
             if step % 40 == 0 {
                 action = std::array::from_fn(|_| if rng.unit_f32() < 0.5 { -1.0 } else { 1.0 });
@@ -301,7 +322,7 @@ fn the_vectorized_env_steps_each_instance_as_a_lone_env_would() {
     }
     let mut rng = Rng::new(1);
     for _ in 0..300 {
-        let actions: Vec<[f32; 3]> = (0..n)
+        let actions: Vec<Action> = (0..n)
             .map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
             .collect();
         let transitions = vec_env.step(&actions).to_vec();
@@ -337,7 +358,7 @@ fn held_actions_skip_the_sensors_yet_observe_what_a_lone_env_does() {
     let mut rng = Rng::new(2);
     let mut ended_inside = 0;
     for _ in 0..40 {
-        let actions: Vec<[f32; 3]> = (0..n)
+        let actions: Vec<Action> = (0..n)
             .map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
             .collect();
         let out = vec_env.step_repeated(&actions, period).to_vec();
@@ -602,7 +623,7 @@ fn demo_step(episode: u64, step: u32, obs_len: usize, k: f32) -> DemoStep {
         obs: (0..obs_len)
             .map(|i| ((i as f32 * 0.37 + k).sin()).clamp(-1.0, 1.0))
             .collect(),
-        action: [k.cos(), -0.5, 1.0],
+        action: tethered([k.cos(), -0.5, 1.0]),
         reward: -0.01,
         terms: StepInfo {
             reward: -0.01,
@@ -980,7 +1001,8 @@ fn an_episode_replayed_in_a_fresh_env_from_its_seed_and_actions_ends_in_the_same
     let s = Arc::new(scene("small.ron"));
     let mut used = Env::new(s.clone());
     let mut rng = Rng::new(5);
-    let random = |rng: &mut Rng| -> [f32; 3] { std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)) };
+    let random =
+        |rng: &mut Rng| -> Action { tethered(std::array::from_fn(|_| rng.range_f32(-1.0, 1.0))) };
     used.reset(1);
     for _ in 0..1500 {
         let a = random(&mut rng);
@@ -989,7 +1011,7 @@ fn an_episode_replayed_in_a_fresh_env_from_its_seed_and_actions_ends_in_the_same
         }
     }
     used.reset(3);
-    let actions: Vec<[f32; 3]> = (0..400).map(|_| random(&mut rng)).collect();
+    let actions: Vec<Action> = (0..400).map(|_| random(&mut rng)).collect();
     let mut last = None;
     for a in &actions {
         last = Some(used.step(*a));
@@ -1049,7 +1071,7 @@ fn full_throttle_into_rack_corners_and_walls_never_tunnels_and_charges_each_cont
             let toward = [-sx, -sz];
             let mut began = Vec::new();
             for step in 0..250u32 {
-                let t = env.step([toward[0], toward[1], 1.0]);
+                let t = env.step(tethered([toward[0], toward[1], 1.0]));
                 assert!(
                     t.obs.iter().all(|v| v.is_finite()) && t.reward.is_finite(),
                     "rack {r} corner ({sx}, {sz}) step {step}: a non-finite observation or reward"
@@ -1102,8 +1124,8 @@ fn non_finite_and_huge_actions_act_as_documented() {
     ];
     for (bad, good) in pairs {
         for _ in 0..200 {
-            let a = abused.step(bad);
-            let b = plain.step(good);
+            let a = abused.step(tethered(bad));
+            let b = plain.step(tethered(good));
             assert_eq!(a, b, "{bad:?} acts as {good:?}");
         }
         assert!(abused.observation().iter().all(|v| v.is_finite()));
@@ -1153,14 +1175,14 @@ fn open_floor(n: u32, agv: (f32, f32), targets: &[(f32, f32)]) -> Scene {
 }
 
 /// [`steer`] for coalition `i`.
-fn steer_coalition(env: &Env, i: usize, goal: (f32, f32), lift: f32) -> [f32; 3] {
+fn steer_coalition(env: &Env, i: usize, goal: (f32, f32), lift: f32) -> Action {
     let s = env.state_of(i);
     let pd = |to: f32, at: f32, v: f32| (2.0 * (to - at) - 2.0 * v).clamp(-1.0, 1.0);
-    [
+    tethered([
         pd(goal.0, s.agv_position.x, s.agv_velocity.x),
         pd(goal.1, s.agv_position.z, s.agv_velocity.z),
         pd(lift, s.uav_lift_m, s.uav_vertical_speed_mps),
-    ]
+    ])
 }
 
 #[test]
@@ -1246,7 +1268,7 @@ fn coalitions_start_apart_see_each_other_and_pay_for_touching_like_a_rack() {
             seen_by_0 |= sees_other(env.observation_of(0));
             seen_by_1 |= sees_other(env.observation_of(1));
             let t = env
-                .step_all_in_place(&[steer_coalition(&env, 0, goal, 0.0), [0.0; 3]])
+                .step_all_in_place(&[steer_coalition(&env, 0, goal, 0.0), NO_ACTION])
                 .to_vec();
             if t[0].info.new_collisions > 0 {
                 assert!(
@@ -1262,7 +1284,7 @@ fn coalitions_start_apart_see_each_other_and_pay_for_touching_like_a_rack() {
         assert_eq!((paid_0, paid_1), (-30.0, -30.0), "seed {seed}, step {step}");
         for _ in 0..25 {
             let t = env
-                .step_all_in_place(&[steer_coalition(&env, 0, goal, 0.0), [0.0; 3]])
+                .step_all_in_place(&[steer_coalition(&env, 0, goal, 0.0), NO_ACTION])
                 .to_vec();
             assert_eq!(
                 t[0].info.new_collisions, 0,
@@ -1346,7 +1368,7 @@ fn several_coalitions_step_deterministically_and_a_vectorized_env_restores_exact
     }
     let mut rng = Rng::new(2);
     for _ in 0..200 {
-        let actions: Vec<[f32; 3]> = (0..2)
+        let actions: Vec<Action> = (0..2)
             .map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
             .collect();
         let [a, b] = &mut pair;
@@ -1358,7 +1380,7 @@ fn several_coalitions_step_deterministically_and_a_vectorized_env_restores_exact
     let mut vec_env = VecEnv::new(small.clone(), 2, 4);
     vec_env.reset();
     assert_eq!((vec_env.len(), vec_env.agents()), (2, 4));
-    let actions = |rng: &mut Rng| -> Vec<[f32; 3]> {
+    let actions = |rng: &mut Rng| -> Vec<Action> {
         (0..4)
             .map(|_| std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)))
             .collect()
@@ -1466,4 +1488,301 @@ fn the_expert_records_every_coalition_as_an_episode_of_its_own() {
     let expert = agvuav::train::load_expert(&path, &ObsLayout::for_scene(&s)).unwrap();
     let decisions = demo.steps.iter().filter(|st| st.step % 5 == 0).count();
     assert_eq!(expert.actions.len(), 3 * decisions);
+}
+
+// ---- Free flight (`uav.mode: Free(range_m: …)`) ----
+
+/// `s` with the UAV free to fly within `range_m` of its AGV.
+fn free(mut s: Scene, range_m: f32) -> Scene {
+    s.uav.mode = UavMode::Free { range_m };
+    agvuav::scene::validate(&s, "").unwrap_or_else(|(_, e)| panic!("{e}"));
+    s
+}
+
+/// The UAV's horizontal offset from its AGV.
+fn uav_offset(env: &Env) -> Vec2 {
+    let s = env.state();
+    Vec2::new(
+        s.uav_position.x - s.agv_position.x,
+        s.uav_position.z - s.agv_position.z,
+    )
+}
+
+#[test]
+fn a_tethered_scene_keeps_its_text_and_layout_and_ignores_the_flight_entries() {
+    let paper = scene("warehouse.ron");
+    assert!(paper.uav.mode.is_tethered());
+    assert!(!ron::to_string(&paper).unwrap().contains("mode"));
+    assert_eq!(paper.action_len(), 3);
+    let layout = ObsLayout::for_scene(&paper);
+    assert_eq!(layout.version, OBS_LAYOUT_VERSION);
+    let flying = scene("warehouse-free.ron");
+    assert_eq!(flying.uav.mode, UavMode::Free { range_m: 12.0 });
+    assert_eq!(flying.action_len(), 5);
+    let flying_layout = ObsLayout::for_scene(&flying);
+    assert_eq!(flying_layout.version, OBS_LAYOUT_VERSION_FREE);
+    let (a, b) = (layout.names(), flying_layout.names());
+    let at = a.iter().position(|n| n == "uav/airborne").unwrap() + 1;
+    assert_eq!(b[..at], a[..at]);
+    assert_eq!(
+        b[at..at + 5],
+        ["uav/dx", "uav/dz", "uav/vx", "uav/vz", "uav/carried"]
+    );
+    assert_eq!(b[at + 5..], a[at..]);
+    // A tethered env ignores the UAV's horizontal entries.
+    let s = Arc::new(scene("small.ron"));
+    let (mut plain, mut noisy) = (Env::new(s.clone()), Env::new(s));
+    plain.reset(3);
+    noisy.reset(3);
+    let mut rng = Rng::new(5);
+    for _ in 0..300 {
+        let a: [f32; 3] = std::array::from_fn(|_| rng.range_f32(-1.0, 1.0));
+        let (x, y) = (
+            plain.step(tethered(a)),
+            noisy.step([a[0], a[1], a[2], 1.0, -1.0]),
+        );
+        assert_eq!(x.obs, y.obs);
+        assert_eq!(x.reward, y.reward);
+    }
+}
+
+#[test]
+fn a_free_uav_leaves_only_when_lifted_and_told_to_and_docks_only_on_the_agv() {
+    let s = free(open_floor(1, (0.0, -5.0), &[(-6.0, 6.0), (6.0, 6.0)]), 3.0);
+    let threshold = s.uav.airborne_threshold_m;
+    let mut env = Env::new(s);
+    env.reset(0);
+    // On the AGV, a horizontal command does nothing.
+    for _ in 0..20 {
+        env.step([0.0, 0.0, 0.0, 1.0, 0.0]);
+    }
+    assert!(env.state().uav_carried);
+    assert_eq!(uav_offset(&env), Vec2::ZERO);
+    // Lifted, a small horizontal command (under the release size) leaves it carried, and
+    // the AGV drives on with it as when tethered.
+    for _ in 0..30 {
+        env.step([0.0, 0.0, 1.0, 0.0, 0.0]);
+    }
+    assert!(env.state().uav_lift_m > threshold);
+    for _ in 0..10 {
+        env.step([1.0, 0.0, 0.0, 0.4, 0.0]);
+    }
+    assert!(env.state().uav_carried);
+    assert_eq!(uav_offset(&env), Vec2::ZERO);
+    assert!(env.state().agv_velocity.x > 0.1);
+    // A full command flies it off: the AGV holds still whatever its action, the UAV pays
+    // its airborne cost and stays within range.
+    let mut max_offset = 0.0f32;
+    for _ in 0..250 {
+        let t = env.step([1.0, 1.0, 0.0, 1.0, 0.0]);
+        assert!(!env.state().uav_carried);
+        assert_eq!(env.state().agv_velocity, Vec3::ZERO);
+        assert!(t.info.uav_airborne < 0.0);
+        max_offset = max_offset.max(uav_offset(&env).length());
+    }
+    assert!(
+        (2.9..=3.0 + 1e-4).contains(&max_offset),
+        "offset {max_offset}"
+    );
+    // Landing beside the AGV is not docking: it hovers at the docked height, still free.
+    for _ in 0..200 {
+        env.step([0.0, 0.0, -1.0, 0.0, 0.0]);
+    }
+    let st = env.state();
+    assert_eq!(st.uav_lift_m, 0.0);
+    assert!(!st.uav_carried);
+    // Back over the AGV and down: docked, and the AGV drives again.
+    for _ in 0..400 {
+        let (d, v) = (uav_offset(&env), env.state().uav_horizontal_velocity_mps);
+        let a = (-2.0 * d - 2.0 * v).clamp(Vec2::splat(-1.0), Vec2::splat(1.0));
+        env.step([0.0, 0.0, 0.0, a.x, a.y]);
+    }
+    assert!(uav_offset(&env).length() < 0.1, "{}", uav_offset(&env));
+    for _ in 0..20 {
+        env.step([0.0, 0.0, -1.0, 0.0, 0.0]);
+    }
+    assert!(env.state().uav_carried);
+    assert_eq!(uav_offset(&env), Vec2::ZERO);
+    for _ in 0..20 {
+        env.step([1.0, 0.0, 0.0, 0.0, 0.0]);
+    }
+    assert!(env.state().agv_velocity.x > 0.1);
+}
+
+#[test]
+fn a_free_uav_stops_at_a_rack_and_pays_for_the_contact_once() {
+    // Rack A spans x ∈ [−5, −1], z ∈ [−0.75, 0.75], 3 m tall; the AGV waits 3 m south of it.
+    let s = free(fixed_small((-3.0, -3.0), &[(6.0, 6.0), (6.0, -6.0)]), 5.0);
+    let (half_z, tolerance) = (s.uav.half_extents_m[2], s.physics.contact_tolerance_m);
+    let mut env = Env::new(s);
+    env.reset(0);
+    for _ in 0..40 {
+        env.step([0.0, 0.0, 1.0, 0.0, 0.0]);
+    }
+    let mut collisions = 0;
+    for _ in 0..300 {
+        let t = env.step([0.0, 0.0, 0.0, 0.0, 1.0]);
+        collisions += t.info.new_collisions;
+    }
+    assert_eq!(collisions, 1);
+    let front = env.state().uav_position.z + half_z;
+    assert!(
+        (-0.75 - tolerance..=-0.75).contains(&front),
+        "the UAV's front is at z = {front}"
+    );
+}
+
+#[test]
+fn free_flight_is_deterministic_and_a_vec_env_resumes_it_exactly() {
+    let mut small = free(scene("small.ron"), 4.0);
+    small.episode.max_steps = 150;
+    let small = Arc::new(small);
+    let random = |rng: &mut Rng| -> Action { std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)) };
+    let mut pair = [Env::new(small.clone()), Env::new(small.clone())];
+    for env in &mut pair {
+        env.reset(9);
+    }
+    let mut rng = Rng::new(4);
+    let mut flew = false;
+    for _ in 0..400 {
+        let a = random(&mut rng);
+        let [x, y] = &mut pair;
+        assert_eq!(x.step(a), y.step(a));
+        flew |= !x.state().uav_carried;
+    }
+    assert!(flew, "random actions never flew the UAV off");
+    let mut vec_env = VecEnv::new(small.clone(), 3, 6);
+    vec_env.reset();
+    for _ in 0..60 {
+        let a: Vec<Action> = (0..3).map(|_| random(&mut rng)).collect();
+        vec_env.step_repeated(&a, 3);
+    }
+    let mut restored = VecEnv::restore(small, 6, &vec_env.snapshot()).unwrap();
+    assert_eq!(restored.observations(), vec_env.observations());
+    for _ in 0..30 {
+        let a: Vec<Action> = (0..3).map(|_| random(&mut rng)).collect();
+        assert_eq!(
+            vec_env.step_repeated(&a, 3).to_vec(),
+            restored.step_repeated(&a, 3).to_vec()
+        );
+    }
+}
+
+#[test]
+fn a_free_flight_range_must_be_positive() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/warehouse-free.ron"),
+    )
+    .unwrap();
+    let bad = text.replace("Free(range_m: 12.0)", "Free(range_m: 0.0)");
+    let line = bad
+        .lines()
+        .position(|l| l.contains("Free(range_m"))
+        .unwrap()
+        + 1;
+    let err = Scene::from_ron_str(&bad, Path::new("free.ron")).unwrap_err();
+    assert_eq!(err.line, line, "{err}");
+    assert!(
+        err.message.contains("range_m must be a positive number"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_planner_flies_over_a_wall_when_it_pays_and_drives_round_when_it_does_not() {
+    // A low wall across most of the small room; the red target is just beyond it. With a
+    // fast UAV whose flight costs what driving costs, flying over beats driving round.
+    let mut s = open_floor(1, (0.0, -1.6), &[(-6.0, -6.0), (0.0, 1.2)]);
+    s.racks = vec![agvuav::scene::Rack {
+        name: "wall".into(),
+        center_m: (0.0, 0.0),
+        size_m: [12.0, 1.0, 0.5],
+    }];
+    s.uav.max_speed_mps = 4.0;
+    s.rewards.uav_airborne_step = 0.0;
+    let run = |s: Scene| {
+        let s = Arc::new(s);
+        let mut env = Env::new(s.clone());
+        let mut expert = Expert::new(s);
+        env.reset(0);
+        expert.begin_episode(&mut env);
+        let mut flew = false;
+        loop {
+            let action = expert.act(&mut env);
+            let t = env.step(action);
+            assert_eq!(
+                t.info.new_collisions, 0,
+                "collided at step {}",
+                t.episode.step
+            );
+            flew |= !env.state().uav_carried;
+            if t.terminated || t.truncated {
+                assert!(t.terminated, "unfinished after {} steps", t.episode.step);
+                return (t.episode.step, flew);
+            }
+        }
+    };
+    let (tethered_steps, tethered_flew) = run(s.clone());
+    let (free_steps, free_flew) = run(free(s.clone(), 6.0));
+    assert!(!tethered_flew);
+    assert!(free_flew, "the planner never flew");
+    assert!(
+        free_steps < tethered_steps,
+        "free {free_steps} steps, tethered {tethered_steps}"
+    );
+    // At the paper's costs (a slow UAV, 6 × the AGV's cost airborne) it drives round.
+    let mut paper_costs = s.clone();
+    paper_costs.uav.max_speed_mps = 2.0;
+    paper_costs.rewards.uav_airborne_step = -0.06;
+    let (_, flew) = run(free(paper_costs, 6.0));
+    assert!(!flew, "the planner flew where driving is cheaper");
+}
+
+#[test]
+fn the_planner_completes_free_flight_paper_episodes_without_a_collision() {
+    let s = Arc::new(scene("warehouse-free.ron"));
+    let mut env = Env::new(s.clone());
+    let mut expert = Expert::new(s);
+    for seed in 0..10 {
+        env.reset(seed);
+        expert.begin_episode(&mut env);
+        loop {
+            let action = expert.act(&mut env);
+            let t = env.step(action);
+            assert_eq!(t.info.new_collisions, 0, "seed {seed}: collided");
+            if t.terminated || t.truncated {
+                assert!(t.terminated, "seed {seed}: unfinished");
+                break;
+            }
+        }
+    }
+}
+
+#[test]
+fn a_demo_step_writes_three_action_entries_when_tethered_and_five_in_free_flight() {
+    let mut step = demo_step(0, 0, 4, 0.3);
+    let text = ron::to_string(&step).unwrap();
+    assert!(text.contains("action:(0.9553365,-0.5,1.0)"), "{text}");
+    step.action[3] = 0.25;
+    step.label = Some([0.1, 0.2, 0.3, 0.0, -0.5]);
+    let text = ron::to_string(&step).unwrap();
+    assert!(
+        text.contains("action:(0.9553365,-0.5,1.0,0.25,0.0)"),
+        "{text}"
+    );
+    let back: DemoStep = ron::from_str(&text).unwrap();
+    assert_eq!(back, step);
+    let short = text.replace(",0.25,0.0)", ")");
+    let back: DemoStep = ron::from_str(&short).unwrap();
+    assert_eq!(back.action, tethered([0.9553365, -0.5, 1.0]));
+    for bad in [
+        text.replace("(0.9553365,-0.5,1.0,0.25,0.0)", "(1.0,2.0)"),
+        text.replace(",0.25,0.0)", ",0.25,0.0,0.0)"),
+    ] {
+        assert!(ron::from_str::<DemoStep>(&bad).is_err(), "{bad}");
+    }
+    let s = scene("warehouse-free.ron");
+    let header = DemoHeader::new(&s, 1, "test");
+    assert_eq!(header.action_names.len(), 5);
+    assert_eq!(header.layout.version, OBS_LAYOUT_VERSION_FREE);
 }

@@ -1467,7 +1467,7 @@ fn every_file_the_cli_reads_survives_seeded_damage_without_a_panic() {
         let mut env = Env::new(s);
         env.reset(1);
         for i in 0..20 {
-            let t = env.step([1.0, (i % 3) as f32 - 1.0, 1.0]);
+            let t = env.step(agvuav::sim::tethered([1.0, (i % 3) as f32 - 1.0, 1.0]));
             assert!(
                 t.obs.iter().all(|v| v.is_finite()),
                 "an accepted scene gave NaN"

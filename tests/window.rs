@@ -172,7 +172,7 @@ fn keys_map_to_the_documented_actions() {
     press(&mut app, KeyCode::Space, ButtonState::Pressed);
     app.update();
     let pilot = *app.world().resource::<PilotInput>();
-    assert_eq!(pilot.action, [1.0, -1.0, 1.0]);
+    assert_eq!(pilot.action, [1.0, -1.0, 1.0, 0.0, 0.0]);
     assert_eq!(pilot.source, InputSource::Keyboard);
     press(&mut app, KeyCode::KeyW, ButtonState::Released);
     press(&mut app, KeyCode::Space, ButtonState::Released);
@@ -181,7 +181,15 @@ fn keys_map_to_the_documented_actions() {
     app.update();
     assert_eq!(
         app.world().resource::<PilotInput>().action,
-        [1.0, 1.0, -1.0]
+        [1.0, 1.0, -1.0, 0.0, 0.0]
+    );
+    // The free UAV's keys fill the last two entries.
+    press(&mut app, KeyCode::KeyL, ButtonState::Pressed);
+    press(&mut app, KeyCode::KeyI, ButtonState::Pressed);
+    app.update();
+    assert_eq!(
+        app.world().resource::<PilotInput>().action,
+        [1.0, 1.0, -1.0, 1.0, -1.0]
     );
 }
 
@@ -224,7 +232,7 @@ fn gamepad_sticks_pass_analog_values_through_and_unplugging_is_seen() {
     let pilot = *app.world().resource::<PilotInput>();
     assert_eq!(pilot.source, InputSource::Gamepad);
     assert_eq!(pilot.pads, 1);
-    let want = [0.5, -0.25, -0.75];
+    let want = [0.5, -0.25, -0.75, 0.0, 0.0];
     for (got, want) in pilot.action.iter().zip(want) {
         assert!((got - want).abs() < 1e-3, "{:?} vs {want:?}", pilot.action);
     }
@@ -233,7 +241,7 @@ fn gamepad_sticks_pass_analog_values_through_and_unplugging_is_seen() {
     app.update();
     assert_eq!(
         app.world().resource::<PilotInput>().action,
-        [-1.0, 0.0, 0.0]
+        [-1.0, 0.0, 0.0, 0.0, 0.0]
     );
     press(&mut app, KeyCode::KeyA, ButtonState::Released);
     plug(&mut app, pad, GamepadConnection::Disconnected);

@@ -4,7 +4,10 @@
 
 use crate::scene::{layout_lists, resolve};
 use agvuav::scene::Scene;
-use agvuav::sim::ACTION_LEN;
+use agvuav::sim::{Action, tethered};
+
+/// Entries of the action the Python envs take: a tethered scene's three.
+pub const ACTION_LEN: usize = 3;
 use agvuav::sim::env::{Env, Transition};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -50,8 +53,8 @@ pub fn info_values(t: &Transition, taken: u32) -> [f64; INFO_KEYS.len()] {
     ]
 }
 
-/// `action` as three finite numbers, or the error to raise.
-pub fn checked_action(action: &[f32], what: &str) -> PyResult<[f32; ACTION_LEN]> {
+/// `action` as three finite numbers (a tethered scene's action), or the error to raise.
+pub fn checked_action(action: &[f32], what: &str) -> PyResult<Action> {
     let action: [f32; ACTION_LEN] = action.try_into().map_err(|_| {
         PyValueError::new_err(format!(
             "{what} must hold {ACTION_LEN} numbers (agv_accel_x, agv_accel_y, uav_accel_z), got {}",
@@ -63,7 +66,7 @@ pub fn checked_action(action: &[f32], what: &str) -> PyResult<[f32; ACTION_LEN]>
             "{what} holds {bad}: actions must be finite (they are clipped to [-1, 1])"
         )));
     }
-    Ok(action)
+    Ok(tethered(action))
 }
 
 pub fn checked_period(decision_period: u32) -> PyResult<u32> {

@@ -21,8 +21,8 @@ fn derive_seed(seed: u64, index: u64) -> u64 {
 /// The first `n` actions of `agvuav rollout --policy random --seed SEED`, shape `(n, 3)`.
 #[pyfunction]
 fn random_actions(py: Python<'_>, seed: u64, n: usize) -> Bound<'_, PyArray2<f32>> {
-    let mut actions = PolicyActions::new(Policy::Random, seed);
-    let rows: Vec<Vec<f32>> = (0..n).map(|_| actions.action().to_vec()).collect();
+    let mut actions = PolicyActions::with_len(Policy::Random, seed, 3);
+    let rows: Vec<Vec<f32>> = (0..n).map(|_| actions.action()[..3].to_vec()).collect();
     PyArray2::from_vec2(py, &rows).expect("rows of equal length")
 }
 
@@ -51,6 +51,6 @@ fn _agvuav(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(demo::load_demo, m)?)?;
     m.add_function(wrap_pyfunction!(scene::bundled_scenes, m)?)?;
     m.add("INFO_KEYS", env::INFO_KEYS.to_vec())?;
-    m.add("ACTION_NAMES", agvuav::sim::ACTION_NAMES.to_vec())?;
+    m.add("ACTION_NAMES", agvuav::sim::ACTION_NAMES[..3].to_vec())?;
     Ok(())
 }

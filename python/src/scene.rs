@@ -64,5 +64,13 @@ pub fn single_coalition(scene: &Scene) -> PyResult<()> {
             scene.name, scene.coalitions
         )));
     }
+    if !scene.uav.mode.is_tethered() {
+        return Err(PyValueError::new_err(format!(
+            "scene {:?} lets the UAV fly free (a five-entry action): agvuav.Env and \
+             agvuav.VectorEnv take the tethered scenes' three entries; train it with \
+             `agvuav train`",
+            scene.name
+        )));
+    }
     Ok(())
 }

@@ -12,11 +12,12 @@
 //! Env `i` draws its episodes from the stream `derive_seed(seed, i)`, episode `k` from
 //! `derive_seed(derive_seed(seed, i), k)`, as the trainer's `VecEnv` does.
 
+use crate::env::ACTION_LEN;
 use crate::env::{INFO_KEYS, checked_action, checked_period, info_values};
 use crate::scene::{layout_lists, resolve};
 use agvuav::rng::derive_seed;
-use agvuav::sim::ACTION_LEN;
 use agvuav::sim::env::Env;
+use agvuav::sim::{Action, action_from};
 use numpy::prelude::*;
 use numpy::{PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -238,10 +239,7 @@ impl RawVectorEnv {
             let row = &rows[i * ACTION_LEN..(i + 1) * ACTION_LEN];
             checked_action(row, &format!("action {i}"))?;
         }
-        let actions: Vec<[f32; ACTION_LEN]> = rows
-            .chunks_exact(ACTION_LEN)
-            .map(|a| [a[0], a[1], a[2]])
-            .collect();
+        let actions: Vec<Action> = rows.chunks_exact(ACTION_LEN).map(action_from).collect();
         check_buffers(&buffers, n, len)?;
         let obs = contiguous(buffers.obs.as_slice_mut(), "obs")?;
         let final_obs = contiguous(buffers.final_obs.as_slice_mut(), "final_obs")?;
@@ -294,7 +292,7 @@ struct Work<'a> {
     slots: &'a mut [Slot],
     obs: &'a mut [f32],
     final_obs: &'a mut [f32],
-    actions: &'a [[f32; ACTION_LEN]],
+    actions: &'a [Action],
     outcomes: &'a mut [Outcome],
 }
 
@@ -354,7 +352,7 @@ fn helpers() -> &'static rayon::ThreadPool {
 type Share<'a> = (
     (
         ((&'a mut [Slot], &'a mut [f32]), &'a mut [f32]),
-        &'a [[f32; ACTION_LEN]],
+        &'a [Action],
     ),
     &'a mut [Outcome],
 );
@@ -362,7 +360,7 @@ type Share<'a> = (
 /// One env's step under the vector's autoreset mode.
 fn step_slot(
     slot: &mut Slot,
-    action: [f32; ACTION_LEN],
+    action: Action,
     period: u32,
     same_step: bool,
     row: &mut [f32],

@@ -104,6 +104,38 @@ pub struct Uav {
     pub max_lift_m: f32,
     /// Lifted higher than this, the UAV counts as airborne (and pays its step penalty), metres.
     pub airborne_threshold_m: f32,
+    /// How the UAV may move: `Tethered` (the paper's, and the default: straight up and down
+    /// above the AGV) or `Free(range_m: …)`: it also flies horizontally, within `range_m`
+    /// of its AGV, and lands back on it before the AGV drives on. A tethered scene
+    /// serialises without the field, so its content hash is unchanged.
+    #[serde(default, skip_serializing_if = "UavMode::is_tethered")]
+    pub mode: UavMode,
+}
+
+/// The UAV's freedom of movement ([`Uav::mode`]).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub enum UavMode {
+    /// Vertical lift only, its horizontal place the AGV's (paper §4.2.1).
+    #[default]
+    Tethered,
+    /// Horizontal flight too, at most `range_m` metres (horizontally) from its AGV; the
+    /// action grows to five entries. Horizontal acceleration and speed limits are the
+    /// vertical ones (`max_accel_mps2`, `max_speed_mps`).
+    Free { range_m: f32 },
+}
+
+impl UavMode {
+    pub fn is_tethered(&self) -> bool {
+        matches!(self, UavMode::Tethered)
+    }
+
+    /// The flight range in `Free` mode.
+    pub fn range_m(&self) -> Option<f32> {
+        match self {
+            UavMode::Tethered => None,
+            UavMode::Free { range_m } => Some(*range_m),
+        }
+    }
 }
 
 /// Reward terms (paper §4.2.1).
@@ -213,6 +245,21 @@ impl Scene {
     /// Highest point the coalition reaches (UAV top at full lift), metres.
     pub fn reach_top_m(&self) -> f32 {
         self.uav_docked_center_m() + self.uav.max_lift_m + self.uav.half_extents_m[1]
+    }
+
+    /// Entries of the action: 3 when the UAV is tethered (AGV X, AGV Z, UAV up), 5 when it
+    /// flies free (then UAV X, UAV Z), see [`crate::sim::ACTION_NAMES`].
+    pub fn action_len(&self) -> usize {
+        if self.uav.mode.is_tethered() {
+            3
+        } else {
+            crate::sim::ACTION_MAX
+        }
+    }
+
+    /// The names of this scene's action entries, in order.
+    pub fn action_names(&self) -> &'static [&'static str] {
+        &crate::sim::ACTION_NAMES[..self.action_len()]
     }
 
     /// Seconds per environment step.

@@ -170,6 +170,15 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
         );
     }
 
+    if let Some(range) = scene.uav.mode.range_m()
+        && !(range.is_finite() && range > 0.0)
+    {
+        return fail(
+            &["uav", "mode"],
+            format!("the Free flight range_m must be a positive number, got {range}"),
+        );
+    }
+
     let (half_x, half_z) = (scene.room.size_x_m / 2.0, scene.room.size_z_m / 2.0);
     for (i, rack) in scene.racks.iter().enumerate() {
         let here = ["racks", &format!("\"{}\"", rack.name), "size_m"];

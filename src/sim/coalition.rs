@@ -12,6 +12,9 @@ use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
 
 pub(super) fn plugin(app: &mut App) {
+    let scene = app.world().resource::<SimScene>().0.clone();
+    let half = scene.uav.half_extents_m;
+    app.insert_resource(UavShape(Collider::cuboid(half[0], half[1], half[2])));
     app.add_systems(Startup, spawn_coalitions);
     app.add_systems(
         SimStep,
@@ -22,15 +25,61 @@ pub(super) fn plugin(app: &mut App) {
     );
 }
 
+/// The UAV's box, swept along its motion in free flight.
+#[derive(Resource)]
+struct UavShape(Collider);
+
 /// The ground vehicle's body.
 #[derive(Component, Clone, Copy, Debug)]
 pub struct Agv;
 
-/// The drone: its lift above the docked position and its vertical speed.
-#[derive(Component, Clone, Copy, Debug, Default, PartialEq)]
+/// The drone: its lift above the docked position and its vertical speed; in a `Free`
+/// scene also its own horizontal offset and velocity, and whether the AGV carries it.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct Uav {
     pub lift_m: f32,
     pub vertical_speed_mps: f32,
+    /// Horizontal offset (X, Z) of its centre from the AGV's, metres (0 while carried).
+    pub offset_m: Vec2,
+    /// Its own horizontal velocity (X, Z), m/s (0 while carried).
+    pub horizontal_velocity_mps: Vec2,
+    /// Above the AGV and carried along by it: always when tethered; in a `Free` scene
+    /// until it flies off, and again once it lands back on the AGV (docks).
+    pub carried: bool,
+}
+
+impl Default for Uav {
+    fn default() -> Self {
+        Uav {
+            lift_m: 0.0,
+            vertical_speed_mps: 0.0,
+            offset_m: Vec2::ZERO,
+            horizontal_velocity_mps: Vec2::ZERO,
+            carried: true,
+        }
+    }
+}
+
+impl Uav {
+    /// Whether it pays the airborne cost this step: lifted past the threshold, or flying
+    /// free of the AGV at any height.
+    pub fn is_airborne(&self, scene: &crate::scene::Scene) -> bool {
+        !self.carried || self.lift_m > scene.uav.airborne_threshold_m
+    }
+}
+
+/// A horizontal UAV command must reach this size (of the action's ±1) to fly a carried
+/// UAV off its AGV, so that small noise on those entries (a policy's, DART's) does not
+/// stop the AGV.
+pub const RELEASE_ACTION: f32 = 0.5;
+
+/// How far (horizontally) from the AGV's centre a descending free UAV docks: its
+/// footprint then lies on the AGV's top, metres.
+pub fn dock_tolerance_m(scene: &crate::scene::Scene) -> f32 {
+    let (agv, uav) = (scene.agv.half_extents_m, scene.uav.half_extents_m);
+    (agv[0] - uav[0])
+        .min(agv[2] - uav[2])
+        .max(scene.physics.contact_tolerance_m)
 }
 
 /// Which coalition an AGV or UAV belongs to: its index in [`Coalitions`].
@@ -53,9 +102,18 @@ pub fn docked_offset_m(scene: &crate::scene::Scene) -> f32 {
     scene.agv.half_extents_m[1] + scene.uav.half_extents_m[1]
 }
 
-/// The UAV's centre in the world, from the AGV's position and the UAV's lift.
+/// The UAV's centre in the world, from the AGV's position and the UAV's lift and offset.
 pub fn uav_center(scene: &crate::scene::Scene, agv_translation: Vec3, uav: &Uav) -> Vec3 {
-    agv_translation + Vec3::Y * (docked_offset_m(scene) + uav.lift_m)
+    agv_translation + uav_local(scene, uav)
+}
+
+/// The UAV's centre relative to the AGV's (its transform as the AGV's child).
+pub fn uav_local(scene: &crate::scene::Scene, uav: &Uav) -> Vec3 {
+    Vec3::new(
+        uav.offset_m.x,
+        docked_offset_m(scene) + uav.lift_m,
+        uav.offset_m.y,
+    )
 }
 
 /// Radius of the AGV collider's rounded edges and corners, metres.
@@ -144,52 +202,182 @@ fn place_coalition(
 }
 
 /// Integrates each coalition's action into its AGV's velocity (speed-limited, with drag)
-/// and its UAV's lift (speed-limited, between docked and `max_lift_m`). Non-finite actions
-/// count as 0.
+/// and its UAV's motion (speed-limited, between docked and `max_lift_m`; in free flight
+/// also horizontally, within range, stopped by what it flies into). While its UAV flies
+/// free, the AGV holds still. Non-finite actions count as 0.
 fn apply_action(
+    rapier: ReadRapierContext,
     scene: Res<SimScene>,
     control: Res<Control>,
-    mut agv: Query<(&mut Velocity, &CoalitionId), With<Agv>>,
-    mut uav: Query<(&mut Uav, &mut Transform, &CoalitionId)>,
+    shape: Res<UavShape>,
+    coalitions: Res<Coalitions>,
+    mut agv: Query<(&mut Velocity, &Transform), With<Agv>>,
+    mut uav: Query<(&mut Uav, &mut Transform), Without<Agv>>,
 ) {
-    let dt = scene.dt_s();
-    let action = |id: &CoalitionId| {
-        control.action_of(id.0).map(|v| {
+    let context = rapier.single().ok();
+    for (i, coalition) in coalitions.iter().enumerate() {
+        let a = control.action_of(i).map(|v| {
             if v.is_finite() {
                 v.clamp(-1.0, 1.0)
             } else {
                 0.0
             }
-        })
-    };
-    for (mut velocity, id) in &mut agv {
-        let a = action(id);
-        let spec = &scene.agv;
-        let mut v = Vec2::new(velocity.linear.x, velocity.linear.z);
-        v += Vec2::new(a[0], a[1]) * spec.max_accel_mps2 * dt;
-        v *= (1.0 - spec.drag_per_s * dt).max(0.0);
-        v = v.clamp_length_max(spec.max_speed_mps);
-        velocity.linear = Vec3::new(v.x, 0.0, v.y);
-        velocity.angular = Vec3::ZERO;
-    }
-    for (mut state, mut transform, id) in &mut uav {
-        let a = action(id);
-        let spec = &scene.uav;
-        let mut speed = state.vertical_speed_mps + a[2] * spec.max_accel_mps2 * dt;
-        speed = speed.clamp(-spec.max_speed_mps, spec.max_speed_mps);
-        let mut lift = state.lift_m + speed * dt;
-        if lift <= 0.0 {
-            // Docked: it sits on the AGV and cannot push through it.
-            lift = 0.0;
-            speed = speed.max(0.0);
-        } else if lift >= spec.max_lift_m {
-            lift = spec.max_lift_m;
-            speed = speed.min(0.0);
-        }
-        *state = Uav {
-            lift_m: lift,
-            vertical_speed_mps: speed,
+        });
+        let (Ok((mut velocity, agv_transform)), Ok((mut state, mut transform))) =
+            (agv.get_mut(coalition.agv), uav.get_mut(coalition.uav))
+        else {
+            continue;
         };
-        transform.translation.y = docked_offset_m(&scene) + lift;
+        *state = match scene.uav.mode.range_m() {
+            Some(range) if !state.carried || released(&scene, &state, &a) => {
+                let flight = Flight {
+                    scene: &scene,
+                    agv_translation: agv_transform.translation,
+                    range_m: range,
+                };
+                match context.as_ref() {
+                    Some(context) => flight.fly(&state, &a, |from, delta| {
+                        sweep(context, &shape.0, coalition.agv, &scene, from, delta)
+                    }),
+                    None => flight.fly(&state, &a, |_, _| 1.0),
+                }
+            }
+            _ => lift(&scene, &state, a[2]),
+        };
+        velocity.linear = if state.carried {
+            drive(&scene, velocity.linear, [a[0], a[1]])
+        } else {
+            Vec3::ZERO
+        };
+        velocity.angular = Vec3::ZERO;
+        transform.translation = uav_local(&scene, &state);
     }
+}
+
+/// The AGV's new velocity under horizontal action `a`.
+fn drive(scene: &crate::scene::Scene, velocity: Vec3, a: [f32; 2]) -> Vec3 {
+    let spec = &scene.agv;
+    let dt = scene.dt_s();
+    let mut v = Vec2::new(velocity.x, velocity.z);
+    v += Vec2::new(a[0], a[1]) * spec.max_accel_mps2 * dt;
+    v *= (1.0 - spec.drag_per_s * dt).max(0.0);
+    v = v.clamp_length_max(spec.max_speed_mps);
+    Vec3::new(v.x, 0.0, v.y)
+}
+
+/// The new vertical state under vertical action `a` (lift and speed only).
+fn lift(scene: &crate::scene::Scene, state: &Uav, a: f32) -> Uav {
+    let spec = &scene.uav;
+    let dt = scene.dt_s();
+    let mut speed = state.vertical_speed_mps + a * spec.max_accel_mps2 * dt;
+    speed = speed.clamp(-spec.max_speed_mps, spec.max_speed_mps);
+    let mut lift = state.lift_m + speed * dt;
+    if lift <= 0.0 {
+        // Docked: it sits on the AGV and cannot push through it.
+        lift = 0.0;
+        speed = speed.max(0.0);
+    } else if lift >= spec.max_lift_m {
+        lift = spec.max_lift_m;
+        speed = speed.min(0.0);
+    }
+    Uav {
+        lift_m: lift,
+        vertical_speed_mps: speed,
+        ..*state
+    }
+}
+
+/// Whether a carried UAV flies off now: airborne and commanded horizontally.
+fn released(scene: &crate::scene::Scene, state: &Uav, a: &crate::sim::Action) -> bool {
+    state.carried
+        && state.lift_m > scene.uav.airborne_threshold_m
+        && Vec2::new(a[3], a[4]).length() >= RELEASE_ACTION
+}
+
+/// One step of free flight for one UAV.
+struct Flight<'a> {
+    scene: &'a crate::scene::Scene,
+    agv_translation: Vec3,
+    range_m: f32,
+}
+
+impl Flight<'_> {
+    /// The new state: accelerate, sweep the box along the motion (`sweep` answers the
+    /// fraction of it that is free), keep within range, dock when it lands on the AGV.
+    fn fly(
+        &self,
+        state: &Uav,
+        a: &crate::sim::Action,
+        sweep: impl FnOnce(Vec3, Vec3) -> f32,
+    ) -> Uav {
+        let (scene, spec) = (self.scene, &self.scene.uav);
+        let dt = scene.dt_s();
+        let mut next = lift(scene, state, a[2]);
+        let mut horizontal = if state.carried {
+            Vec2::ZERO
+        } else {
+            state.horizontal_velocity_mps
+        };
+        horizontal += Vec2::new(a[3], a[4]) * spec.max_accel_mps2 * dt;
+        horizontal = horizontal.clamp_length_max(spec.max_speed_mps);
+        let from = uav_center(scene, self.agv_translation, state);
+        let delta = Vec3::new(
+            horizontal.x * dt,
+            next.lift_m - state.lift_m,
+            horizontal.y * dt,
+        );
+        let free = sweep(from, delta).clamp(0.0, 1.0);
+        if free < 1.0 {
+            // It flew into something: it stops where it touched (the contact is charged).
+            next.lift_m = state.lift_m + delta.y * free;
+            next.vertical_speed_mps = 0.0;
+            horizontal = Vec2::ZERO;
+        }
+        let mut offset = state.offset_m + Vec2::new(delta.x, delta.z) * free;
+        if offset.length() > self.range_m {
+            offset = offset.clamp_length_max(self.range_m);
+            let outward = offset.normalize_or_zero();
+            horizontal -= outward * horizontal.dot(outward).max(0.0);
+        }
+        next.offset_m = offset;
+        next.horizontal_velocity_mps = horizontal;
+        next.carried = false;
+        if next.lift_m <= 0.0 && offset.length() <= dock_tolerance_m(scene) {
+            // Landed on the AGV: docked, carried on from here.
+            next.offset_m = Vec2::ZERO;
+            next.horizontal_velocity_mps = Vec2::ZERO;
+            next.vertical_speed_mps = 0.0;
+            next.carried = true;
+        }
+        next
+    }
+}
+
+/// The fraction of `delta` the UAV's box can move from `from` before it comes within half
+/// the contact tolerance of anything solid but its own coalition's body (1: all of it).
+fn sweep(
+    context: &RapierContext,
+    shape: &Collider,
+    own_agv: Entity,
+    scene: &crate::scene::Scene,
+    from: Vec3,
+    delta: Vec3,
+) -> f32 {
+    if delta == Vec3::ZERO {
+        return 1.0;
+    }
+    let filter = QueryFilter::new()
+        .exclude_sensors()
+        .exclude_rigid_body(own_agv);
+    let options = ShapeCastOptions {
+        max_time_of_impact: 1.0,
+        target_distance: 0.5 * scene.physics.contact_tolerance_m,
+        stop_at_penetration: false,
+        compute_impact_geometry_on_penetration: false,
+    };
+    context
+        .with_query_pipeline(filter, |pipeline| {
+            pipeline.cast_shape(from, Quat::IDENTITY, delta, &*shape.raw, options)
+        })
+        .map_or(1.0, |(_, hit)| hit.time_of_impact)
 }

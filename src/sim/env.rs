@@ -10,7 +10,7 @@ use super::episode::{EpisodeState, Episodes, StepInfo, StepInfos};
 use super::obs::ObsLayout;
 use super::sensors::Observation;
 use super::targets::Cargo;
-use super::{Control, SenseNow, SimCommand, SimPlugin, SimStep, SkipSensing};
+use super::{Action, Control, SenseNow, SimCommand, SimPlugin, SimStep, SkipSensing};
 use crate::rng::Hasher;
 use crate::scene::Scene;
 use bevy::prelude::*;
@@ -54,6 +54,10 @@ pub struct CoalitionState {
     pub uav_position: Vec3,
     pub uav_lift_m: f32,
     pub uav_vertical_speed_mps: f32,
+    /// The UAV's own horizontal velocity (X, Z) in free flight, m/s (0 while carried).
+    pub uav_horizontal_velocity_mps: Vec2,
+    /// Whether the AGV carries the UAV (always, when tethered).
+    pub uav_carried: bool,
 }
 
 impl CoalitionState {
@@ -175,7 +179,7 @@ impl Env {
     }
 
     /// Takes one step with `action = [a_x, a_y, a_z]` (each clamped to [−1, 1]).
-    pub fn step(&mut self, action: [f32; 3]) -> StepResult {
+    pub fn step(&mut self, action: Action) -> StepResult {
         let t = self.step_in_place(action);
         StepResult {
             obs: self.observation().to_vec(),
@@ -195,13 +199,13 @@ impl Env {
     }
 
     /// [`Env::step`] without copying the observation out.
-    pub fn step_in_place(&mut self, action: [f32; 3]) -> Transition {
+    pub fn step_in_place(&mut self, action: Action) -> Transition {
         self.step_all_in_place(&[action])[0]
     }
 
     /// One step with `actions[i]` for coalition `i` (missing entries stand still); the
     /// transition of every coalition. Observations: [`Env::observation_of`].
-    pub fn step_all_in_place(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
+    pub fn step_all_in_place(&mut self, actions: &[Action]) -> &[Transition] {
         *self.world.resource_mut::<SimCommand>() = SimCommand::Step;
         {
             let mut control = self.world.resource_mut::<Control>();
@@ -231,12 +235,12 @@ impl Env {
     /// [`Env::step_in_place`] without the sensors: the same physics, pick-ups, contacts and
     /// reward, but [`Env::observation`] is stale until a sensed step or [`Env::sense`].
     /// For the steps inside a decision period, whose observations nobody reads.
-    pub fn step_in_place_unsensed(&mut self, action: [f32; 3]) -> Transition {
+    pub fn step_in_place_unsensed(&mut self, action: Action) -> Transition {
         self.step_all_unsensed(&[action])[0]
     }
 
     /// [`Env::step_all_in_place`] without the sensors.
-    pub fn step_all_unsensed(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
+    pub fn step_all_unsensed(&mut self, actions: &[Action]) -> &[Transition] {
         self.world.resource_mut::<SkipSensing>().0 = true;
         self.step_all_in_place(actions);
         self.world.resource_mut::<SkipSensing>().0 = false;
@@ -248,7 +252,7 @@ impl Env {
     /// steps taken and keeps the last step's `info`; the second value is the steps taken.
     /// Only the observation at the end is read, so the steps before it skip the sensors
     /// (about half of a step's cost); an episode that ends early is sensed there.
-    pub fn step_held(&mut self, action: [f32; 3], period: u32) -> (Transition, u32) {
+    pub fn step_held(&mut self, action: Action, period: u32) -> (Transition, u32) {
         let taken = self.step_held_all(&[action], period);
         (self.transitions[0], taken)
     }
@@ -256,7 +260,7 @@ impl Env {
     /// [`Env::step_held`] for every coalition at once: `actions[i]` held by coalition `i`.
     /// The episode ends for all coalitions together, so all take the same steps; the
     /// transitions (each with its summed reward) are in [`Env::transitions`].
-    pub fn step_held_all(&mut self, actions: &[[f32; 3]], period: u32) -> u32 {
+    pub fn step_held_all(&mut self, actions: &[Action], period: u32) -> u32 {
         let period = period.max(1);
         let mut rewards = std::mem::take(&mut self.held_rewards);
         rewards.clear();
@@ -365,6 +369,8 @@ impl Env {
             uav_position: uav_center(&self.scene, agv, &uav),
             uav_lift_m: uav.lift_m,
             uav_vertical_speed_mps: uav.vertical_speed_mps,
+            uav_horizontal_velocity_mps: uav.horizontal_velocity_mps,
+            uav_carried: uav.carried,
         }
     }
 

@@ -127,9 +127,7 @@ fn score_step(
     let all_collected = (collected_before + new_targets) as usize == scene.targets.len();
     for (i, coalition) in coalitions.iter().enumerate() {
         let (new_collisions, new_picked) = (contacts.new[i], pickups.new[i]);
-        let airborne = uav
-            .get(coalition.uav)
-            .is_ok_and(|u| u.lift_m > scene.uav.airborne_threshold_m);
+        let airborne = uav.get(coalition.uav).is_ok_and(|u| u.is_airborne(&scene));
         let state = &mut episodes.0[i];
         state.step += 1;
         state.collisions += new_collisions;

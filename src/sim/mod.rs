@@ -69,33 +69,59 @@ pub enum SimCommand {
     Step,
 }
 
-/// The actions applied at the next step, one per coalition: `[a_x, a_y, a_z]`, each in
-/// [−1, 1] (clamped). `a_x`, `a_y` accelerate the AGV along Bevy's X and Z; `a_z` lifts the
-/// UAV along Y. A coalition without an entry stands still.
+/// The actions applied at the next step, one per coalition, each entry in [−1, 1]
+/// (clamped; see [`ACTION_NAMES`]). `a[0]`, `a[1]` accelerate the AGV along Bevy's X and Z;
+/// `a[2]` lifts the UAV along Y; in a `Free` scene `a[3]`, `a[4]` fly the UAV along X and Z
+/// (a tethered scene ignores them). A coalition without an entry stands still.
 #[derive(Resource, Clone, Debug, Default, PartialEq)]
 pub struct Control {
-    pub actions: Vec<[f32; 3]>,
+    pub actions: Vec<Action>,
 }
 
 impl Control {
     /// Coalition `i`'s action (zeros when it has none).
-    pub fn action_of(&self, i: usize) -> [f32; 3] {
-        self.actions.get(i).copied().unwrap_or([0.0; 3])
+    pub fn action_of(&self, i: usize) -> Action {
+        self.actions.get(i).copied().unwrap_or(NO_ACTION)
     }
 
     /// Sets coalition `i`'s action, growing the list with zeros as needed.
-    pub fn set(&mut self, i: usize, action: [f32; 3]) {
+    pub fn set(&mut self, i: usize, action: Action) {
         if self.actions.len() <= i {
-            self.actions.resize(i + 1, [0.0; 3]);
+            self.actions.resize(i + 1, NO_ACTION);
         }
         self.actions[i] = action;
     }
 }
 
-/// Number of action entries.
-pub const ACTION_LEN: usize = 3;
-/// Names of the action entries, in order.
-pub const ACTION_NAMES: [&str; ACTION_LEN] = ["agv_accel_x", "agv_accel_y", "uav_accel_z"];
+/// Entries of the widest action (a `Free` scene's); a scene uses the first
+/// [`crate::scene::Scene::action_len`] of them.
+pub const ACTION_MAX: usize = 5;
+/// One coalition's action. A tethered scene's has zeros in its last two entries.
+pub type Action = [f32; ACTION_MAX];
+/// The action that does nothing.
+pub const NO_ACTION: Action = [0.0; ACTION_MAX];
+/// Names of the action entries, in order (the paper's axes: x, y over the floor, z up).
+pub const ACTION_NAMES: [&str; ACTION_MAX] = [
+    "agv_accel_x",
+    "agv_accel_y",
+    "uav_accel_z",
+    "uav_accel_x",
+    "uav_accel_y",
+];
+
+/// A tethered scene's three entries as an [`Action`].
+pub fn tethered(a: [f32; 3]) -> Action {
+    [a[0], a[1], a[2], 0.0, 0.0]
+}
+
+/// The first `values.len()` (at most [`ACTION_MAX`]) entries of an action, the rest 0.
+pub fn action_from(values: &[f32]) -> Action {
+    let mut action = NO_ACTION;
+    for (slot, v) in action.iter_mut().zip(values) {
+        *slot = *v;
+    }
+    action
+}
 
 /// The simulation, for a given scene.
 pub struct SimPlugin {

@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 
 /// Version of the encoding below; bump when an entry changes meaning or order.
 pub const OBS_LAYOUT_VERSION: u32 = 1;
+/// The version a `Free`-flight scene's layout carries (version 1 plus the UAV's own
+/// horizontal state, see [`ObsLayout::for_scene`]).
+pub const OBS_LAYOUT_VERSION_FREE: u32 = 2;
 
 /// One observation entry: its name and the closed range its value stays in.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -44,7 +47,9 @@ impl ObsLayout {
     /// 1. the AGV's rays (`agv/ray/<i>/<field>`), in azimuth order from +X towards +Z;
     /// 2. the UAV's rays (`uav/ray/e<elevation>/<i>/<field>`), elevation by elevation;
     /// 3. the coalition's state: AGV position and velocity, UAV lift, vertical speed and
-    ///    airborne flag;
+    ///    airborne flag; in a `Free` scene (layout version 2) then the UAV's horizontal
+    ///    offset from the AGV (over `range_m`), its horizontal velocity (over its top
+    ///    speed) and whether the AGV carries it (`uav/dx`, `dz`, `vx`, `vz`, `carried`);
     /// 4. per target: offset from the AGV (X, Z) and from the UAV (Y), collected flag;
     /// 5. the episode's progress towards its step limit.
     ///
@@ -77,6 +82,12 @@ impl ObsLayout {
         push("uav/lift".into(), 0.0, 1.0);
         push("uav/vy".into(), -1.0, 1.0);
         push("uav/airborne".into(), 0.0, 1.0);
+        if scene.uav.mode.range_m().is_some() {
+            for name in ["uav/dx", "uav/dz", "uav/vx", "uav/vz"] {
+                push(name.into(), -1.0, 1.0);
+            }
+            push("uav/carried".into(), 0.0, 1.0);
+        }
         for target in &scene.targets {
             for axis in ["dx", "dz", "dy"] {
                 push(format!("target/{}/{axis}", target.name), -1.0, 1.0);
@@ -91,7 +102,11 @@ impl ObsLayout {
         }
         push("episode/progress".into(), 0.0, 1.0);
         ObsLayout {
-            version: OBS_LAYOUT_VERSION,
+            version: if scene.uav.mode.is_tethered() {
+                OBS_LAYOUT_VERSION
+            } else {
+                OBS_LAYOUT_VERSION_FREE
+            },
             scene: scene.name.clone(),
             entries,
         }

@@ -222,8 +222,18 @@ fn write_state(
         unit(at.velocity.z / max_speed),
         (uav.lift_m / scene.uav.max_lift_m).clamp(0.0, 1.0),
         unit(uav.vertical_speed_mps / scene.uav.max_speed_mps),
-        f32::from(uav.lift_m > scene.uav.airborne_threshold_m),
+        f32::from(uav.is_airborne(scene)),
     ]);
+    if let Some(range) = scene.uav.mode.range_m() {
+        let uav_speed = scene.uav.max_speed_mps;
+        obs.extend([
+            unit(uav.offset_m.x / range),
+            unit(uav.offset_m.y / range),
+            unit(uav.horizontal_velocity_mps.x / uav_speed),
+            unit(uav.horizontal_velocity_mps.y / uav_speed),
+            f32::from(uav.carried),
+        ]);
+    }
     let mut per_target = vec![[0.0f32; 4]; scene.targets.len()];
     for (_, cargo, transform) in targets {
         per_target[cargo.index] = if cargo.collected {

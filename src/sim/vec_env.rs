@@ -10,6 +10,7 @@
 //! `c` (so with one coalition an agent is an instance). One policy drives them all, which
 //! is ML-Agents' parameter sharing for agents of one behaviour.
 
+use super::Action;
 use super::env::{Env, Transition};
 use super::obs::ObsLayout;
 use crate::rng::derive_seed;
@@ -38,7 +39,7 @@ struct Slot {
     /// when the last step ended one.
     final_obs: Option<Vec<f32>>,
     /// The actions of the episode under way, step by step, each step's coalitions in order.
-    actions: Vec<[f32; 3]>,
+    actions: Vec<Action>,
 }
 
 /// Where every instance stands: episodes started and the unfinished episode's actions
@@ -46,7 +47,7 @@ struct Slot {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct VecEnvSnapshot {
     pub episodes_started: Vec<u64>,
-    pub actions: Vec<Vec<[f32; 3]>>,
+    pub actions: Vec<Vec<Action>>,
 }
 
 impl Slot {
@@ -59,7 +60,7 @@ impl Slot {
     /// Holds `actions` (one per coalition) for up to `period` steps
     /// ([`Env::step_held_all`]), resets a finished env, writes the observations to `out`;
     /// the steps taken. The transitions are in the env's [`Env::transitions`].
-    fn step_held(&mut self, actions: &[[f32; 3]], period: u32, out: &mut [f32]) -> u32 {
+    fn step_held(&mut self, actions: &[Action], period: u32, out: &mut [f32]) -> u32 {
         let taken = self.env.step_held_all(actions, period);
         let t = self.env.transitions()[0];
         if t.terminated || t.truncated {
@@ -210,7 +211,7 @@ impl VecEnv {
     /// Steps agent `a` with `actions[a]`, in parallel. A finished instance is reset at
     /// once: its rows of [`VecEnv::observations`] are the new episode's first observations
     /// and [`VecEnv::final_observation`] holds the ones that ended the old episode.
-    pub fn step(&mut self, actions: &[[f32; 3]]) -> &[Transition] {
+    pub fn step(&mut self, actions: &[Action]) -> &[Transition] {
         self.step_repeated(actions, 1);
         self.transitions.clear();
         self.transitions
@@ -222,7 +223,7 @@ impl VecEnv {
     /// (a decision period, as ML-Agents' DecisionRequester), stopping early when its
     /// episode ends. The answer, per agent, sums the rewards of the steps taken; its `info`
     /// is the last step's.
-    pub fn step_repeated(&mut self, actions: &[[f32; 3]], period: u32) -> &[(Transition, u32)] {
+    pub fn step_repeated(&mut self, actions: &[Action], period: u32) -> &[(Transition, u32)] {
         assert_eq!(actions.len(), self.agents(), "one action per agent");
         let c = self.coalitions;
         let row = self.obs_len * c;

@@ -27,7 +27,7 @@ pub struct Autopilot {
     /// Model name and training iteration, for the HUD.
     pub label: String,
     /// The policy's action for the current observation.
-    pub action: [f32; 3],
+    pub action: crate::sim::Action,
     /// Its value estimate, in the environment's reward units.
     pub value: f32,
     /// The pilot is driving now.
@@ -42,7 +42,7 @@ pub struct Autopilot {
     /// The last decision was taken at this step (the other coalitions decide with it).
     decided_now: bool,
     /// The other coalitions' actions (scenes with several coalitions).
-    others: Vec<[f32; 3]>,
+    others: Vec<crate::sim::Action>,
 }
 
 impl Autopilot {
@@ -60,7 +60,7 @@ impl Autopilot {
             decided_now: false,
             others: Vec::new(),
             policy: Mutex::new(policy),
-            action: [0.0; 3],
+            action: crate::sim::NO_ACTION,
             value: 0.0,
             pilot_in_control: false,
             policy_steps: 0,
@@ -70,7 +70,7 @@ impl Autopilot {
 
     /// The step's action: the pilot's while they touch a control, else the policy's
     /// (evaluated either way, so the HUD shows what it would do).
-    pub fn decide(&mut self, obs: &[f32], pilot: Option<[f32; 3]>) -> [f32; 3] {
+    pub fn decide(&mut self, obs: &[f32], pilot: Option<crate::sim::Action>) -> crate::sim::Action {
         self.decided_now = self.since_decision == 0;
         if self.decided_now {
             let policy = self
@@ -96,7 +96,7 @@ impl Autopilot {
 
     /// The actions of the coalitions after the first, from their observations (`rows`,
     /// `obs_len` each): the same policy, deciding when [`Autopilot::decide`] did.
-    pub fn decide_others(&mut self, rows: &[f32], obs_len: usize) -> Vec<[f32; 3]> {
+    pub fn decide_others(&mut self, rows: &[f32], obs_len: usize) -> Vec<crate::sim::Action> {
         let count = rows.len() / obs_len.max(1);
         if self.decided_now || self.others.len() != count {
             let policy = self

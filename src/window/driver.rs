@@ -62,7 +62,7 @@ pub struct Session {
     /// One step is due while paused (`N`).
     pub single_step: bool,
     /// The action applied at the last step.
-    pub last_action: [f32; 3],
+    pub last_action: crate::sim::Action,
     /// Why the session paused itself, shown in the HUD.
     pub notice: Option<String>,
 }
@@ -76,7 +76,7 @@ impl Session {
             episodes: 0,
             reset_requested: false,
             single_step: false,
-            last_action: [0.0; 3],
+            last_action: crate::sim::NO_ACTION,
             notice: None,
         }
     }

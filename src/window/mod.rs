@@ -147,6 +147,9 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         app.insert_resource(screenshot::ScreenshotRequest::new(path));
     }
     app.insert_resource(rays::ShowRays(options.show_rays));
+    app.insert_resource(input::PilotMapping {
+        free_flight: !options.scene.uav.mode.is_tethered(),
+    });
     app.add_plugins((
         render::plugin,
         camera::plugin,

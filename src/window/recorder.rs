@@ -74,7 +74,7 @@ impl Recorder {
         &mut self,
         obs: Vec<f32>,
         step: u32,
-        action: [f32; 3],
+        action: crate::sim::Action,
         info: StepInfo,
         episode: EpisodeState,
     ) {

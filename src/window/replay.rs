@@ -75,7 +75,7 @@ impl Replayer {
 
     /// The next recorded action, `None` at the end of the demo; `obs` is what the
     /// replayed run sees now, compared with what was recorded.
-    pub(super) fn next_action(&mut self, obs: &[f32]) -> Option<[f32; 3]> {
+    pub(super) fn next_action(&mut self, obs: &[f32]) -> Option<crate::sim::Action> {
         let step = self.demo.steps.get(self.cursor)?;
         let divergence = step
             .obs
