@@ -6,7 +6,7 @@
 
 use crate::scene::Scene;
 use crate::sim::episode::StepInfo;
-use crate::sim::obs::{OBS_LAYOUT_VERSION, ObsLayout};
+use crate::sim::obs::{OBS_LAYOUT_VERSION, OBS_LAYOUT_VERSION_FREE, ObsLayout};
 use crate::sim::{ACTION_MAX, Action};
 use serde::{Deserialize, Serialize};
 use std::fmt::{self, Write as _};
@@ -142,7 +142,8 @@ mod action_tuple {
     use serde::ser::SerializeTuple;
     use serde::{Deserializer, Serializer};
 
-    fn written_len(action: &Action) -> usize {
+    /// How many entries of `action` a demo file holds.
+    pub(super) fn written_len(action: &Action) -> usize {
         if action[3..].iter().all(|v| v.to_bits() == 0) {
             3
         } else {
@@ -189,24 +190,52 @@ mod action_tuple {
         deserializer.deserialize_tuple(ACTION_MAX, ActionVisitor)
     }
 
+    /// The same for an optional action, written `Some((…))`.
     pub mod option {
         use super::Action;
-        use serde::{Deserialize, Deserializer, Serialize, Serializer};
+        use serde::de::Visitor;
+        use serde::{Deserializer, Serialize, Serializer};
 
-        #[derive(Serialize, Deserialize)]
-        struct Wrapped(#[serde(with = "super")] Action);
+        struct Written<'a>(&'a Action);
+
+        impl Serialize for Written<'_> {
+            fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                super::serialize(self.0, serializer)
+            }
+        }
 
         pub fn serialize<S: Serializer>(
             action: &Option<Action>,
             serializer: S,
         ) -> Result<S::Ok, S::Error> {
-            action.map(Wrapped).serialize(serializer)
+            match action {
+                Some(a) => serializer.serialize_some(&Written(a)),
+                None => serializer.serialize_none(),
+            }
+        }
+
+        struct OptionVisitor;
+
+        impl<'de> Visitor<'de> for OptionVisitor {
+            type Value = Option<Action>;
+
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "an optional action")
+            }
+
+            fn visit_none<E>(self) -> Result<Self::Value, E> {
+                Ok(None)
+            }
+
+            fn visit_some<D: Deserializer<'de>>(self, d: D) -> Result<Self::Value, D::Error> {
+                super::deserialize(d).map(Some)
+            }
         }
 
         pub fn deserialize<'de, D: Deserializer<'de>>(
             deserializer: D,
         ) -> Result<Option<Action>, D::Error> {
-            Ok(Option::<Wrapped>::deserialize(deserializer)?.map(|w| w.0))
+            deserializer.deserialize_option(OptionVisitor)
         }
     }
 }
@@ -316,12 +345,13 @@ impl Demo {
                 ),
             ));
         }
-        if header.layout.version != OBS_LAYOUT_VERSION {
+        if ![OBS_LAYOUT_VERSION, OBS_LAYOUT_VERSION_FREE].contains(&header.layout.version) {
             return Err(err(
                 2,
                 format!(
                     "the demo was recorded with observation layout version {} but this build uses \
-                     version {OBS_LAYOUT_VERSION}; record it again",
+                     version {OBS_LAYOUT_VERSION} (version {OBS_LAYOUT_VERSION_FREE} with free \
+                     flight); record it again",
                     header.layout.version
                 ),
             ));
@@ -491,27 +521,19 @@ impl DemoWriter {
             }
             push_compact(&mut line, *v);
         }
-        line.push_str("],action:(");
-        for (i, v) in step.action.iter().enumerate() {
-            if i > 0 {
-                line.push(',');
-            }
-            write!(line, "{v}").ok();
-        }
+        line.push_str("],action:");
+        push_action(&mut line, &step.action);
         let terms = ron::to_string(&step.terms).map_err(std::io::Error::other)?;
         write!(
             line,
-            "),reward:{},terms:{terms},terminated:{},truncated:{}",
+            ",reward:{},terms:{terms},terminated:{},truncated:{}",
             step.reward, step.terminated, step.truncated
         )
         .ok();
         if let Some(label) = step.label {
-            write!(
-                line,
-                ",label:Some(({},{},{}))",
-                label[0], label[1], label[2]
-            )
-            .ok();
+            line.push_str(",label:Some(");
+            push_action(&mut line, &label);
+            line.push(')');
         }
         line.push_str("))");
         writeln!(self.out, "{line}")?;
@@ -554,6 +576,21 @@ impl Drop for DemoWriter {
 
 /// Writes `v` with 4 decimals and no trailing zeros ("1", "0.5", "-0.1234"): observations
 /// lie in [−1, 1], so this keeps them to 5e-5 while most one-hot entries take one byte.
+/// An action as a tuple of its written entries ([`action_tuple`]), at full precision.
+fn push_action(line: &mut String, action: &Action) {
+    line.push('(');
+    for (i, v) in action[..action_tuple::written_len(action)]
+        .iter()
+        .enumerate()
+    {
+        if i > 0 {
+            line.push(',');
+        }
+        write!(line, "{v}").ok();
+    }
+    line.push(')');
+}
+
 fn push_compact(line: &mut String, v: f32) {
     let start = line.len();
     write!(line, "{v:.4}").ok();

@@ -740,7 +740,7 @@ fn a_demo_of_another_layout_version_is_refused_saying_so() {
     let s = scene("small.ron");
     let path = temp("version.ron");
     let mut header = DemoHeader::new(&s, 0, "test");
-    header.layout.version = OBS_LAYOUT_VERSION + 1;
+    header.layout.version = OBS_LAYOUT_VERSION_FREE + 1;
     DemoWriter::create(&path, &header).unwrap();
     let err = Demo::load(&path).unwrap_err().to_string();
     assert!(
@@ -786,7 +786,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
     let expert = agvuav::train::load_expert(&path, &ObsLayout::for_scene(&s)).unwrap();
     let decisions: Vec<&DemoStep> = demo.steps.iter().filter(|st| st.step % 5 == 0).collect();
     assert_eq!(expert.actions.len(), 3 * decisions.len());
-    assert_eq!(&expert.actions[..3], &decisions[0].label.unwrap()[..]);
+    assert_eq!(&expert.actions[..3], &decisions[0].label.unwrap()[..3]);
     // Decisions only: the same pairs for the learners from a fifth of the file, every
     // episode's last step kept.
     let compact = temp("compact.ron");
@@ -1616,14 +1616,22 @@ fn a_free_uav_stops_at_a_rack_and_pays_for_the_contact_once() {
     let (half_z, tolerance) = (s.uav.half_extents_m[2], s.physics.contact_tolerance_m);
     let mut env = Env::new(s);
     env.reset(0);
-    for _ in 0..40 {
-        env.step([0.0, 0.0, 1.0, 0.0, 0.0]);
+    // Lift to 1 m (below the rack's top) and hold it there while flying north.
+    let hold = |env: &Env| {
+        let s = env.state();
+        (2.0 * (1.0 - s.uav_lift_m) - 2.0 * s.uav_vertical_speed_mps).clamp(-1.0, 1.0)
+    };
+    for _ in 0..100 {
+        let up = hold(&env);
+        env.step([0.0, 0.0, up, 0.0, 0.0]);
     }
     let mut collisions = 0;
     for _ in 0..300 {
-        let t = env.step([0.0, 0.0, 0.0, 0.0, 1.0]);
+        let up = hold(&env);
+        let t = env.step([0.0, 0.0, up, 0.0, 1.0]);
         collisions += t.info.new_collisions;
     }
+    assert!((env.state().uav_lift_m - 1.0).abs() < 0.1);
     assert_eq!(collisions, 1);
     let front = env.state().uav_position.z + half_z;
     assert!(
@@ -1690,15 +1698,17 @@ fn a_free_flight_range_must_be_positive() {
 
 #[test]
 fn the_planner_flies_over_a_wall_when_it_pays_and_drives_round_when_it_does_not() {
-    // A low wall across most of the small room; the red target is just beyond it. With a
-    // fast UAV whose flight costs what driving costs, flying over beats driving round.
-    let mut s = open_floor(1, (0.0, -1.6), &[(-6.0, -6.0), (0.0, 1.2)]);
+    // A low wall across most of the small room (the AGV passes only at its ends); the red
+    // target is just beyond it, the green one beside the start. With a fast UAV whose
+    // flight costs what driving costs, flying over from the green one beats driving round.
+    let mut s = open_floor(1, (0.0, -1.6), &[(2.5, -1.6), (0.0, 1.2)]);
     s.racks = vec![agvuav::scene::Rack {
         name: "wall".into(),
         center_m: (0.0, 0.0),
-        size_m: [12.0, 1.0, 0.5],
+        size_m: [12.6, 1.0, 0.5],
     }];
-    s.uav.max_speed_mps = 4.0;
+    s.uav.max_speed_mps = 8.0;
+    s.uav.max_accel_mps2 = 6.0;
     s.rewards.uav_airborne_step = 0.0;
     let run = |s: Scene| {
         let s = Arc::new(s);
@@ -1733,6 +1743,7 @@ fn the_planner_flies_over_a_wall_when_it_pays_and_drives_round_when_it_does_not(
     // At the paper's costs (a slow UAV, 6 × the AGV's cost airborne) it drives round.
     let mut paper_costs = s.clone();
     paper_costs.uav.max_speed_mps = 2.0;
+    paper_costs.uav.max_accel_mps2 = 3.0;
     paper_costs.rewards.uav_airborne_step = -0.06;
     let (_, flew) = run(free(paper_costs, 6.0));
     assert!(!flew, "the planner flew where driving is cheaper");
@@ -1781,8 +1792,30 @@ fn a_demo_step_writes_three_action_entries_when_tethered_and_five_in_free_flight
     ] {
         assert!(ron::from_str::<DemoStep>(&bad).is_err(), "{bad}");
     }
+    // Through the demo writer and loader, as `agvuav expert` and `record` write them.
     let s = scene("warehouse-free.ron");
     let header = DemoHeader::new(&s, 1, "test");
     assert_eq!(header.action_names.len(), 5);
     assert_eq!(header.layout.version, OBS_LAYOUT_VERSION_FREE);
+    let path = temp("free-demo.ron");
+    let mut w = DemoWriter::create(&path, &header).unwrap();
+    w.begin_episode(0, 3).unwrap();
+    let mut steps = Vec::new();
+    for k in 0..3 {
+        let mut st = demo_step(0, k, header.layout.len(), k as f32);
+        st.action[3] = 0.5 * k as f32;
+        st.action[4] = -0.25;
+        st.label = Some([0.1, 0.2, 0.3, 0.4, 0.0]);
+        w.step(&st).unwrap();
+        steps.push(st);
+    }
+    w.flush().unwrap();
+    drop(w);
+    let demo = Demo::load(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(demo.header.action_names.len(), 5);
+    for (got, want) in demo.steps.iter().zip(&steps) {
+        assert_eq!(got.action, want.action);
+        assert_eq!(got.label, want.label);
+    }
 }
