@@ -914,7 +914,13 @@ pub fn evaluate(
                                 stochastic: true,
                             } => policy.sampled_action(obs, &mut rng),
                             Driver::Policy { policy, .. } => policy.action(obs),
-                            Driver::Random => std::array::from_fn(|_| rng.range_f32(-1.0, 1.0)),
+                            Driver::Random => {
+                                let mut a = crate::sim::NO_ACTION;
+                                for v in &mut a[..scene.action_len()] {
+                                    *v = rng.range_f32(-1.0, 1.0);
+                                }
+                                a
+                            }
                             Driver::Planner => *action,
                         };
                     }
