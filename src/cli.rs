@@ -266,6 +266,10 @@ pub enum Command {
         /// Evaluate the A* planner expert instead (the reference cost).
         #[arg(long, conflicts_with = "checkpoint")]
         planner: bool,
+        /// With `--planner` on a `Free`-flight scene: what it weighs a flight leg by
+        /// (`return`, the task's objective; `steps`, time; `always`, fly whenever in range).
+        #[arg(long, value_enum, default_value_t = crate::expert::FlightObjective::Return, requires = "planner")]
+        flights: crate::expert::FlightObjective,
         /// Env steps each action is held for. Default: the checkpoint's period; for
         /// `--random` and `--planner` the trained models' default (5), so the baseline
         /// acts at the same period as the models it is compared with.
@@ -757,7 +761,7 @@ pub fn run(cli: Cli) -> ExitCode {
             println!("{}", crate::learn::trainer::TrainConfig::for_model(algo).to_ron());
             Ok(())
         }
-        Some(Command::Eval { checkpoint, random, planner, decision_period, stochastic, scene, episodes, seed, json }) => (|| {
+        Some(Command::Eval { checkpoint, random, planner, flights, decision_period, stochastic, scene, episodes, seed, json }) => (|| {
             use crate::train::Driver;
             // `--random` is the other side of `--checkpoint` (clap requires one of them).
             let _ = random;
@@ -771,7 +775,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let default_period = crate::learn::trainer::TrainConfig::default().decision_period;
             let (driver, period) = match &policy {
                 Some(p) => (Driver::Policy { policy: p, stochastic }, p.trainer.config.decision_period),
-                None if planner => (Driver::Planner, default_period),
+                None if planner => (Driver::Planner(flights), default_period),
                 None => (Driver::Random, default_period),
             };
             let period = decision_period.unwrap_or(period);

@@ -304,6 +304,10 @@ pub struct Expert {
     flight_grids: Vec<(f32, FloorGrid)>,
     /// In a `Free` scene: the flight planned or under way for the current target.
     flight: Option<FlightPlan>,
+    /// In a `Free` scene: what a flight leg is weighed by.
+    pub flight_objective: FlightObjective,
+    /// Flights flown (taken off for a target), for reports.
+    pub flights: u64,
 }
 
 /// A flight leg: the AGV waits at `staging`, the UAV flies `path` to the target at its
@@ -316,6 +320,22 @@ struct FlightPlan {
     path: Vec<Vec2>,
     /// The lift it flies at: its centre at the target's height.
     lift_m: f32,
+    /// Whether the UAV has set off.
+    launched: bool,
+}
+
+/// What the planner weighs a flight leg by, in a `Free` scene.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlightObjective {
+    /// The return: fly where the flight's airborne cost is less than the driving it saves
+    /// (the task's own objective; the default).
+    #[default]
+    Return,
+    /// The time: fly where the flight is quicker than the driving it saves.
+    Steps,
+    /// Fly to every high target in range, from the first point of the AGV's path in range.
+    Always,
 }
 
 /// How a vehicle is steered along a path: its limits and the share of its top speed to
@@ -340,6 +360,8 @@ impl Expert {
             path_target: None,
             flight_grids: Vec::new(),
             flight: None,
+            flight_objective: FlightObjective::default(),
+            flights: 0,
         }
     }
 
@@ -537,6 +559,7 @@ impl Expert {
                 staging: xz(state.agv_position),
                 path: vec![xz(state.uav_position)],
                 lift_m: state.uav_lift_m,
+                launched: true,
             });
         }
         let flight = self.flight.as_ref()?;
@@ -573,6 +596,10 @@ impl Expert {
             if lift >= flight.lift_m - TAKEOFF_MARGIN_M {
                 let goal = *flight.path.last().unwrap_or(&uav);
                 [a[3], a[4]] = pursue(&flight.path, uav, uav_vel, goal, &uav_mover);
+                if let Some(f) = self.flight.as_mut().filter(|f| !f.launched) {
+                    f.launched = true;
+                    self.flights += 1;
+                }
             }
             return Some(a);
         }
@@ -622,8 +649,18 @@ impl Expert {
             if !flight.is_finite() || p.distance(goal) > range {
                 continue;
             }
-            let saved = drive_per_m * (total - driven);
-            let spent = 2.0 * fly_per_m * flight + airborne_per_s * FLIGHT_OVERHEAD_S;
+            let (saved, spent) = match self.flight_objective {
+                FlightObjective::Return => (
+                    drive_per_m * (total - driven),
+                    2.0 * fly_per_m * flight + airborne_per_s * FLIGHT_OVERHEAD_S,
+                ),
+                FlightObjective::Steps => (
+                    (total - driven) / (CRUISE_SHARE * scene.agv.max_speed_mps),
+                    2.0 * flight / (FLY_SHARE * scene.uav.max_speed_mps) + FLIGHT_OVERHEAD_S,
+                ),
+                // The earliest point in range gains most.
+                FlightObjective::Always => (f32::INFINITY, -driven),
+            };
             if saved > spent && best.is_none_or(|(gain, _)| saved - spent > gain) {
                 best = Some((saved - spent, k));
             }
@@ -637,6 +674,7 @@ impl Expert {
             staging,
             path,
             lift_m: target.center.y - scene.uav_docked_center_m(),
+            launched: false,
         })
     }
 

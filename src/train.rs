@@ -823,9 +823,20 @@ pub struct EvalReport {
     pub std_collisions: f64,
     pub mean_return: f64,
     pub std_return: f64,
+    /// In a `Free` scene only: how much the UAV flew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free_flight: Option<FreeFlightFigures>,
     /// The episodes that did not collect every target, to look at (`watch` them, or
     /// `play --seed`): what they missed and where they ended.
     pub unfinished: Vec<UnfinishedEpisode>,
+}
+
+/// What an evaluation on a `Free` scene adds: coalition 0's airborne steps per episode,
+/// and the flight legs the planner flew per episode (0 for other drivers).
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct FreeFlightFigures {
+    pub mean_airborne_steps: f64,
+    pub flights_per_episode: f64,
 }
 
 /// One evaluation episode that did not collect every target.
@@ -849,6 +860,10 @@ struct EpisodeFigures {
     steps: f64,
     collisions: f64,
     episode_return: f64,
+    /// Steps coalition 0's UAV was airborne.
+    airborne_steps: f64,
+    /// Flight legs the planner flew (all coalitions).
+    flights: f64,
     unfinished: Option<UnfinishedEpisode>,
 }
 
@@ -862,8 +877,9 @@ pub enum Driver<'a> {
     },
     /// Uniform random actions in [−1, 1]³, the baseline.
     Random,
-    /// The A* planner expert (privileged: it reads the true target positions).
-    Planner,
+    /// The A* planner expert (privileged: it reads the true target positions), weighing
+    /// flight legs by this objective in a `Free` scene.
+    Planner(crate::expert::FlightObjective),
 }
 
 impl Driver<'_> {
@@ -871,7 +887,7 @@ impl Driver<'_> {
         match self {
             Driver::Policy { policy, .. } => policy.meta.algo.name().into(),
             Driver::Random => "random".into(),
-            Driver::Planner => "planner".into(),
+            Driver::Planner(_) => "planner".into(),
         }
     }
 }
@@ -895,11 +911,18 @@ pub fn evaluate(
             env.reset_in_place(episode_seed);
             let coalitions = env.coalitions();
             let mut rng = Rng::new(episode_seed ^ 0x5eed);
-            let mut planners = matches!(driver, Driver::Planner).then(|| {
-                let mut team = Expert::team(scene.clone());
-                Expert::begin_team(&mut team, &mut env);
-                team
-            });
+            let mut planners = match driver {
+                Driver::Planner(objective) => {
+                    let mut team = Expert::team(scene.clone());
+                    for expert in &mut team {
+                        expert.flight_objective = objective;
+                    }
+                    Expert::begin_team(&mut team, &mut env);
+                    Some(team)
+                }
+                _ => None,
+            };
+            let mut airborne_steps = 0u32;
             let mut actions = vec![crate::sim::NO_ACTION; coalitions];
             for step in 0.. {
                 if step % period == 0 {
@@ -921,11 +944,12 @@ pub fn evaluate(
                                 }
                                 a
                             }
-                            Driver::Planner => *action,
+                            Driver::Planner(_) => *action,
                         };
                     }
                 }
                 let t = env.step_all_in_place(&actions)[0];
+                airborne_steps += u32::from(t.info.airborne);
                 if t.terminated || t.truncated {
                     // With several coalitions the figures are the team's: targets, contacts
                     // and returns summed over the coalitions.
@@ -952,11 +976,16 @@ pub fn evaluate(
                             uav_lift_m: state.uav_lift_m,
                         }
                     });
+                    let flights = planners
+                        .as_ref()
+                        .map_or(0, |team| team.iter().map(|e| e.flights).sum::<u64>());
                     return EpisodeFigures {
                         completion: f64::from(collected) / targets,
                         steps: f64::from(steps),
                         collisions: f64::from(collisions),
                         episode_return,
+                        airborne_steps: f64::from(airborne_steps),
+                        flights: flights as f64,
                         unfinished,
                     };
                 }
@@ -974,6 +1003,10 @@ pub fn evaluate(
     let (mean_steps, std_steps) = stats(&|r| r.steps);
     let (mean_collisions, std_collisions) = stats(&|r| r.collisions);
     let (mean_return, std_return) = stats(&|r| r.episode_return);
+    let free_flight = (!scene.uav.mode.is_tethered()).then(|| FreeFlightFigures {
+        mean_airborne_steps: stats(&|r| r.airborne_steps).0,
+        flights_per_episode: stats(&|r| r.flights).0,
+    });
     EvalReport {
         policy: driver.name(),
         stochastic: matches!(
@@ -995,6 +1028,7 @@ pub fn evaluate(
         std_collisions,
         mean_return,
         std_return,
+        free_flight,
         unfinished: results.into_iter().filter_map(|r| r.unfinished).collect(),
     }
 }

@@ -1730,3 +1730,84 @@ fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
     ]));
     assert_eq!(planner["completion_rate"], 1.0, "{planner}");
 }
+
+#[test]
+fn a_free_flight_scene_trains_a_five_entry_policy_from_its_planner_demo_and_resumes_exactly() {
+    let scene = "tests/fixtures/small-free.ron";
+    let demo = temp("free-demo.ron");
+    ok(&[
+        "expert",
+        "--scene",
+        scene,
+        "--episodes",
+        "4",
+        "--noise",
+        "0.2",
+        "--out",
+        demo.to_str().unwrap(),
+    ]);
+    let run = |out: &Path, steps: &str, resume: bool| {
+        let mut args = vec![
+            "train",
+            "--algo",
+            "ppo-cma-gail",
+            "--scene",
+            scene,
+            "--config",
+            "configs/ci/ppo-cma-gail.ron",
+            "--demos",
+            demo.to_str().unwrap(),
+            "--no-render",
+            "--json",
+            "--steps",
+            steps,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        json(&ok(&args))
+    };
+    let (whole, split) = (temp("free-whole"), temp("free-split"));
+    run(&whole, "3840", false);
+    run(&split, "2560", false);
+    run(&split, "3840", true);
+    assert_eq!(progress(&whole), progress(&split));
+    // The policy has one output per action entry: the AGV's two, the UAV's three.
+    let first: serde_json::Value =
+        serde_json::from_str(progress(&whole).lines().next().unwrap()).unwrap();
+    assert_eq!(first["policy_std"].as_array().unwrap().len(), 5, "{first}");
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        whole.to_str().unwrap(),
+        "--scene",
+        scene,
+        "--episodes",
+        "2",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "small-free");
+    let planner = json(&ok(&[
+        "eval",
+        "--planner",
+        "--scene",
+        scene,
+        "--episodes",
+        "3",
+        "--json",
+    ]));
+    assert_eq!(planner["completion_rate"], 1.0, "{planner}");
+    // A tethered scene's checkpoint does not load on it.
+    let err = fails(&[
+        "eval",
+        "--checkpoint",
+        whole.to_str().unwrap(),
+        "--scene",
+        "scenes/small.ron",
+        "--episodes",
+        "1",
+    ]);
+    assert!(err.contains("observation layout mismatch"), "{err}");
+}

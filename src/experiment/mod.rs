@@ -182,7 +182,10 @@ fn demo_length(demos: &[PathBuf]) -> Result<usize, String> {
 fn references(options: &StudyOptions, period: u32) -> Result<(), String> {
     let dir = options.out.join("reference");
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-    for (name, driver) in [("random", Driver::Random), ("planner", Driver::Planner)] {
+    for (name, driver) in [
+        ("random", Driver::Random),
+        ("planner", Driver::Planner(Default::default())),
+    ] {
         let path = dir.join(format!("{name}.json"));
         if path.exists() {
             continue;
