@@ -627,42 +627,32 @@ impl Expert {
         let range = self.scene.uav.mode.range_m()?;
         let scene = self.scene.clone();
         let hz = scene.physics.step_hz;
-        let drive_per_m =
-            scene.rewards.agv_step.abs() * hz / (CRUISE_SHARE * scene.agv.max_speed_mps);
+        let agv_per_s = scene.rewards.agv_step.abs() * hz;
         let airborne_per_s =
             (scene.rewards.agv_step.abs() + scene.rewards.uav_airborne_step.abs()) * hz;
-        let fly_per_m = airborne_per_s / (FLY_SHARE * scene.uav.max_speed_mps);
+        let fly_speed = FLY_SHARE * scene.uav.max_speed_mps;
         let goal = xz(target.center);
         let bottom = target.center.y - scene.uav.half_extents_m[1];
         let level = self.flight_grid(bottom);
         let grid = &self.flight_grids[level].1;
         let costs = grid.costs_to(goal, range);
-        // Walk the AGV's path from its end: `to_go` is what is left to drive from a point.
+        let to_go = drive_times(&self.path, CRUISE_SHARE * scene.agv.max_speed_mps);
         let mut best: Option<(f32, usize)> = None;
-        let mut driven = 0.0;
-        let total: f32 = self.path.windows(2).map(|w| w[0].distance(w[1])).sum();
         for (k, p) in self.path.iter().enumerate() {
-            if k > 0 {
-                driven += self.path[k - 1].distance(*p);
-            }
             let flight = grid.cost_at(&costs, *p);
             if !flight.is_finite() || p.distance(goal) > range {
                 continue;
             }
-            let (saved, spent) = match self.flight_objective {
-                FlightObjective::Return => (
-                    drive_per_m * (total - driven),
-                    2.0 * fly_per_m * flight + airborne_per_s * FLIGHT_OVERHEAD_S,
-                ),
-                FlightObjective::Steps => (
-                    (total - driven) / (CRUISE_SHARE * scene.agv.max_speed_mps),
-                    2.0 * flight / (FLY_SHARE * scene.uav.max_speed_mps) + FLIGHT_OVERHEAD_S,
-                ),
+            // Seconds of driving saved, and of flight spent (out and back).
+            let (drive_s, fly_s) = (to_go[k], 2.0 * flight / fly_speed + FLIGHT_OVERHEAD_S);
+            let gain = match self.flight_objective {
+                FlightObjective::Return => agv_per_s * drive_s - airborne_per_s * fly_s,
+                FlightObjective::Steps => drive_s - fly_s,
                 // The earliest point in range gains most.
-                FlightObjective::Always => (f32::INFINITY, -driven),
+                FlightObjective::Always => f32::MAX - k as f32,
             };
-            if saved > spent && best.is_none_or(|(gain, _)| saved - spent > gain) {
-                best = Some((saved - spent, k));
+            if gain > 0.0 && best.is_none_or(|(best_gain, _)| gain > best_gain) {
+                best = Some((gain, k));
             }
         }
         let (_, k) = best?;
@@ -700,6 +690,33 @@ impl Expert {
         };
         pursue(&self.path, pos, vel, goal, &mover)
     }
+}
+
+/// Seconds left to drive from each point of `path` to its end at [`pursue`]'s speed
+/// profile: `cruise_mps`, or [`TURN_SPEED_MPS`] where a sharp turn lies within 3 m
+/// (acceleration and braking left out).
+fn drive_times(path: &[Vec2], cruise_mps: f32) -> Vec<f32> {
+    let n = path.len();
+    let mut to_go = vec![0.0; n];
+    for k in (0..n.saturating_sub(1)).rev() {
+        let mut along = 0.0;
+        let mut sharp = false;
+        for w in path[k..].windows(3) {
+            let (a, b) = (w[1] - w[0], w[2] - w[1]);
+            along += a.length();
+            if along > 3.0 {
+                break;
+            }
+            sharp |= a.length() > 0.0 && b.length() > 0.0 && a.angle_to(b).abs() > 0.6;
+        }
+        let speed = if sharp {
+            TURN_SPEED_MPS.min(cruise_mps)
+        } else {
+            cruise_mps
+        };
+        to_go[k] = to_go[k + 1] + path[k].distance(path[k + 1]) / speed;
+    }
+    to_go
 }
 
 /// Pure pursuit along `path` with a speed profile: cruise, slow for sharp turns, brake to
