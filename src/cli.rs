@@ -119,6 +119,10 @@ pub enum Command {
         /// training, not for `replay`.
         #[arg(long)]
         decisions_only: bool,
+        /// On a `Free`-flight scene: what the planner weighs a flight leg by (`return`,
+        /// `steps` or `always`; see docs/environment.md).
+        #[arg(long, value_enum, default_value_t = crate::expert::FlightObjective::Return)]
+        flights: crate::expert::FlightObjective,
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// The demo file to write (omit to only print the statistics).
@@ -568,8 +572,8 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Expert { scene, steps, episodes, decision_period, noise, dagger, beta, max_episode_steps, decisions_only, seed, out, json }) => load_scene(&scene).and_then(|scene| {
-            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only };
+        Some(Command::Expert { scene, steps, episodes, decision_period, noise, dagger, beta, max_episode_steps, decisions_only, flights, seed, out, json }) => load_scene(&scene).and_then(|scene| {
+            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only, flights };
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let policy = dagger
                 .map(|dir| crate::train::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))

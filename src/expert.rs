@@ -854,6 +854,8 @@ pub struct ExpertRun {
     /// Stop an episode after this many env steps (a DAgger policy that is stuck would
     /// otherwise fill the demo with one place); `None`: the scene's limit.
     pub max_episode_steps: Option<u32>,
+    /// In a `Free` scene: what the planner weighs a flight leg by.
+    pub flights: FlightObjective,
 }
 
 /// DAgger (Ross et al. 2011): a trained policy drives and the planner labels every
@@ -883,6 +885,9 @@ pub fn run_expert(
     let mut env = Env::new(scene.clone());
     let coalitions = env.coalitions();
     let mut team = Expert::team(scene.clone());
+    for expert in &mut team {
+        expert.flight_objective = run.flights;
+    }
     let mut writer = match out {
         Some(path) => {
             let source = if dagger.is_some() {

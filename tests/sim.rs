@@ -696,6 +696,7 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
         decision_period: 1,
         noise: 0.0,
         max_episode_steps: None,
+        flights: Default::default(),
         decisions_only: false,
     };
     run_expert(s, run, 3, Some(&path), None).unwrap();
@@ -766,6 +767,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
         decision_period: 5,
         noise: 0.3,
         max_episode_steps: None,
+        flights: Default::default(),
         decisions_only: false,
     };
     let stats = run_expert(s.clone(), run, 4, Some(&path), None).unwrap();
@@ -1451,6 +1453,7 @@ fn the_expert_records_every_coalition_as_an_episode_of_its_own() {
         decision_period: 5,
         noise: 0.2,
         max_episode_steps: None,
+        flights: Default::default(),
         decisions_only: true,
     };
     let stats = run_expert(s.clone(), run, 6, Some(&path), None).unwrap();
@@ -1565,7 +1568,7 @@ fn a_free_uav_leaves_only_when_lifted_and_told_to_and_docks_only_on_the_agv() {
     }
     assert!(env.state().uav_lift_m > threshold);
     for _ in 0..10 {
-        env.step([1.0, 0.0, 0.0, 0.4, 0.0]);
+        env.step([1.0, 0.0, 0.0, 0.8, 0.0]);
     }
     assert!(env.state().uav_carried);
     assert_eq!(uav_offset(&env), Vec2::ZERO);

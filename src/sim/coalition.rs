@@ -68,10 +68,12 @@ impl Uav {
     }
 }
 
-/// A horizontal UAV command must reach this size (of the action's ±1) to fly a carried
-/// UAV off its AGV, so that small noise on those entries (a policy's, DART's) does not
-/// stop the AGV.
-pub const RELEASE_ACTION: f32 = 0.5;
+/// A horizontal UAV command must reach this norm (of the action's ±1 per entry) to fly a
+/// carried UAV off its AGV: a deliberate, near-full command, so that noise on those
+/// entries (a policy's exploration, DART's σ = 0.2) does not fly it off and stop the AGV.
+/// At 0.5, DART's noise flew it off about once in 23 lifted decisions and the planner's
+/// demo episodes took 71 % longer.
+pub const RELEASE_ACTION: f32 = 0.9;
 
 /// How far (horizontally) from the AGV's centre a descending free UAV docks: its
 /// footprint then lies on the AGV's top, metres.
