@@ -58,6 +58,10 @@ pub enum Command {
         /// Steps per tick (1 = real time; + and - change it in the window).
         #[arg(long, default_value_t = 1)]
         speed: usize,
+        /// Run the first N steps at once, then show (with --screenshot: the picture at
+        /// step N).
+        #[arg(long, default_value_t = 0)]
+        from_step: usize,
         #[command(flatten)]
         view: View,
     },
@@ -528,7 +532,7 @@ pub fn run(cli: Cli) -> ExitCode {
             args.record = Some((out, steps));
             open_window(args)
         }
-        Some(Command::Replay { file, scene, speed, view }) => {
+        Some(Command::Replay { file, scene, speed, from_step, view }) => {
             crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).and_then(|demo| {
                 if demo.header.decisions_only {
                     return Err(format!(
@@ -539,7 +543,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
                 let scene = scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", demo.header.scene)));
                 let mut args = WindowArgs::drive(&scene, demo.header.seed, view);
-                args.replay = Some((demo, speed));
+                args.replay = Some((demo, speed, from_step));
                 open_window(args)
             })
         }
@@ -1122,7 +1126,7 @@ pub struct WindowArgs {
     pub seed: u64,
     pub view: View,
     pub record: Option<(PathBuf, u64)>,
-    pub replay: Option<(crate::demo::Demo, usize)>,
+    pub replay: Option<(crate::demo::Demo, usize, usize)>,
     pub watch: Option<crate::train::LoadedPolicy>,
     pub live: Option<(
         crate::train::SharedLiveView,
@@ -1195,9 +1199,10 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
     }
     let mode = match (args.record, args.replay, args.watch, args.live) {
         (Some((out, steps)), ..) => ModeOptions::Record { out, steps },
-        (None, Some((demo, speed)), ..) => ModeOptions::Replay {
+        (None, Some((demo, speed, from_step)), ..) => ModeOptions::Replay {
             demo: Box::new(demo),
             speed,
+            from_step,
         },
         (None, None, Some(policy), _) => ModeOptions::Watch {
             policy: Box::new(policy),

@@ -637,14 +637,16 @@ impl Expert {
         let grid = &self.flight_grids[level].1;
         let costs = grid.costs_to(goal, range);
         let to_go = drive_times(&self.path, CRUISE_SHARE * scene.agv.max_speed_mps);
+        let legs = if self.order.len() <= 1 { 1.0 } else { 2.0 };
         let mut best: Option<(f32, usize)> = None;
         for (k, p) in self.path.iter().enumerate() {
             let flight = grid.cost_at(&costs, *p);
             if !flight.is_finite() || p.distance(goal) > range {
                 continue;
             }
-            // Seconds of driving saved, and of flight spent (out and back).
-            let (drive_s, fly_s) = (to_go[k], 2.0 * flight / fly_speed + FLIGHT_OVERHEAD_S);
+            // Seconds of driving saved, and of flight spent: out and back, or only out to
+            // the last target (the episode ends there).
+            let (drive_s, fly_s) = (to_go[k], legs * flight / fly_speed + FLIGHT_OVERHEAD_S);
             let gain = match self.flight_objective {
                 FlightObjective::Return => agv_per_s * drive_s - airborne_per_s * fly_s,
                 FlightObjective::Steps => drive_s - fly_s,

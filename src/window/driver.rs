@@ -146,8 +146,14 @@ fn step_simulation(world: &mut World) {
             return;
         }
         let session = world.resource::<Session>();
-        if session.paused && !session.single_step {
+        let skipping = world
+            .get_resource::<Replayer>()
+            .is_some_and(|r| r.skipping());
+        if session.paused && !session.single_step && !skipping {
             return;
+        }
+        if skipping && let Some(mut replay) = world.get_resource_mut::<Replayer>() {
+            replay.skip -= 1;
         }
         world.resource_mut::<Session>().single_step = false;
         let obs_len = world.resource::<ObservationLayout>().len();

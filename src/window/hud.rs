@@ -9,6 +9,7 @@ use super::live::LiveTraining;
 use super::recorder::Recorder;
 use super::replay::Replayer;
 use crate::sim::SimScene;
+use crate::sim::coalition::{CoalitionId, Uav};
 use crate::sim::episode::{Episodes, StepInfos};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
@@ -21,6 +22,10 @@ const CONTROLS: &[(&str, &str)] = &[
     ("W A S D / arrows", "drive the AGV"),
     ("R / Space, F / L-Shift", "UAV up, down"),
     ("gamepad", "left stick drives, right stick or triggers lift"),
+    (
+        "I J K L (free flight)",
+        "fly the UAV (gamepad: right stick; triggers lift)",
+    ),
     ("C", "cycle camera (follow, orbit, top-down)"),
     ("mouse drag, wheel", "orbit, zoom"),
     ("G", "show rays"),
@@ -42,8 +47,10 @@ fn draw_hud(
     replay: Option<Res<Replayer>>,
     autopilot: Option<Res<Autopilot>>,
     live: Option<Res<LiveTraining>>,
+    uavs: Query<(&Uav, &CoalitionId)>,
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
+    let first_uav = uavs.iter().find(|(_, id)| id.0 == 0).map(|(u, _)| *u);
     let (episode, info) = (episodes[0], infos[0]);
     let team_collected: u32 = episodes.iter().map(|e| e.targets_collected).sum();
     egui::Window::new("agvuav")
@@ -97,10 +104,10 @@ fn draw_hud(
                 } else {
                     ui.label("the policy drives: press a key or move a stick to take over");
                 }
-                let p = a.action;
                 ui.label(format!(
-                    "policy action a_x {:+.2}  a_y {:+.2}  a_z {:+.2}   value {:+.1}",
-                    p[0], p[1], p[2], a.value
+                    "policy action {}   value {:+.1}",
+                    action_text(&a.action, &scene),
+                    a.value
                 ));
             }
             ui.label(format!(
@@ -108,6 +115,17 @@ fn draw_hud(
                 session.episodes, episode.step, scene.episode.max_steps
             ));
             ui.label(format!("return {:.2}", episode.episode_return));
+            if let (Some(range), Some(uav)) = (scene.uav.mode.range_m(), first_uav) {
+                ui.label(if uav.carried {
+                    format!("UAV on the AGV (lift {:.2} m)", uav.lift_m)
+                } else {
+                    format!(
+                        "UAV flying {:.1} of {range:.0} m out, lift {:.2} m: the AGV waits",
+                        uav.offset_m.length(),
+                        uav.lift_m
+                    )
+                });
+            }
             ui.label(format!(
                 "collisions {}   targets left {} / {}",
                 episode.collisions,
@@ -134,10 +152,10 @@ fn draw_hud(
                             ui.end_row();
                         }
                     });
-                    let a = session.last_action;
                     ui.label(format!(
-                        "action a_x {:+.2}  a_y {:+.2}  a_z {:+.2}  ({:?})",
-                        a[0], a[1], a[2], pilot.source
+                        "action {}  ({:?})",
+                        action_text(&session.last_action, &scene),
+                        pilot.source
                     ));
                 });
             egui::CollapsingHeader::new("controls")
@@ -181,4 +199,14 @@ fn coalition_table(ui: &mut egui::Ui, episodes: &Episodes, infos: &StepInfos) {
                 }
             });
         });
+}
+
+/// An action as the HUD shows it: the paper's `a_x a_y a_z`, then in a `Free` scene the
+/// UAV's horizontal entries.
+fn action_text(a: &crate::sim::Action, scene: &crate::scene::Scene) -> String {
+    let mut text = format!("a_x {:+.2}  a_y {:+.2}  a_z {:+.2}", a[0], a[1], a[2]);
+    if !scene.uav.mode.is_tethered() {
+        text += &format!("  uav a_x {:+.2}  a_y {:+.2}", a[3], a[4]);
+    }
+    text
 }

@@ -52,6 +52,8 @@ pub enum ModeOptions {
     Replay {
         demo: Box<Demo>,
         speed: usize,
+        /// Steps run at once before the replay shows.
+        from_step: usize,
     },
     Watch {
         policy: Box<crate::train::LoadedPolicy>,
@@ -118,14 +120,20 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
             app.insert_resource(summary.clone());
             recording = Some(out);
         }
-        ModeOptions::Replay { demo, speed } => {
+        ModeOptions::Replay {
+            demo,
+            speed,
+            from_step,
+        } => {
             check_replay_scene(&options.scene, &demo)?;
             let mut session = Session::new(Mode::Replay, demo.header.seed);
             // A screenshot of a replay shows its start: replayed in wall time, the planner
             // had collected a target by the time the software renderer gave a lit frame.
             session.paused = options.screenshot.is_some();
             app.insert_resource(session);
-            app.insert_resource(replay::Replayer::new(*demo, speed));
+            let mut replayer = replay::Replayer::new(*demo, speed);
+            replayer.skip = from_step;
+            app.insert_resource(replayer);
         }
         ModeOptions::Train { view, stop } => {
             app.insert_resource(Session::new(Mode::Train, options.seed));

@@ -1,6 +1,6 @@
 //! Replay mode: a demo file's actions drive the coalition again, from each episode's
 //! recorded seed, so the run repeats exactly. `+`/`-` change the speed (steps per tick),
-//! `P` pauses and `N` steps once.
+//! `P` pauses and `N` steps once; `--from-step N` runs the first N steps at once.
 
 use crate::demo::Demo;
 use bevy::prelude::*;
@@ -22,6 +22,9 @@ pub struct Replayer {
     /// Largest difference between a replayed observation and the recorded one (the
     /// demo's 4-decimal rounding gives up to 5e-5; more means the run diverged).
     pub max_divergence: f32,
+    /// Steps still to run at once, paused or not, before the replay shows
+    /// (`replay --from-step`).
+    pub skip: usize,
 }
 
 impl Replayer {
@@ -32,7 +35,13 @@ impl Replayer {
             speed: speed.max(1),
             current: None,
             max_divergence: 0.0,
+            skip: 0,
         }
+    }
+
+    /// Whether the replay is running through its first steps at once (`--from-step`).
+    pub(super) fn skipping(&self) -> bool {
+        self.skip > 0 && self.current.is_some()
     }
 
     fn next_episode(&self) -> Option<u64> {
@@ -60,7 +69,11 @@ impl Replayer {
     }
 
     pub(super) fn steps_per_tick(&self) -> usize {
-        self.speed
+        if self.skipping() {
+            self.skip
+        } else {
+            self.speed
+        }
     }
 
     /// The seed of the episode the next step belongs to.
