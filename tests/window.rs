@@ -267,6 +267,63 @@ fn replay_screenshot_shows_the_coalition_and_every_target() {
 }
 
 #[test]
+fn a_free_uav_is_drawn_where_it_flies_away_from_its_agv() {
+    // The planner flies the UAV over the wall (from step 155); at step 235 it is 1.6 m out.
+    let id = std::process::id();
+    let demo = std::env::temp_dir().join(format!("agvuav-flight-{id}.ron"));
+    let out = std::env::temp_dir().join(format!("agvuav-flight-{id}.png"));
+    let scene = "tests/fixtures/wall-free.ron";
+    let planned = Command::new(env!("CARGO_BIN_EXE_agvuav"))
+        .args([
+            "expert",
+            "--scene",
+            scene,
+            "--episodes",
+            "1",
+            "--flights",
+            "steps",
+        ])
+        .args(["--decision-period", "1", "--out", demo.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(planned.status.success(), "{planned:?}");
+    under_xvfb(&[
+        "replay",
+        demo.to_str().unwrap(),
+        "--scene",
+        scene,
+        "--from-step",
+        "235",
+        "--camera",
+        "top-down",
+        "--screenshot",
+        out.to_str().unwrap(),
+    ]);
+    let (w, _, pixels) = read_png(&out);
+    let centroid = |color: [f32; 3]| {
+        let want = hsv(color).0;
+        let (mut sum, mut n) = ((0.0, 0.0), 0.0);
+        for (i, p) in pixels.iter().enumerate() {
+            let (h, s, v) = hsv(p.map(|c| f32::from(c) / 255.0));
+            let dh = (h - want).abs().min(360.0 - (h - want).abs());
+            // Right of the HUD only.
+            if dh < 12.0 && s > 0.35 && v > 0.25 && (i as u32 % w) > 360 {
+                sum.0 += (i as u32 % w) as f32;
+                sum.1 += (i as u32 / w) as f32;
+                n += 1.0;
+            }
+        }
+        assert!(n >= 15.0, "{color:?}: {n} pixels");
+        (sum.0 / n, sum.1 / n)
+    };
+    let (agv, uav) = (centroid(AGV_RGB), centroid(UAV_RGB));
+    let apart = ((agv.0 - uav.0).powi(2) + (agv.1 - uav.1).powi(2)).sqrt();
+    assert!(apart > 40.0, "the UAV is drawn {apart:.0} px from its AGV");
+    let _ = (std::fs::remove_file(&demo), std::fs::remove_file(&out));
+}
+
+#[test]
 fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
     use agvuav::demo::{Demo, DemoHeader, DemoWriter};
     use agvuav::sim::SimPlugin;

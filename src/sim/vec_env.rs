@@ -186,7 +186,7 @@ impl VecEnv {
                 slot.episodes = started - 1;
                 let seed = slot.next_episode_seed();
                 slot.env.reset_in_place(seed);
-                if snapshot.actions[i].len() % coalitions != 0 {
+                if !snapshot.actions[i].len().is_multiple_of(coalitions) {
                     return Err(format!(
                         "environment {i}'s replayed actions do not divide among its {coalitions} coalitions: the snapshot is from another scene"
                     ));
