@@ -24,11 +24,13 @@ pub fn load_demo<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict
     let steps = &demo.steps;
     let obs_len = demo.header.layout.entries.len();
     let mut obs = Vec::with_capacity(steps.len() * obs_len);
+    // The scene's entries: 3, or 5 when its UAV flies free.
+    let width = demo.header.action_names.len().clamp(1, agvuav::sim::ACTION_MAX);
     let (mut actions, mut labels) = (Vec::new(), Vec::new());
     for s in steps {
         obs.extend_from_slice(&s.obs);
-        actions.extend_from_slice(&s.action);
-        labels.extend_from_slice(&s.imitated_action());
+        actions.extend_from_slice(&s.action[..width]);
+        labels.extend_from_slice(&s.imitated_action()[..width]);
     }
     let starts: Vec<bool> = steps
         .iter()
@@ -42,8 +44,8 @@ pub fn load_demo<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict
             .map(|a| a.into_any())
     };
     d.set_item("obs", rows(obs, obs_len)?)?;
-    d.set_item("actions", rows(actions, 3)?)?;
-    d.set_item("labels", rows(labels, 3)?)?;
+    d.set_item("actions", rows(actions, width)?)?;
+    d.set_item("labels", rows(labels, width)?)?;
     let column =
         |f: &dyn Fn(&agvuav::demo::DemoStep) -> f32| PyArray1::from_iter(py, steps.iter().map(f));
     d.set_item("rewards", column(&|s| s.reward))?;

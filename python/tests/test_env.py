@@ -137,6 +137,12 @@ def test_bad_arguments_raise_clear_python_exceptions(tmp_path):
         agvuav.Env(two)
     with pytest.raises(ValueError, match="2 coalitions"):
         agvuav.VectorEnv(two, num_envs=2)
+    # A scene whose UAV flies free takes a five-entry action: refused too, saying why.
+    free = str(REPO / "scenes/warehouse-free.ron")
+    with pytest.raises(ValueError, match="fly free"):
+        agvuav.Env(free)
+    with pytest.raises(ValueError, match="fly free"):
+        agvuav.VectorEnv(free, num_envs=2)
     env = agvuav.Env("small")
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(3, np.float32))
