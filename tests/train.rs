@@ -572,7 +572,12 @@ fn bad_configs_and_missing_demos_are_refused_with_a_reason() {
 #[test]
 fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
     let mut seen = 0;
-    for folder in ["configs/small", "configs/warehouse", "configs/warehouse-2x"] {
+    for folder in [
+        "configs/small",
+        "configs/warehouse",
+        "configs/warehouse-2x",
+        "configs/warehouse-free",
+    ] {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();

@@ -25,7 +25,11 @@ pub fn load_demo<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyDict
     let obs_len = demo.header.layout.entries.len();
     let mut obs = Vec::with_capacity(steps.len() * obs_len);
     // The scene's entries: 3, or 5 when its UAV flies free.
-    let width = demo.header.action_names.len().clamp(1, agvuav::sim::ACTION_MAX);
+    let width = demo
+        .header
+        .action_names
+        .len()
+        .clamp(1, agvuav::sim::ACTION_MAX);
     let (mut actions, mut labels) = (Vec::new(), Vec::new());
     for s in steps {
         obs.extend_from_slice(&s.obs);
