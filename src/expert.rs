@@ -7,6 +7,7 @@ use crate::demo::{DemoHeader, DemoStep, DemoWriter};
 use crate::learn::updates::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
+use crate::sim::coalition::RELEASE_ACTION;
 use crate::sim::env::{CoalitionState, Env, TargetView};
 use crate::sim::{Action, NO_ACTION};
 use crate::train::LoadedPolicy;
@@ -595,7 +596,11 @@ impl Expert {
             );
             if lift >= flight.lift_m - TAKEOFF_MARGIN_M {
                 let goal = *flight.path.last().unwrap_or(&uav);
-                [a[3], a[4]] = pursue(&flight.path, uav, uav_vel, goal, &uav_mover);
+                // Setting off takes a deliberate command (`RELEASE_ACTION`): at least that
+                // large, in the direction pursuit asks for.
+                let h = Vec2::from(pursue(&flight.path, uav, uav_vel, goal, &uav_mover));
+                let h = h.normalize_or_zero() * h.length().max(RELEASE_ACTION);
+                [a[3], a[4]] = [h.x.clamp(-1.0, 1.0), h.y.clamp(-1.0, 1.0)];
                 if let Some(f) = self.flight.as_mut().filter(|f| !f.launched) {
                     f.launched = true;
                     self.flights += 1;

@@ -609,7 +609,7 @@ fn cli_rollout_and_bench_print_the_documented_json() {
 // ---- demonstration files and the scripted expert ----
 
 use agvuav::demo::{Demo, DemoHeader, DemoStep, DemoWriter};
-use agvuav::expert::{Expert, ExpertRun, run_expert};
+use agvuav::expert::{Expert, ExpertRun, FlightObjective, run_expert};
 use agvuav::sim::episode::StepInfo;
 
 fn temp(name: &str) -> std::path::PathBuf {
@@ -824,13 +824,19 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
     );
 }
 
-#[test]
-fn the_planner_completes_every_paper_episode_without_a_collision() {
-    let s = Arc::new(scene("warehouse.ron"));
+/// Runs the planner (weighing flights by `flights`) on `scene_file` from seeds `0..seeds`;
+/// every episode must finish without a collision. Returns the lengths and flights flown.
+fn planner_finishes_without_a_collision(
+    scene_file: &str,
+    flights: FlightObjective,
+    seeds: u64,
+) -> (Vec<u32>, u64) {
+    let s = Arc::new(scene(scene_file));
     let mut env = Env::new(s.clone());
     let mut expert = Expert::new(s.clone());
+    expert.flight_objective = flights;
     let mut lengths = Vec::new();
-    for seed in 0..20 {
+    for seed in 0..seeds {
         env.reset(seed);
         expert.begin_episode(&mut env);
         loop {
@@ -852,6 +858,13 @@ fn the_planner_completes_every_paper_episode_without_a_collision() {
             }
         }
     }
+    (lengths, expert.flights)
+}
+
+#[test]
+fn the_planner_completes_every_paper_episode_without_a_collision() {
+    let (lengths, _) =
+        planner_finishes_without_a_collision("warehouse.ron", FlightObjective::Return, 20);
     let mean = lengths.iter().sum::<u32>() as f32 / lengths.len() as f32;
     assert!(
         mean < 4000.0,
@@ -1753,23 +1766,10 @@ fn the_planner_flies_over_a_wall_when_it_pays_and_drives_round_when_it_does_not(
 }
 
 #[test]
-fn the_planner_completes_free_flight_paper_episodes_without_a_collision() {
-    let s = Arc::new(scene("warehouse-free.ron"));
-    let mut env = Env::new(s.clone());
-    let mut expert = Expert::new(s);
-    for seed in 0..10 {
-        env.reset(seed);
-        expert.begin_episode(&mut env);
-        loop {
-            let action = expert.act(&mut env);
-            let t = env.step(action);
-            assert_eq!(t.info.new_collisions, 0, "seed {seed}: collided");
-            if t.terminated || t.truncated {
-                assert!(t.terminated, "seed {seed}: unfinished");
-                break;
-            }
-        }
-    }
+fn the_planner_flies_to_both_high_targets_of_free_flight_paper_episodes_without_a_collision() {
+    let (_, flights) =
+        planner_finishes_without_a_collision("warehouse-free.ron", FlightObjective::Always, 6);
+    assert_eq!(flights, 12, "two high targets an episode, each by a flight");
 }
 
 #[test]

@@ -1677,40 +1677,33 @@ fn a_disk_that_fills_during_a_checkpoint_write_ends_the_run_with_a_sentence_and_
 /// Two coalitions on the small room: 4 envs hold 8 agents that one policy drives
 /// (parameter sharing); a run stopped and resumed equals an uninterrupted one (the env
 /// snapshot holds both coalitions' actions); `eval` drives both and reports the team.
-#[test]
-fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
-    let scene = "tests/fixtures/small-2x.ron";
+/// `train ARGS` for 3,840 env steps, and again stopped at 2,560 and resumed: both runs'
+/// progress must be the same. Returns the whole run's folder and summary.
+fn trains_and_resumes_exactly(name: &str, train: &[&str]) -> (PathBuf, serde_json::Value) {
     let run = |out: &Path, steps: &str, resume: bool| {
-        let mut args = vec![
-            "train",
-            "--algo",
-            "ppo-cma",
-            "--scene",
-            scene,
-            "--config",
-            "configs/ci/ppo-cma.ron",
-            "--no-render",
-            "--json",
-            "--steps",
-            steps,
-            "--out",
-            out.to_str().unwrap(),
-        ];
+        let mut args = vec!["train"];
+        args.extend_from_slice(train);
+        args.extend(["--no-render", "--json", "--steps", steps]);
+        args.extend(["--out", out.to_str().unwrap()]);
         if resume {
             args.push("--resume");
         }
         json(&ok(&args))
     };
-    let (whole, split) = (temp("2x-whole"), temp("2x-split"));
+    let (whole, split) = (
+        temp(&format!("{name}-whole")),
+        temp(&format!("{name}-split")),
+    );
     let done = run(&whole, "3840", false);
-    assert_eq!(done["iterations"], 3);
     run(&split, "2560", false);
     run(&split, "3840", true);
     assert_eq!(progress(&whole), progress(&split));
-    // 256 samples an iteration over 8 agents: 32 decisions of 5 steps each, per agent.
-    let first: serde_json::Value =
-        serde_json::from_str(progress(&whole).lines().next().unwrap()).unwrap();
-    assert_eq!(first["env_steps"], 256 * 5);
+    (whole, done)
+}
+
+/// `eval` of the run in `whole` on `scene` (named `name`) for 2 episodes, and of the
+/// planner for 3, which completes every one.
+fn evaluates_beside_a_planner_that_finishes(whole: &Path, scene: &str, name: &str) {
     let report = json(&ok(&[
         "eval",
         "--checkpoint",
@@ -1721,9 +1714,8 @@ fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
         "2",
         "--json",
     ]));
-    assert_eq!(report["scene"], "small-2x");
+    assert_eq!(report["scene"], name);
     assert_eq!(report["episodes"], 2);
-    // The planner splits the targets between the two coalitions and finishes.
     let planner = json(&ok(&[
         "eval",
         "--planner",
@@ -1734,6 +1726,30 @@ fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
         "--json",
     ]));
     assert_eq!(planner["completion_rate"], 1.0, "{planner}");
+}
+
+#[test]
+fn two_coalitions_train_one_shared_policy_and_resume_exactly() {
+    let scene = "tests/fixtures/small-2x.ron";
+    let (whole, done) = trains_and_resumes_exactly(
+        "2x",
+        &[
+            "--algo",
+            "ppo-cma",
+            "--scene",
+            scene,
+            "--config",
+            "configs/ci/ppo-cma.ron",
+        ],
+    );
+    assert_eq!(done["iterations"], 3);
+    // 256 samples an iteration over 8 agents: 32 decisions of 5 steps each, per agent.
+    let first: serde_json::Value =
+        serde_json::from_str(progress(&whole).lines().next().unwrap()).unwrap();
+    assert_eq!(first["env_steps"], 256 * 5);
+    // `eval` runs the shared policy; the planner splits the targets between the two
+    // coalitions and finishes.
+    evaluates_beside_a_planner_that_finishes(&whole, scene, "small-2x");
 }
 
 #[test]
@@ -1751,9 +1767,9 @@ fn a_free_flight_scene_trains_a_five_entry_policy_from_its_planner_demo_and_resu
         "--out",
         demo.to_str().unwrap(),
     ]);
-    let run = |out: &Path, steps: &str, resume: bool| {
-        let mut args = vec![
-            "train",
+    let (whole, _) = trains_and_resumes_exactly(
+        "free",
+        &[
             "--algo",
             "ppo-cma-gail",
             "--scene",
@@ -1762,48 +1778,13 @@ fn a_free_flight_scene_trains_a_five_entry_policy_from_its_planner_demo_and_resu
             "configs/ci/ppo-cma-gail.ron",
             "--demos",
             demo.to_str().unwrap(),
-            "--no-render",
-            "--json",
-            "--steps",
-            steps,
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        if resume {
-            args.push("--resume");
-        }
-        json(&ok(&args))
-    };
-    let (whole, split) = (temp("free-whole"), temp("free-split"));
-    run(&whole, "3840", false);
-    run(&split, "2560", false);
-    run(&split, "3840", true);
-    assert_eq!(progress(&whole), progress(&split));
+        ],
+    );
     // The policy has one output per action entry: the AGV's two, the UAV's three.
     let first: serde_json::Value =
         serde_json::from_str(progress(&whole).lines().next().unwrap()).unwrap();
     assert_eq!(first["policy_std"].as_array().unwrap().len(), 5, "{first}");
-    let report = json(&ok(&[
-        "eval",
-        "--checkpoint",
-        whole.to_str().unwrap(),
-        "--scene",
-        scene,
-        "--episodes",
-        "2",
-        "--json",
-    ]));
-    assert_eq!(report["scene"], "small-free");
-    let planner = json(&ok(&[
-        "eval",
-        "--planner",
-        "--scene",
-        scene,
-        "--episodes",
-        "3",
-        "--json",
-    ]));
-    assert_eq!(planner["completion_rate"], 1.0, "{planner}");
+    evaluates_beside_a_planner_that_finishes(&whole, scene, "small-free");
     // A tethered scene's checkpoint does not load on it.
     let err = fails(&[
         "eval",
