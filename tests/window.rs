@@ -267,6 +267,23 @@ fn replay_screenshot_shows_the_coalition_and_every_target() {
 }
 
 #[test]
+fn in_a_free_flight_scene_the_right_stick_flies_the_uav_and_does_not_lift_it() {
+    let mut app = input_app();
+    app.insert_resource(agvuav::window::input::PilotMapping { free_flight: true });
+    let pad = connect_pad(&mut app);
+    app.update();
+    axis(&mut app, pad, GamepadAxis::RightStickX, 0.5);
+    axis(&mut app, pad, GamepadAxis::RightStickY, 0.75);
+    app.update();
+    let pilot = *app.world().resource::<PilotInput>();
+    // Stick up is forward, −Z, as for the AGV; the lift stays with the triggers (0 here).
+    let want = [0.0, 0.0, 0.0, 0.5, -0.75];
+    for (got, want) in pilot.action.iter().zip(want) {
+        assert!((got - want).abs() < 1e-3, "{:?} vs {want:?}", pilot.action);
+    }
+}
+
+#[test]
 fn a_free_uav_is_drawn_where_it_flies_away_from_its_agv() {
     // The planner flies the UAV over the wall (from step 155); at step 235 it is 1.6 m out.
     let id = std::process::id();
