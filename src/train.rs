@@ -831,11 +831,13 @@ pub struct EvalReport {
     pub unfinished: Vec<UnfinishedEpisode>,
 }
 
-/// What an evaluation on a `Free` scene adds: coalition 0's airborne steps per episode,
-/// and the flight legs the planner flew per episode (0 for other drivers).
+/// What an evaluation on a `Free` scene adds: coalition 0's airborne and free-flying steps
+/// per episode, and the flight legs the planner flew per episode (0 for other drivers).
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct FreeFlightFigures {
     pub mean_airborne_steps: f64,
+    /// Steps its UAV flew free of (was not carried by) its AGV, per episode.
+    pub mean_free_steps: f64,
     pub flights_per_episode: f64,
 }
 
@@ -860,8 +862,9 @@ struct EpisodeFigures {
     steps: f64,
     collisions: f64,
     episode_return: f64,
-    /// Steps coalition 0's UAV was airborne.
+    /// Steps coalition 0's UAV was airborne, and flying free of its AGV.
     airborne_steps: f64,
+    free_steps: f64,
     /// Flight legs the planner flew (all coalitions).
     flights: f64,
     unfinished: Option<UnfinishedEpisode>,
@@ -903,6 +906,7 @@ pub fn evaluate(
 ) -> EvalReport {
     let targets = scene.targets.len().max(1) as f64;
     let period = decision_period.max(1);
+    let free_flight = !scene.uav.mode.is_tethered();
     let results: Vec<EpisodeFigures> = (0..episodes)
         .into_par_iter()
         .map(|i| {
@@ -922,7 +926,7 @@ pub fn evaluate(
                 }
                 _ => None,
             };
-            let mut airborne_steps = 0u32;
+            let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
             let mut actions = vec![crate::sim::NO_ACTION; coalitions];
             for step in 0.. {
                 if step % period == 0 {
@@ -950,6 +954,9 @@ pub fn evaluate(
                 }
                 let t = env.step_all_in_place(&actions)[0];
                 airborne_steps += u32::from(t.info.airborne);
+                if free_flight {
+                    free_steps += u32::from(!env.state().uav_carried);
+                }
                 if t.terminated || t.truncated {
                     // With several coalitions the figures are the team's: targets, contacts
                     // and returns summed over the coalitions.
@@ -985,6 +992,7 @@ pub fn evaluate(
                         collisions: f64::from(collisions),
                         episode_return,
                         airborne_steps: f64::from(airborne_steps),
+                        free_steps: f64::from(free_steps),
                         flights: flights as f64,
                         unfinished,
                     };
@@ -1003,8 +1011,9 @@ pub fn evaluate(
     let (mean_steps, std_steps) = stats(&|r| r.steps);
     let (mean_collisions, std_collisions) = stats(&|r| r.collisions);
     let (mean_return, std_return) = stats(&|r| r.episode_return);
-    let free_flight = (!scene.uav.mode.is_tethered()).then(|| FreeFlightFigures {
+    let free_flight = free_flight.then(|| FreeFlightFigures {
         mean_airborne_steps: stats(&|r| r.airborne_steps).0,
+        mean_free_steps: stats(&|r| r.free_steps).0,
         flights_per_episode: stats(&|r| r.flights).0,
     });
     EvalReport {

@@ -759,6 +759,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "trained/small-bc",
         "trained/warehouse-bc",
         "trained/warehouse-ppo-cma-gail",
+        "trained/warehouse-free-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
         assert!(meta.contains("fnv1a64"), "{dir} ships without checksums");
@@ -806,6 +807,24 @@ fn the_shipped_policies_load_and_collect_the_targets() {
             "{report}"
         );
     }
+    // trained/warehouse-free-ppo-cma-gail: the same recipe on the paper scene with free
+    // flight (configs/warehouse-free/ppo-cma-gail-directions.ron), 0.950 over 100 unseen
+    // episodes; five outputs; 1.00 on these 3.
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        "trained/warehouse-free-ppo-cma-gail",
+        "--episodes",
+        "3",
+        "--seed",
+        "1000",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "warehouse-free");
+    assert!(
+        report["completion_rate"].as_f64().unwrap() >= 0.9,
+        "{report}"
+    );
 }
 
 #[test]
