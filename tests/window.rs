@@ -341,6 +341,71 @@ fn a_free_uav_is_drawn_where_it_flies_away_from_its_agv() {
 }
 
 #[test]
+fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
+    use agvuav::demo::{Demo, DemoHeader, DemoWriter};
+    use agvuav::sim::SimPlugin;
+    use agvuav::window::driver::{Mode, Session};
+    use agvuav::window::recorder::Recorder;
+    use bevy::time::TimeUpdateStrategy;
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    let scene = Arc::new(Scene::load(&repo("tests/fixtures/small-free.ron")).unwrap());
+    let out = std::env::temp_dir().join(format!("agvuav-free-rec-{}.ron", std::process::id()));
+    let writer = DemoWriter::create(&out, &DemoHeader::new(&scene, 0, "test")).unwrap();
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        InputPlugin,
+        TransformPlugin,
+        SimPlugin {
+            scene: scene.clone(),
+        },
+    ));
+    app.insert_resource(Time::<Fixed>::from_hz(50.0));
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
+        20,
+    )));
+    app.insert_resource(Session::new(Mode::Record, 0));
+    app.insert_resource(Recorder::new(writer, 10_000));
+    app.add_plugins((
+        agvuav::window::input::plugin,
+        agvuav::window::driver::plugin,
+        agvuav::window::recorder::plugin,
+    ));
+    app.update();
+    // Lift off (Space), then fly along +X (L).
+    press(&mut app, KeyCode::Space, ButtonState::Pressed);
+    for _ in 0..20 {
+        app.update();
+    }
+    press(&mut app, KeyCode::Space, ButtonState::Released);
+    press(&mut app, KeyCode::KeyL, ButtonState::Pressed);
+    for _ in 0..40 {
+        app.update();
+    }
+    press(&mut app, KeyCode::KeyL, ButtonState::Released);
+    app.update();
+    drop(app);
+    let demo = Demo::load(&out).unwrap();
+    let _ = std::fs::remove_file(&out);
+    assert_eq!(demo.header.action_names.len(), 5);
+    let carried = demo
+        .header
+        .layout
+        .names()
+        .iter()
+        .position(|n| n == "uav/carried");
+    let carried = carried.expect("a free scene's layout has uav/carried");
+    let flying = demo
+        .steps
+        .iter()
+        .filter(|s| s.action[3] == 1.0 && s.obs[carried] == 0.0)
+        .count();
+    assert!(flying >= 20, "{flying} recorded steps flew the UAV with L");
+}
+
+#[test]
 fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
     use agvuav::demo::{Demo, DemoHeader, DemoWriter};
     use agvuav::sim::SimPlugin;
