@@ -609,18 +609,18 @@ impl Expert {
             return Some(a);
         }
         // Flying: the AGV waits (its action is ignored), the UAV goes out, then home.
-        let (path, goal, lift_goal) = if collected {
-            let mut home: Vec<Vec2> = flight.path.iter().rev().copied().collect();
-            home.push(agv);
+        let home: Vec<Vec2>;
+        let (path, goal, lift_goal): (&[Vec2], Vec2, f32) = if collected {
+            home = flight.path.iter().rev().copied().chain([agv]).collect();
             let over_agv = uav.distance(agv) < LAND_ALIGN_M && uav_vel.length() < LAND_ALIGN_MPS;
-            (home, agv, if over_agv { 0.0 } else { flight.lift_m })
+            (&home, agv, if over_agv { 0.0 } else { flight.lift_m })
         } else {
             let goal = *flight.path.last().unwrap_or(&uav);
-            (flight.path.clone(), goal, flight.lift_m)
+            (&flight.path, goal, flight.lift_m)
         };
         let mut a = brake(scene, Vec2::ZERO, lift, lift_speed, lift_goal);
         [a[0], a[1]] = [0.0, 0.0];
-        [a[3], a[4]] = pursue(&path, uav, uav_vel, goal, &uav_mover);
+        [a[3], a[4]] = pursue(path, uav, uav_vel, goal, &uav_mover);
         Some(a)
     }
 

@@ -831,11 +831,22 @@ fn planner_finishes_without_a_collision(
     flights: FlightObjective,
     seeds: u64,
 ) -> (Vec<u32>, u64) {
-    let s = Arc::new(scene(scene_file));
+    let (lengths, flights, _) = planner_runs_without_a_collision(scene(scene_file), flights, seeds);
+    (lengths, flights)
+}
+
+/// [`planner_finishes_without_a_collision`] on a scene given whole; also whether the UAV
+/// was ever off its AGV.
+fn planner_runs_without_a_collision(
+    s: Scene,
+    flights: FlightObjective,
+    seeds: u64,
+) -> (Vec<u32>, u64, bool) {
+    let s = Arc::new(s);
     let mut env = Env::new(s.clone());
     let mut expert = Expert::new(s.clone());
     expert.flight_objective = flights;
-    let mut lengths = Vec::new();
+    let (mut lengths, mut flew) = (Vec::new(), false);
     for seed in 0..seeds {
         env.reset(seed);
         expert.begin_episode(&mut env);
@@ -847,6 +858,7 @@ fn planner_finishes_without_a_collision(
                 "seed {seed}: the planner collided at step {}",
                 t.episode.step
             );
+            flew |= !env.state().uav_carried;
             if t.terminated || t.truncated {
                 assert!(
                     t.terminated,
@@ -858,7 +870,7 @@ fn planner_finishes_without_a_collision(
             }
         }
     }
-    (lengths, expert.flights)
+    (lengths, expert.flights, flew)
 }
 
 #[test]
@@ -1727,26 +1739,8 @@ fn the_planner_flies_over_a_wall_when_it_pays_and_drives_round_when_it_does_not(
     s.uav.max_accel_mps2 = 6.0;
     s.rewards.uav_airborne_step = 0.0;
     let run = |s: Scene| {
-        let s = Arc::new(s);
-        let mut env = Env::new(s.clone());
-        let mut expert = Expert::new(s);
-        env.reset(0);
-        expert.begin_episode(&mut env);
-        let mut flew = false;
-        loop {
-            let action = expert.act(&mut env);
-            let t = env.step(action);
-            assert_eq!(
-                t.info.new_collisions, 0,
-                "collided at step {}",
-                t.episode.step
-            );
-            flew |= !env.state().uav_carried;
-            if t.terminated || t.truncated {
-                assert!(t.terminated, "unfinished after {} steps", t.episode.step);
-                return (t.episode.step, flew);
-            }
-        }
+        let (lengths, _, flew) = planner_runs_without_a_collision(s, FlightObjective::Return, 1);
+        (lengths[0], flew)
     };
     let (tethered_steps, tethered_flew) = run(s.clone());
     let (free_steps, free_flew) = run(free(s.clone(), 6.0));

@@ -340,9 +340,11 @@ fn a_free_uav_is_drawn_where_it_flies_away_from_its_agv() {
     let _ = (std::fs::remove_file(&demo), std::fs::remove_file(&out));
 }
 
-#[test]
-fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
-    use agvuav::demo::{Demo, DemoHeader, DemoWriter};
+/// The window's record session on `scene_file` without the renderer (one fixed step per
+/// update), recording to a temporary file named after `name`; returns the app, updated
+/// once, and the file.
+fn recording_app(scene_file: &str, name: &str) -> (App, PathBuf) {
+    use agvuav::demo::{DemoHeader, DemoWriter};
     use agvuav::sim::SimPlugin;
     use agvuav::window::driver::{Mode, Session};
     use agvuav::window::recorder::Recorder;
@@ -350,17 +352,15 @@ fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
     use std::sync::Arc;
     use std::time::Duration;
 
-    let scene = Arc::new(Scene::load(&repo("tests/fixtures/small-free.ron")).unwrap());
-    let out = std::env::temp_dir().join(format!("agvuav-free-rec-{}.ron", std::process::id()));
+    let scene = Arc::new(Scene::load(&repo(scene_file)).unwrap());
+    let out = std::env::temp_dir().join(format!("agvuav-{name}-{}.ron", std::process::id()));
     let writer = DemoWriter::create(&out, &DemoHeader::new(&scene, 0, "test")).unwrap();
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
         InputPlugin,
         TransformPlugin,
-        SimPlugin {
-            scene: scene.clone(),
-        },
+        SimPlugin { scene },
     ));
     app.insert_resource(Time::<Fixed>::from_hz(50.0));
     app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
@@ -374,6 +374,14 @@ fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
         agvuav::window::recorder::plugin,
     ));
     app.update();
+    (app, out)
+}
+
+#[test]
+fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
+    use agvuav::demo::Demo;
+
+    let (mut app, out) = recording_app("tests/fixtures/small-free.ron", "free-rec");
     // Lift off (Space), then fly along +X (L).
     press(&mut app, KeyCode::Space, ButtonState::Pressed);
     for _ in 0..20 {
@@ -407,39 +415,11 @@ fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
 
 #[test]
 fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
-    use agvuav::demo::{Demo, DemoHeader, DemoWriter};
-    use agvuav::sim::SimPlugin;
-    use agvuav::window::driver::{Mode, Session};
+    use agvuav::demo::Demo;
+    use agvuav::window::driver::Session;
     use agvuav::window::recorder::Recorder;
-    use bevy::time::TimeUpdateStrategy;
-    use std::sync::Arc;
-    use std::time::Duration;
 
-    let scene = Arc::new(Scene::load(&repo("scenes/small.ron")).unwrap());
-    let out = std::env::temp_dir().join(format!("agvuav-unplug-{}.ron", std::process::id()));
-    let writer = DemoWriter::create(&out, &DemoHeader::new(&scene, 0, "test")).unwrap();
-    // The window's session without the renderer: one fixed step per update.
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        InputPlugin,
-        TransformPlugin,
-        SimPlugin {
-            scene: scene.clone(),
-        },
-    ));
-    app.insert_resource(Time::<Fixed>::from_hz(50.0));
-    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(
-        20,
-    )));
-    app.insert_resource(Session::new(Mode::Record, 0));
-    app.insert_resource(Recorder::new(writer, 10_000));
-    app.add_plugins((
-        agvuav::window::input::plugin,
-        agvuav::window::driver::plugin,
-        agvuav::window::recorder::plugin,
-    ));
-    app.update();
+    let (mut app, out) = recording_app("scenes/small.ron", "unplug");
     let pad = connect_pad(&mut app);
     axis(&mut app, pad, GamepadAxis::LeftStickX, 0.8);
     for _ in 0..60 {
