@@ -5,8 +5,9 @@
 
 use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
+use super::shards::sharded_gradients_with;
 use crate::rng::Rng;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::activation::log_sigmoid;
 use serde::{Deserialize, Serialize};
@@ -174,25 +175,39 @@ impl Discriminator {
                     .collect::<Vec<_>>()
             };
             let (re, rp) = (pick(ne, rng), pick(np, rng));
-            let (xe, xp) = (self.inputs(expert, &re), self.inputs(policy, &rp));
-            let le = self.net.forward(xe.clone());
-            let lp = self.net.forward(xp.clone());
-            let mut loss = -(log_sigmoid(le.clone()).mean() + log_sigmoid(-lp.clone()).mean());
-            if self.config.gradient_penalty > 0.0 {
-                let eps: Vec<f32> = (0..m).map(|_| rng.unit_f32()).collect();
-                let eps = tensor2(&eps, m, 1, &self.device);
-                let mixed = xe * eps.clone() + xp * (eps.neg() + 1.0);
-                let (_, grad) = self.net.forward_with_input_gradient(mixed);
-                let norm = (grad.powf_scalar(2.0).sum_dim(1) + 1e-12).sqrt();
-                let penalty = (norm - 1.0).powf_scalar(2.0).mean();
-                loss = loss + penalty * self.config.gradient_penalty;
-            }
-            stats.loss = loss.clone().into_scalar::<f32>();
-            stats.expert_accuracy =
-                values(le.detach()).iter().filter(|l| **l > 0.0).count() as f32 / m as f32;
-            stats.policy_accuracy =
-                values(lp.detach()).iter().filter(|l| **l < 0.0).count() as f32 / m as f32;
-            let grads = GradientsParams::from_grads(loss.backward(), &self.net);
+            let penalty_weight = self.config.gradient_penalty;
+            let eps: Vec<f32> = if penalty_weight > 0.0 {
+                (0..m).map(|_| rng.unit_f32()).collect()
+            } else {
+                Vec::new()
+            };
+            // Each shard's loss over its rows; it also counts the pairs it tells right.
+            let (grads, loss, right) = sharded_gradients_with(&self.net, m, &|net, r| {
+                let (xe, xp) = (
+                    self.inputs(expert, &re[r.clone()]),
+                    self.inputs(policy, &rp[r.clone()]),
+                );
+                let le = net.forward(xe.clone());
+                let lp = net.forward(xp.clone());
+                let mut loss = -(log_sigmoid(le.clone()).mean() + log_sigmoid(-lp.clone()).mean());
+                if penalty_weight > 0.0 {
+                    let eps = tensor2(&eps[r.clone()], r.len(), 1, &self.device);
+                    let mixed = xe * eps.clone() + xp * (eps.neg() + 1.0);
+                    let (_, grad) = net.forward_with_input_gradient(mixed);
+                    let norm = (grad.powf_scalar(2.0).sum_dim(1) + 1e-12).sqrt();
+                    let penalty = (norm - 1.0).powf_scalar(2.0).mean();
+                    loss = loss + penalty * penalty_weight;
+                }
+                let expert_right = values(le.detach()).iter().filter(|l| **l > 0.0).count();
+                let policy_right = values(lp.detach()).iter().filter(|l| **l < 0.0).count();
+                (loss, (expert_right, policy_right))
+            });
+            stats.loss = loss;
+            let count = |pick: fn(&(usize, usize)) -> usize| {
+                right.iter().map(|(_, c)| pick(c)).sum::<usize>() as f32 / m as f32
+            };
+            stats.expert_accuracy = count(|c| c.0);
+            stats.policy_accuracy = count(|c| c.1);
             self.net = self
                 .optim
                 .step(self.config.learning_rate, self.net.clone(), grads);

@@ -8,6 +8,7 @@ pub mod gae;
 pub mod gail;
 pub mod gym_train;
 pub mod nets;
+pub mod shards;
 pub mod store;
 pub mod toy;
 pub mod trainer;

@@ -1,6 +1,7 @@
 //! Networks: MLPs (tanh or leaky-ReLU hidden layers), and the regression helpers built
 //! on them.
 
+use super::shards::sharded_gradients;
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
@@ -141,6 +142,23 @@ impl Mlp {
 }
 
 impl Mlp {
+    /// Every parameter's gradient in `grads`, layer by layer (weights, then bias), as one
+    /// list; a parameter without one is left out.
+    pub fn flat_gradients(&self, grads: &mut GradientsParams) -> Vec<f32> {
+        let mut flat = Vec::new();
+        for layer in &self.layers {
+            if let Some(g) = grads.remove::<2>(layer.weight.id) {
+                flat.extend(values(g));
+            }
+            if let Some(g) = layer.bias.as_ref().and_then(|b| grads.remove::<1>(b.id)) {
+                flat.extend(values(g));
+            }
+        }
+        flat
+    }
+}
+
+impl Mlp {
     /// The network's output (one column) and its gradient with respect to the input, per
     /// row, built from tensor operations so autodiff can differentiate it again (GAIL's
     /// gradient penalty). For `h_i = f(h_{i−1} W_i + b_i)`, the backward pass is
@@ -196,12 +214,15 @@ pub fn regress(
     let mut last = f32::NAN;
     for update in 0..updates {
         let (x, y) = sample_rows(inputs, targets, rows, m, rng);
-        let pred = net.forward(tensor2(&x, m, d, &device));
-        let loss = (pred - tensor2(&y, m, k, &device)).powf_scalar(2.0).mean();
+        let (grads, loss) = sharded_gradients(&net, m, &|net, rows| {
+            let n = rows.len();
+            let input = tensor2(&x[rows.start * d..rows.end * d], n, d, &device);
+            let target = tensor2(&y[rows.start * k..rows.end * k], n, k, &device);
+            (net.forward(input) - target).powf_scalar(2.0).mean()
+        });
         if update + 1 == updates {
-            last = loss.clone().into_scalar::<f32>();
+            last = loss;
         }
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
         net = optim.step(learning_rate, net, grads);
     }
     (net, last)

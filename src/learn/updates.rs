@@ -4,9 +4,10 @@
 
 use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
+use super::shards::sharded_gradients;
 use crate::rng::Rng;
 use burn::module::Param;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 use serde::{Deserialize, Serialize};
@@ -357,9 +358,11 @@ impl CmaPolicy {
                 a.extend_from_slice(&h.actions[i * k..(i + 1) * k]);
                 adv.push(h.advantages[i]);
             }
-            let loss = self.variance_loss_graph(&x, &a, &adv, m);
-            stats.variance_loss = loss.clone().into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(loss.backward(), &self.log_var);
+            let (grads, loss) = sharded_gradients(&self.log_var, m, &|log_var, r| {
+                let (x, a) = (rows(&x, m, &r), rows(&a, m, &r));
+                self.variance_loss_graph(log_var, x, a, &adv[r.clone()], r.len())
+            });
+            stats.variance_loss = loss;
             self.log_var = self.var_optim.step(lr, self.log_var.clone(), grads);
         }
         stats.variance_seconds = start.elapsed().as_secs_f64();
@@ -376,9 +379,11 @@ impl CmaPolicy {
                 adv.push(batch.advantages[i]);
                 old.extend_from_slice(&old_mean[i * k..(i + 1) * k]);
             }
-            let loss = self.mean_loss_graph(&x, &a, &adv, &old, m);
-            stats.mean_loss = loss.clone().into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(loss.backward(), &self.mean);
+            let (grads, loss) = sharded_gradients(&self.mean, m, &|mean, r| {
+                let (x, a, old) = (rows(&x, m, &r), rows(&a, m, &r), rows(&old, m, &r));
+                self.mean_loss_graph(mean, x, a, &adv[r.clone()], old, r.len())
+            });
+            stats.mean_loss = loss;
             self.mean = self.mean_optim.step(lr, self.mean.clone(), grads);
         }
         stats.mean_seconds = start.elapsed().as_secs_f64();
@@ -386,7 +391,14 @@ impl CmaPolicy {
     }
 
     /// [`variance_loss`] as a burn graph over the variance network (the mean detached).
-    fn variance_loss_graph(&self, x: &[f32], a: &[f32], adv: &[f32], m: usize) -> Tensor<1> {
+    fn variance_loss_graph(
+        &self,
+        log_var: &Mlp,
+        x: &[f32],
+        a: &[f32],
+        adv: &[f32],
+        m: usize,
+    ) -> Tensor<1> {
         let (d, k) = (x.len() / m, a.len() / m);
         let dev = &self.device;
         let x = tensor2(x, m, d, dev);
@@ -394,15 +406,17 @@ impl CmaPolicy {
         // The held-fixed mean through the plain module: no autodiff nodes to record and
         // sweep for a tensor that is detached anyway (same numbers as `.detach()`).
         let mean = Tensor::from_inner(self.mean_of(self.mean.valid().forward(x.clone().inner())));
-        let log_var_out = self.log_var.forward(x);
+        let log_var_out = log_var.forward(x);
         let var = self.var_of(log_var_out);
         let log_p = gaussian_log_density(tensor2(a, m, k, dev), mean, var);
         -(weight * log_p).mean()
     }
 
     /// [`mean_loss`] as a burn graph over the mean network (the variance detached).
+    #[allow(clippy::too_many_arguments)]
     fn mean_loss_graph(
         &self,
+        mean: &Mlp,
         x: &[f32],
         a: &[f32],
         adv: &[f32],
@@ -414,7 +428,7 @@ impl CmaPolicy {
         let x = tensor2(x, m, d, dev);
         let adv = tensor2(adv, m, 1, dev);
         let var = Tensor::from_inner(self.var_of(self.log_var.valid().forward(x.clone().inner())));
-        let mean = self.mean_of(self.mean.forward(x));
+        let mean = self.mean_of(mean.forward(x));
         let a = tensor2(a, m, k, dev);
         let positive = adv.clone().clamp_min(0.0);
         let mut loss =
@@ -439,10 +453,13 @@ impl CmaPolicy {
     pub fn clone_step(&mut self, x: &[f32], a: &[f32], m: usize, learning_rate: f64) -> f32 {
         let (d, k) = (x.len() / m, a.len() / m);
         let dev = &self.device;
-        let mean = self.mean_of(self.mean.forward(tensor2(x, m, d, dev)));
-        let loss = (mean - tensor2(a, m, k, dev)).powf_scalar(2.0).mean();
-        let value = loss.clone().into_scalar::<f32>();
-        let grads = GradientsParams::from_grads(loss.backward(), &self.mean);
+        let (grads, value) = sharded_gradients(&self.mean, m, &|mean, r| {
+            let n = r.len();
+            let mean = self.mean_of(mean.forward(tensor2(rows(x, m, &r), n, d, dev)));
+            (mean - tensor2(rows(a, m, &r), n, k, dev))
+                .powf_scalar(2.0)
+                .mean()
+        });
         self.mean = self
             .mean_optim
             .step(learning_rate, self.mean.clone(), grads);
@@ -454,10 +471,18 @@ impl CmaPolicy {
     pub fn graph_losses(&self, x: &[f32], a: &[f32], adv: &[f32], old: &[f32]) -> (f32, f32) {
         let m = adv.len();
         (
-            self.variance_loss_graph(x, a, adv, m).into_scalar::<f32>(),
-            self.mean_loss_graph(x, a, adv, old, m).into_scalar::<f32>(),
+            self.variance_loss_graph(&self.log_var, x, a, adv, m)
+                .into_scalar::<f32>(),
+            self.mean_loss_graph(&self.mean, x, a, adv, old, m)
+                .into_scalar::<f32>(),
         )
     }
+}
+
+/// The rows `r` of a row-major table of `m` rows.
+fn rows<'a>(table: &'a [f32], m: usize, r: &std::ops::Range<usize>) -> &'a [f32] {
+    let width = table.len() / m;
+    &table[r.start * width..r.end * width]
 }
 
 /// `−Σ_j ½((a − μ)²/c + log c)` per row, as a column.
@@ -538,10 +563,13 @@ impl PpoPolicy {
     pub fn clone_step(&mut self, x: &[f32], a: &[f32], m: usize, learning_rate: f64) -> f32 {
         let (d, k) = (x.len() / m, a.len() / m);
         let dev = &self.device;
-        let mean = self.policy.mean.forward(tensor2(x, m, d, dev));
-        let loss = (mean - tensor2(a, m, k, dev)).powf_scalar(2.0).mean();
-        let value = loss.clone().into_scalar::<f32>();
-        let grads = GradientsParams::from_grads(loss.backward(), &self.policy);
+        let (grads, value) = sharded_gradients(&self.policy, m, &|policy, r| {
+            let n = r.len();
+            let mean = policy.mean.forward(tensor2(rows(x, m, &r), n, d, dev));
+            (mean - tensor2(rows(a, m, &r), n, k, dev))
+                .powf_scalar(2.0)
+                .mean()
+        });
         self.policy = self.optim.step(learning_rate, self.policy.clone(), grads);
         value
     }
@@ -587,33 +615,54 @@ impl PpoPolicy {
                 ));
             }
             let dev = &self.device;
-            let (x, a) = (tensor2(&x, m, d, dev), tensor2(&a, m, k, dev));
-            let (adv, logp_old) = (tensor2(&adv, m, 1, dev), tensor2(&logp_old, m, 1, dev));
-            let mean = self.policy.mean.forward(x);
-            let log_std = self.policy.log_std.val().reshape([1, k]);
-            let var = (log_std.clone() * 2.0).exp();
-            let log_2pi = (std::f32::consts::TAU).ln();
-            let logp = ((a - mean).powf_scalar(2.0) / var * -0.5 - log_std.clone() - 0.5 * log_2pi)
-                .sum_dim(1);
-            let ratio = (logp - logp_old).exp();
-            let surrogate = match self.config.clip {
-                Some(eps) => {
-                    let clipped = ratio.clone().clamp(1.0 - eps, 1.0 + eps) * adv.clone();
-                    let plain = ratio * adv;
-                    let take_plain = plain.clone().lower_equal(clipped.clone());
-                    clipped.mask_where(take_plain, plain)
-                }
-                None => ratio * adv,
-            };
-            let entropy = log_std.sum() * self.config.entropy;
-            let loss = -surrogate.mean() - entropy;
-            last = loss.clone().into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(loss.backward(), &self.policy);
+            let (grads, loss) = sharded_gradients(&self.policy, m, &|policy, r| {
+                let n = r.len();
+                let (x, a) = (
+                    tensor2(rows(&x, m, &r), n, d, dev),
+                    tensor2(rows(&a, m, &r), n, k, dev),
+                );
+                let adv = tensor2(&adv[r.clone()], n, 1, dev);
+                let logp_old = tensor2(&logp_old[r.clone()], n, 1, dev);
+                self.surrogate_loss(policy, x, a, adv, logp_old)
+            });
+            last = loss;
             self.policy = self
                 .optim
                 .step(self.config.learning_rate, self.policy.clone(), grads);
         }
         last
+    }
+}
+
+impl PpoPolicy {
+    /// The (clipped) surrogate loss of a minibatch, less the entropy bonus, on `policy`.
+    fn surrogate_loss(
+        &self,
+        policy: &GaussPolicy,
+        x: Tensor<2>,
+        a: Tensor<2>,
+        adv: Tensor<2>,
+        logp_old: Tensor<2>,
+    ) -> Tensor<1> {
+        let k = a.dims()[1];
+        let mean = policy.mean.forward(x);
+        let log_std = policy.log_std.val().reshape([1, k]);
+        let var = (log_std.clone() * 2.0).exp();
+        let log_2pi = (std::f32::consts::TAU).ln();
+        let logp =
+            ((a - mean).powf_scalar(2.0) / var * -0.5 - log_std.clone() - 0.5 * log_2pi).sum_dim(1);
+        let ratio = (logp - logp_old).exp();
+        let surrogate = match self.config.clip {
+            Some(eps) => {
+                let clipped = ratio.clone().clamp(1.0 - eps, 1.0 + eps) * adv.clone();
+                let plain = ratio * adv;
+                let take_plain = plain.clone().lower_equal(clipped.clone());
+                clipped.mask_where(take_plain, plain)
+            }
+            None => ratio * adv,
+        };
+        let entropy = log_std.sum() * self.config.entropy;
+        -surrogate.mean() - entropy
     }
 }
 
