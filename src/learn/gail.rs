@@ -203,11 +203,11 @@ impl Discriminator {
                 (loss, (expert_right, policy_right))
             });
             stats.loss = loss;
-            let count = |pick: fn(&(usize, usize)) -> usize| {
-                right.iter().map(|(_, c)| pick(c)).sum::<usize>() as f32 / m as f32
-            };
-            stats.expert_accuracy = count(|c| c.0);
-            stats.policy_accuracy = count(|c| c.1);
+            let (expert_right, policy_right) = right
+                .iter()
+                .fold((0, 0), |(e, p), (de, dp)| (e + de, p + dp));
+            stats.expert_accuracy = expert_right as f32 / m as f32;
+            stats.policy_accuracy = policy_right as f32 / m as f32;
             self.net = self
                 .optim
                 .step(self.config.learning_rate, self.net.clone(), grads);

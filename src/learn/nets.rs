@@ -1,11 +1,13 @@
 //! Networks: MLPs (tanh or leaky-ReLU hidden layers), and the regression helpers built
 //! on them.
 
-use super::shards::sharded_gradients;
+use super::shards::{rows_of, sharded_gradients};
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
-use burn::optim::{GradientsParams, ModuleOptimizer};
+#[cfg(test)]
+use burn::optim::GradientsParams;
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use burn::tensor::activation::{relu, tanh};
 use serde::{Deserialize, Serialize};
@@ -141,10 +143,11 @@ impl Mlp {
     }
 }
 
+#[cfg(test)]
 impl Mlp {
     /// Every parameter's gradient in `grads`, layer by layer (weights, then bias), as one
-    /// list; a parameter without one is left out.
-    pub fn flat_gradients(&self, grads: &mut GradientsParams) -> Vec<f32> {
+    /// list; a parameter without one is left out (for tests that compare gradients).
+    pub(crate) fn flat_gradients(&self, grads: &mut GradientsParams) -> Vec<f32> {
         let mut flat = Vec::new();
         for layer in &self.layers {
             if let Some(g) = grads.remove::<2>(layer.weight.id) {
@@ -216,8 +219,8 @@ pub fn regress(
         let (x, y) = sample_rows(inputs, targets, rows, m, rng);
         let (grads, loss) = sharded_gradients(&net, m, &|net, rows| {
             let n = rows.len();
-            let input = tensor2(&x[rows.start * d..rows.end * d], n, d, &device);
-            let target = tensor2(&y[rows.start * k..rows.end * k], n, k, &device);
+            let input = tensor2(rows_of(&x, m, &rows), n, d, &device);
+            let target = tensor2(rows_of(&y, m, &rows), n, k, &device);
             (net.forward(input) - target).powf_scalar(2.0).mean()
         });
         if update + 1 == updates {

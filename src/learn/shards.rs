@@ -33,6 +33,12 @@ pub fn shard_rows(m: usize) -> Vec<Range<usize>> {
         .collect()
 }
 
+/// The rows `r` of a row-major table of `m` rows (a shard's part of a minibatch's data).
+pub fn rows_of<'a>(table: &'a [f32], m: usize, r: &Range<usize>) -> &'a [f32] {
+    let width = table.len() / m;
+    &table[r.start * width..r.end * width]
+}
+
 /// One single-threaded rayon pool per shard, made on first use: burn-flex splits a matrix
 /// product over the pool it runs in, so inside these it runs inline.
 fn shard_pools() -> &'static [rayon::ThreadPool] {
@@ -92,22 +98,22 @@ pub fn sharded_gradients<M: Module + Sync>(
 }
 
 /// [`sharded_gradients`] for a loss that also reports something per shard (`T`, returned
-/// in shard order with the shard's rows), e.g. counts for statistics.
+/// in shard order), e.g. counts for statistics.
 pub fn sharded_gradients_with<M: Module + Sync, T: Send>(
     net: &M,
     m: usize,
     loss: &(dyn Fn(&M, Range<usize>) -> (Tensor<1>, T) + Sync),
-) -> (GradientsParams, f32, Vec<(Range<usize>, T)>) {
+) -> (GradientsParams, f32, Vec<T>) {
     let shards = shard_rows(m);
     let parts = run_shards(shards.len(), &|s| {
         let rows = shards[s].clone();
         let weight = rows.len() as f32 / m as f32;
         let copy = leaf_copy(net);
-        let (shard_loss, extra) = loss(&copy, rows.clone());
+        let (shard_loss, extra) = loss(&copy, rows);
         let shard_loss = shard_loss * weight;
         let value = shard_loss.clone().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(shard_loss.backward(), &copy);
-        (grads, value, (rows, extra))
+        (grads, value, extra)
     });
     let mut parts = parts.into_iter();
     let (mut grads, mut value, first) = parts.next().expect("a minibatch has a row");
@@ -191,8 +197,8 @@ mod tests {
                 Mlp::new(d, &[16, 8], 1, &mut Rng::new(2), &device).with_activation(activation);
             let loss = |net: &Mlp, rows: Range<usize>| {
                 let n = rows.len();
-                let input = tensor2(&x[rows.start * d..rows.end * d], n, d, &device);
-                let target = tensor2(&y[rows.clone()], n, 1, &device);
+                let input = tensor2(rows_of(&x, m, &rows), n, d, &device);
+                let target = tensor2(&y[rows], n, 1, &device);
                 (net.forward(input) - target).powf_scalar(2.0).mean()
             };
             let whole = loss(&net, 0..m);

@@ -4,7 +4,7 @@
 
 use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
-use super::shards::sharded_gradients;
+use super::shards::{rows_of, sharded_gradients};
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::optim::{AdamConfig, ModuleOptimizer};
@@ -359,7 +359,7 @@ impl CmaPolicy {
                 adv.push(h.advantages[i]);
             }
             let (grads, loss) = sharded_gradients(&self.log_var, m, &|log_var, r| {
-                let (x, a) = (rows(&x, m, &r), rows(&a, m, &r));
+                let (x, a) = (rows_of(&x, m, &r), rows_of(&a, m, &r));
                 self.variance_loss_graph(log_var, x, a, &adv[r.clone()], r.len())
             });
             stats.variance_loss = loss;
@@ -380,7 +380,7 @@ impl CmaPolicy {
                 old.extend_from_slice(&old_mean[i * k..(i + 1) * k]);
             }
             let (grads, loss) = sharded_gradients(&self.mean, m, &|mean, r| {
-                let (x, a, old) = (rows(&x, m, &r), rows(&a, m, &r), rows(&old, m, &r));
+                let (x, a, old) = (rows_of(&x, m, &r), rows_of(&a, m, &r), rows_of(&old, m, &r));
                 self.mean_loss_graph(mean, x, a, &adv[r.clone()], old, r.len())
             });
             stats.mean_loss = loss;
@@ -455,8 +455,8 @@ impl CmaPolicy {
         let dev = &self.device;
         let (grads, value) = sharded_gradients(&self.mean, m, &|mean, r| {
             let n = r.len();
-            let mean = self.mean_of(mean.forward(tensor2(rows(x, m, &r), n, d, dev)));
-            (mean - tensor2(rows(a, m, &r), n, k, dev))
+            let mean = self.mean_of(mean.forward(tensor2(rows_of(x, m, &r), n, d, dev)));
+            (mean - tensor2(rows_of(a, m, &r), n, k, dev))
                 .powf_scalar(2.0)
                 .mean()
         });
@@ -477,12 +477,6 @@ impl CmaPolicy {
                 .into_scalar::<f32>(),
         )
     }
-}
-
-/// The rows `r` of a row-major table of `m` rows.
-fn rows<'a>(table: &'a [f32], m: usize, r: &std::ops::Range<usize>) -> &'a [f32] {
-    let width = table.len() / m;
-    &table[r.start * width..r.end * width]
 }
 
 /// `−Σ_j ½((a − μ)²/c + log c)` per row, as a column.
@@ -565,8 +559,8 @@ impl PpoPolicy {
         let dev = &self.device;
         let (grads, value) = sharded_gradients(&self.policy, m, &|policy, r| {
             let n = r.len();
-            let mean = policy.mean.forward(tensor2(rows(x, m, &r), n, d, dev));
-            (mean - tensor2(rows(a, m, &r), n, k, dev))
+            let mean = policy.mean.forward(tensor2(rows_of(x, m, &r), n, d, dev));
+            (mean - tensor2(rows_of(a, m, &r), n, k, dev))
                 .powf_scalar(2.0)
                 .mean()
         });
@@ -618,8 +612,8 @@ impl PpoPolicy {
             let (grads, loss) = sharded_gradients(&self.policy, m, &|policy, r| {
                 let n = r.len();
                 let (x, a) = (
-                    tensor2(rows(&x, m, &r), n, d, dev),
-                    tensor2(rows(&a, m, &r), n, k, dev),
+                    tensor2(rows_of(&x, m, &r), n, d, dev),
+                    tensor2(rows_of(&a, m, &r), n, k, dev),
                 );
                 let adv = tensor2(&adv[r.clone()], n, 1, dev);
                 let logp_old = tensor2(&logp_old[r.clone()], n, 1, dev);
