@@ -4,6 +4,7 @@
 
 pub mod bc;
 pub mod checkpoint;
+pub mod fused;
 pub mod gae;
 pub mod gail;
 pub mod gym_train;

@@ -9,7 +9,6 @@ use burn::nn::{Linear, LinearConfig};
 use burn::optim::GradientsParams;
 use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
-use burn::tensor::activation::{relu, tanh};
 use serde::{Deserialize, Serialize};
 
 /// The hidden layers' nonlinearity. `Tanh` is this project's first choice and the default
@@ -27,7 +26,11 @@ pub enum Activation {
 pub const LEAKY_RELU_SLOPE: f64 = 0.1;
 
 impl Activation {
+    /// The nonlinearity alone, composed of burn's own operations: the reference the fused
+    /// layers ([`super::fused`]) are tested against.
+    #[cfg(test)]
     pub fn apply(self, x: Tensor<2>) -> Tensor<2> {
+        use burn::tensor::activation::{relu, tanh};
         match self {
             Activation::Tanh => tanh(x),
             // `(1 − s)·relu(x) + s·x`: the same function as burn's `leaky_relu`, whose
@@ -35,6 +38,22 @@ impl Activation {
             // relu and scalar products are single SIMD passes forward and backward.
             Activation::LeakyRelu => {
                 relu(x.clone()) * (1.0 - LEAKY_RELU_SLOPE) + x * LEAKY_RELU_SLOPE
+            }
+        }
+    }
+
+    /// `f(y + b)` for a hidden layer's product `y = x·W` and its bias `b`, in one fused
+    /// pass forward and one backward.
+    fn after_product(self, y: Tensor<2>, layer: &Linear) -> Tensor<2> {
+        let bias = layer
+            .bias
+            .as_ref()
+            .expect("hidden layers have a bias")
+            .val();
+        match self {
+            Activation::Tanh => super::fused::bias_tanh(y, bias),
+            Activation::LeakyRelu => {
+                super::fused::bias_leaky_relu(y, bias, LEAKY_RELU_SLOPE as f32)
             }
         }
     }
@@ -131,13 +150,17 @@ impl Mlp {
         self.layers.last().map_or(0, |l| l.weight.val().dims()[1])
     }
 
+    /// The hidden layers' bias and nonlinearity run as one fused pass each
+    /// ([`super::fused`]); the output layer is burn's `Linear`.
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         let n = self.layers.len();
         for (i, layer) in self.layers.iter().enumerate() {
-            x = layer.forward(x);
-            if i + 1 < n {
-                x = self.activation.apply(x);
-            }
+            x = if i + 1 < n {
+                self.activation
+                    .after_product(x.matmul(layer.weight.val()), layer)
+            } else {
+                layer.forward(x)
+            };
         }
         x
     }
@@ -173,10 +196,13 @@ impl Mlp {
         let mut hidden = Vec::with_capacity(n);
         let mut h = x;
         for (i, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(h);
             if i + 1 < n {
-                h = self.activation.apply(h);
+                h = self
+                    .activation
+                    .after_product(h.matmul(layer.weight.val()), layer);
                 hidden.push(h.clone());
+            } else {
+                h = layer.forward(h);
             }
         }
         let out_weight = self.layers[n - 1].weight.val();
