@@ -3,9 +3,10 @@
 policy mean and log-variance networks and a value network (tanh MLPs, 3 x 512 by default;
 `--activation leaky-relu` for ppocma's leaky ReLU, slope 0.1),
 N = 4,096 samples of 220 observations and 3 actions, minibatch 512, K = 100 Adam updates
-per network (variance first with the mean detached, then the mean with the variance
-detached and mirrored negative-advantage actions), sigmoid soft clips on the mean and the
-log-variance as in ppocma, inference on all N samples. Prints one JSON object with samples_per_s.
+per network (variance first with the mean held fixed, then the mean with the variance
+held fixed and mirrored negative-advantage actions; each held-fixed network evaluated once
+per fit on all N samples, as agvuav does on the distinct rows it draws), sigmoid soft
+clips on the mean and the log-variance as in ppocma, inference on all N samples. Prints one JSON object with samples_per_s.
 
     python3 bench/ppo_cma_iteration.py [--hidden 512 512 512] [--samples 4096] [--activation tanh]
 
@@ -59,10 +60,14 @@ def main():
     returns = torch.rand(n, 1) * 2 - 1
 
     start = time.perf_counter()
+    # The held-fixed network's outputs once per fit, on every sample (it does not move
+    # during the fit), then indexed per minibatch: what agvuav does on the distinct rows.
+    with torch.no_grad():
+        held_mean = soft_mean(obs)
     for _ in range(updates):
         i = torch.randint(0, n, (minibatch,))
         x, a, adv = obs[i], actions[i], advantages[i]
-        mu = soft_mean(x).detach()
+        mu = held_mean[i]
         loss = -(adv.clamp_min(0) * log_density(a, mu, soft_var(x))).mean()
         var_opt.zero_grad()
         loss.backward()
@@ -71,10 +76,11 @@ def main():
     start_mean = time.perf_counter()
     with torch.no_grad():
         mu_old = soft_mean(obs)
+        held_var = soft_var(obs)
     for _ in range(updates):
         i = torch.randint(0, n, (minibatch,))
         x, a, adv, old = obs[i], actions[i], advantages[i], mu_old[i]
-        c = soft_var(x).detach()
+        c = held_var[i]
         mu = soft_mean(x)
         kernel = torch.exp(-0.5 * (a - old) ** 2 / c).mean(1, keepdim=True)
         loss = -(adv.clamp_min(0) * log_density(a, mu, c)).mean() - (

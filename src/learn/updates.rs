@@ -315,6 +315,12 @@ impl CmaPolicy {
         values(self.mean_of(self.mean.valid().forward(x.inner())))
     }
 
+    /// The variance alone for `n` observations (what [`CmaPolicy::mean_var`] gives second).
+    fn var_only(&self, obs: &[f32], n: usize) -> Vec<f32> {
+        let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
+        values(self.var_of(self.log_var.valid().forward(x.inner())))
+    }
+
     /// One PPO-CMA iteration (ppocma `Policy.train`): the variance network first, K
     /// minibatches from the last `history` iterations with the mean held fixed; then the
     /// mean network, K minibatches of this iteration with the new variance held fixed and,
@@ -346,21 +352,57 @@ impl CmaPolicy {
         // The networks' input width: the observation's entries and any derived ones.
         let width = current_x.len() / n.max(1);
         let m = self.config.minibatch.min(n).max(1);
-        let lr = self.config.learning_rate;
+        let (lr, updates) = (self.config.learning_rate, self.config.updates_per_iteration);
         let start = std::time::Instant::now();
-        for _ in 0..self.config.updates_per_iteration {
-            let (mut x, mut a, mut adv) = (Vec::new(), Vec::new(), Vec::new());
-            for _ in 0..m {
-                let h = &self.history[(rng.next_u64() % self.history.len() as u64) as usize];
-                let rows = h.advantages.len();
-                let i = (rng.next_u64() % rows as u64) as usize;
-                x.extend(normalize(&h.obs[i * d..(i + 1) * d]));
+        // Every minibatch's rows, drawn up front in the order the fit would draw them one
+        // by one: (history entry, row) as a row index into the history laid end to end.
+        let offsets: Vec<usize> = self
+            .history
+            .iter()
+            .scan(0, |at, h| {
+                let first = *at;
+                *at += h.advantages.len();
+                Some(first)
+            })
+            .collect();
+        let picks: Vec<(usize, usize)> = (0..updates * m)
+            .map(|_| {
+                let h = (rng.next_u64() % self.history.len() as u64) as usize;
+                let rows = self.history[h].advantages.len();
+                (h, (rng.next_u64() % rows as u64) as usize)
+            })
+            .collect();
+        let (distinct, slots) = distinct_rows(
+            picks.iter().map(|&(h, i)| offsets[h] + i),
+            stats.history_samples,
+        );
+        // The distinct rows on today's normalisation, and the held-fixed mean on each of
+        // them, once (the same numbers as per minibatch: the network does not move here).
+        let mut distinct_x = Vec::with_capacity(distinct.len() * width);
+        for &row in &distinct {
+            let h = offsets.partition_point(|&first| first <= row) - 1;
+            let i = row - offsets[h];
+            distinct_x.extend(normalize(&self.history[h].obs[i * d..(i + 1) * d]));
+        }
+        let held_mean = self.mean_only(&distinct_x, distinct.len());
+        for step in 0..updates {
+            let (mut x, mut a, mut adv, mut mean) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for p in step * m..(step + 1) * m {
+                let ((h, i), slot) = (picks[p], slots[p]);
+                let h = &self.history[h];
+                x.extend_from_slice(&distinct_x[slot * width..(slot + 1) * width]);
+                mean.extend_from_slice(&held_mean[slot * k..(slot + 1) * k]);
                 a.extend_from_slice(&h.actions[i * k..(i + 1) * k]);
                 adv.push(h.advantages[i]);
             }
             let (grads, loss) = sharded_gradients(&self.log_var, m, &|log_var, r| {
-                let (x, a) = (rows_of(&x, m, &r), rows_of(&a, m, &r));
-                self.variance_loss_graph(log_var, x, a, &adv[r.clone()], r.len())
+                let (x, a, mean) = (
+                    rows_of(&x, m, &r),
+                    rows_of(&a, m, &r),
+                    rows_of(&mean, m, &r),
+                );
+                self.variance_loss_graph(log_var, x, a, &adv[r.clone()], mean, r.len())
             });
             stats.variance_loss = loss;
             self.log_var = self.var_optim.step(lr, self.log_var.clone(), grads);
@@ -370,18 +412,32 @@ impl CmaPolicy {
         // μ_old: the mean network before this iteration's update, on today's normalisation
         // (the mean network has not moved yet: only the variance was fitted above).
         let old_mean = self.mean_only(&current_x, n);
-        for _ in 0..self.config.updates_per_iteration {
-            let (mut x, mut a, mut adv, mut old) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            for _ in 0..m {
-                let i = (rng.next_u64() % n as u64) as usize;
+        let picks: Vec<usize> = (0..updates * m)
+            .map(|_| (rng.next_u64() % n as u64) as usize)
+            .collect();
+        let (distinct, slots) = distinct_rows(picks.iter().copied(), n);
+        let distinct_x: Vec<f32> = distinct
+            .iter()
+            .flat_map(|&i| &current_x[i * width..(i + 1) * width])
+            .copied()
+            .collect();
+        // The held-fixed (new) variance on each distinct row, once.
+        let held_var = self.var_only(&distinct_x, distinct.len());
+        for step in 0..updates {
+            let (mut x, mut a, mut adv, mut old, mut var) =
+                (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for p in step * m..(step + 1) * m {
+                let (i, slot) = (picks[p], slots[p]);
                 x.extend_from_slice(&current_x[i * width..(i + 1) * width]);
                 a.extend_from_slice(&batch.executed[i * k..(i + 1) * k]);
                 adv.push(batch.advantages[i]);
                 old.extend_from_slice(&old_mean[i * k..(i + 1) * k]);
+                var.extend_from_slice(&held_var[slot * k..(slot + 1) * k]);
             }
             let (grads, loss) = sharded_gradients(&self.mean, m, &|mean, r| {
-                let (x, a, old) = (rows_of(&x, m, &r), rows_of(&a, m, &r), rows_of(&old, m, &r));
-                self.mean_loss_graph(mean, x, a, &adv[r.clone()], old, r.len())
+                let (x, a) = (rows_of(&x, m, &r), rows_of(&a, m, &r));
+                let (old, var) = (rows_of(&old, m, &r), rows_of(&var, m, &r));
+                self.mean_loss_graph(mean, x, a, &adv[r.clone()], old, var, r.len())
             });
             stats.mean_loss = loss;
             self.mean = self.mean_optim.step(lr, self.mean.clone(), grads);
@@ -390,29 +446,27 @@ impl CmaPolicy {
         stats
     }
 
-    /// [`variance_loss`] as a burn graph over the variance network (the mean detached).
+    /// [`variance_loss`] as a burn graph over the variance network, with the mean held
+    /// fixed at `mean` (the mean network's output on these rows, computed beforehand).
     fn variance_loss_graph(
         &self,
         log_var: &Mlp,
         x: &[f32],
         a: &[f32],
         adv: &[f32],
+        mean: &[f32],
         m: usize,
     ) -> Tensor<1> {
         let (d, k) = (x.len() / m, a.len() / m);
         let dev = &self.device;
-        let x = tensor2(x, m, d, dev);
         let weight = tensor2(adv, m, 1, dev).clamp_min(0.0);
-        // The held-fixed mean through the plain module: no autodiff nodes to record and
-        // sweep for a tensor that is detached anyway (same numbers as `.detach()`).
-        let mean = Tensor::from_inner(self.mean_of(self.mean.valid().forward(x.clone().inner())));
-        let log_var_out = log_var.forward(x);
-        let var = self.var_of(log_var_out);
-        let log_p = gaussian_log_density(tensor2(a, m, k, dev), mean, var);
+        let var = self.var_of(log_var.forward(tensor2(x, m, d, dev)));
+        let log_p = gaussian_log_density(tensor2(a, m, k, dev), tensor2(mean, m, k, dev), var);
         -(weight * log_p).mean()
     }
 
-    /// [`mean_loss`] as a burn graph over the mean network (the variance detached).
+    /// [`mean_loss`] as a burn graph over the mean network, with the variance held fixed
+    /// at `var` (the variance network's output on these rows, computed beforehand).
     #[allow(clippy::too_many_arguments)]
     fn mean_loss_graph(
         &self,
@@ -421,14 +475,14 @@ impl CmaPolicy {
         a: &[f32],
         adv: &[f32],
         old: &[f32],
+        var: &[f32],
         m: usize,
     ) -> Tensor<1> {
         let (d, k) = (x.len() / m, a.len() / m);
         let dev = &self.device;
-        let x = tensor2(x, m, d, dev);
         let adv = tensor2(adv, m, 1, dev);
-        let var = Tensor::from_inner(self.var_of(self.log_var.valid().forward(x.clone().inner())));
-        let mean = self.mean_of(mean.forward(x));
+        let var = tensor2(var, m, k, dev);
+        let mean = self.mean_of(mean.forward(tensor2(x, m, d, dev)));
         let a = tensor2(a, m, k, dev);
         let positive = adv.clone().clamp_min(0.0);
         let mut loss =
@@ -470,13 +524,32 @@ impl CmaPolicy {
     /// against [`variance_loss`] and [`mean_loss`].
     pub fn graph_losses(&self, x: &[f32], a: &[f32], adv: &[f32], old: &[f32]) -> (f32, f32) {
         let m = adv.len();
+        let (mean, var) = self.mean_var(x, m);
         (
-            self.variance_loss_graph(&self.log_var, x, a, adv, m)
+            self.variance_loss_graph(&self.log_var, x, a, adv, &mean, m)
                 .into_scalar::<f32>(),
-            self.mean_loss_graph(&self.mean, x, a, adv, old, m)
+            self.mean_loss_graph(&self.mean, x, a, adv, old, &var, m)
                 .into_scalar::<f32>(),
         )
     }
+}
+
+/// The distinct rows among `picks` (row indices below `rows`), in the order first picked,
+/// and for each pick its row's place in that list: what a held-fixed network is evaluated
+/// on once per fit instead of once per minibatch.
+fn distinct_rows(picks: impl Iterator<Item = usize>, rows: usize) -> (Vec<usize>, Vec<usize>) {
+    let mut place = vec![usize::MAX; rows];
+    let mut distinct = Vec::new();
+    let slots = picks
+        .map(|row| {
+            if place[row] == usize::MAX {
+                place[row] = distinct.len();
+                distinct.push(row);
+            }
+            place[row]
+        })
+        .collect();
+    (distinct, slots)
 }
 
 /// `−Σ_j ½((a − μ)²/c + log c)` per row, as a column.
@@ -894,6 +967,16 @@ mod tests {
         p2.update(&raw, &shifted, &mut Rng::new(2));
         q2.update(&raw, &scale, &mut Rng::new(2));
         assert_ne!(p2.mean_var(&[1.0, 2.0], 1), q2.mean_var(&[1.0, 2.0], 1));
+    }
+
+    #[test]
+    fn distinct_rows_lists_each_picked_row_once_in_first_pick_order() {
+        let (distinct, slots) = distinct_rows([4, 1, 4, 0, 1, 4].into_iter(), 6);
+        assert_eq!(distinct, vec![4, 1, 0]);
+        assert_eq!(slots, vec![0, 1, 0, 2, 1, 0]);
+        for (pick, slot) in [4, 1, 4, 0, 1, 4].iter().zip(&slots) {
+            assert_eq!(distinct[*slot], *pick);
+        }
     }
 
     #[test]
