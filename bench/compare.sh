@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One PPO-CMA iteration at the paper's sizes, burn (agvuav bench learn, release) against
 # PyTorch on the CPU (bench/ppo_cma_iteration.py), side by side:
-#   bench/compare.sh [--hidden 512 512 512] [--activation leaky-relu]
+#   [ROUNDS=5] bench/compare.sh [--hidden 512 512 512] [--activation leaky-relu]
 # PYTHON=/path/to/python-with-torch picks the interpreter. Without it, a Python that
 # imports torch is used, else torch is installed once into a virtual environment at
 # ~/.cache/agvuav/venv-torch (pip install torch numpy: on Linux the PyPI wheel is the CUDA
@@ -23,13 +23,26 @@ if [ -z "${PYTHON:-}" ]; then
   fi
 fi
 cargo build --release --locked --quiet --no-default-features
-burn=$("$CARGO_TARGET_DIR/release/agvuav" bench learn --json "$@")
-torch=$("$PYTHON" bench/ppo_cma_iteration.py "$@")
-python3 - "$burn" "$torch" <<'PY'
-import json, sys
-b, t = json.loads(sys.argv[1]), json.loads(sys.argv[2])
-print(f"{'':24}{'burn (flex)':>14}{t['framework']:>16}")
-for key in ["policy_update_s", "variance_update_s", "mean_update_s", "value_update_s", "inference_s", "samples_per_s"]:
-    print(f"{key:24}{b[key]:14.3f}{t[key]:16.3f}")
-print(f"ratio burn / torch (samples_per_s): {b['samples_per_s'] / t['samples_per_s']:.2f}x")
+# Alternated rounds (ROUNDS, default 5): a shared 2-core VM drifts ±25 % between minutes,
+# so one pair says little; the median ratio of alternated pairs is the figure to quote.
+rounds="${ROUNDS:-5}"
+results=()
+for _ in $(seq "$rounds"); do
+  results+=("$("$CARGO_TARGET_DIR/release/agvuav" bench learn --json "$@")")
+  results+=("$("$PYTHON" bench/ppo_cma_iteration.py "$@")")
+done
+python3 - "${results[@]}" <<'PY'
+import json, statistics, sys
+runs = [json.loads(r) for r in sys.argv[1:]]
+pairs = list(zip(runs[0::2], runs[1::2]))
+keys = ["policy_update_s", "variance_update_s", "mean_update_s", "value_update_s", "inference_s", "samples_per_s"]
+ratios = []
+for i, (b, t) in enumerate(pairs, 1):
+    print(f"round {i}{'':16}{'burn (flex)':>14}{t['framework']:>16}")
+    for key in keys:
+        print(f"  {key:22}{b[key]:14.3f}{t[key]:16.3f}")
+    ratios.append(b["samples_per_s"] / t["samples_per_s"])
+    print(f"  ratio burn / torch (samples_per_s): {ratios[-1]:.2f}x")
+print("ratios: " + ", ".join(f"{r:.2f}" for r in ratios))
+print(f"median ratio burn / torch over {len(ratios)} alternated rounds: {statistics.median(ratios):.2f}x")
 PY
