@@ -170,7 +170,6 @@ fn learn_iteration(
     use crate::learn::nets::{Mlp, regress};
     use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
     use crate::rng::Rng;
-    use burn::optim::AdamConfig;
 
     let device = crate::learn::device();
     let k = 3;
@@ -208,7 +207,7 @@ fn learn_iteration(
     let policy_update_s = start.elapsed().as_secs_f64();
 
     let value = Mlp::new(obs_dim, hidden, 1, &mut Rng::new(3), &device).with_activation(activation);
-    let mut optim = AdamConfig::new().init();
+    let mut optim = crate::learn::adam::adam();
     let returns: Vec<f32> = (0..samples).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let start = Instant::now();
     regress(

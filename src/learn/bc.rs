@@ -42,7 +42,6 @@ mod tests {
     use super::*;
     use crate::learn::nets::{Mlp, regress, tensor2, values};
     use crate::rng::Rng;
-    use burn::optim::AdamConfig;
 
     #[test]
     fn bc_recovers_a_known_linear_policy() {
@@ -71,7 +70,7 @@ mod tests {
         };
         let (fitted, loss) = regress(
             linear,
-            &mut AdamConfig::new().init(),
+            &mut crate::learn::adam::adam(),
             &obs,
             &actions,
             n,

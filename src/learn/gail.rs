@@ -7,7 +7,7 @@ use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
 use super::shards::sharded_gradients_with;
 use crate::rng::Rng;
-use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use burn::tensor::activation::log_sigmoid;
 use serde::{Deserialize, Serialize};
@@ -105,7 +105,7 @@ impl Discriminator {
         let net = Mlp::new(inputs, &config.hidden, 1, rng, device);
         Discriminator {
             net,
-            optim: AdamConfig::new().init(),
+            optim: crate::learn::adam::adam(),
             masked: Vec::new(),
             obs_dim,
             act_dim,

@@ -2,6 +2,7 @@
 //! GAE, and the policy updates of PPO and PPO-CMA(-m), proven on known-answer problems
 //! (the paper's Fig. 1 task in [`toy`]).
 
+pub mod adam;
 pub mod bc;
 pub mod checkpoint;
 pub mod fused;
@@ -53,7 +54,6 @@ pub fn on_learner_threads<R: Send>(widest: usize, f: impl FnOnce() -> R + Send) 
 mod tests {
     use super::nets::{Activation, Mlp, regress, tensor2, values};
     use crate::rng::Rng;
-    use burn::optim::AdamConfig;
 
     /// Two Adam steps of a 2 × 512 network on 512 rows, then its outputs, on the pool
     /// `on_learner_threads` picks for `widest`.
@@ -66,7 +66,7 @@ mod tests {
             let y: Vec<f32> = (0..rows).map(|_| rng.range_f32(-1.0, 1.0)).collect();
             let net = Mlp::new(d, &[512, 512], 1, &mut Rng::new(4), &device)
                 .with_activation(Activation::LeakyRelu);
-            let mut optim = AdamConfig::new().init();
+            let mut optim = crate::learn::adam::adam();
             let (net, _) = regress(net, &mut optim, &x, &y, rows, rows, 2, 1e-3, &mut rng);
             values(net.forward(tensor2(&x, rows, d, &device)))
         })

@@ -21,7 +21,7 @@ use super::gail::{Discriminator, DiscriminatorStats, GailConfig, Pairs, absorbin
 use super::nets::{Activation, Mlp, regress, tensor2, values};
 use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::rng::Rng;
-use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -859,8 +859,8 @@ impl Trainer {
         let pretrain_updates = config.bc_pretrain_updates;
         let mut trainer = Trainer {
             value: Mlp::new(d, &config.value_hidden, 1, &mut init, &device).with_activation(act),
-            value_optim: AdamConfig::new().init(),
-            bc_optim: (model == Model::Bc).then(|| AdamConfig::new().init()),
+            value_optim: crate::learn::adam::adam(),
+            bc_optim: (model == Model::Bc).then(crate::learn::adam::adam),
             discriminator,
             policy,
             expert,

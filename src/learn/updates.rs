@@ -7,7 +7,7 @@ use super::nets::{Mlp, tensor2, values};
 use super::shards::{rows_of, sharded_gradients};
 use crate::rng::Rng;
 use burn::module::Param;
-use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use burn::tensor::activation::sigmoid;
 use serde::{Deserialize, Serialize};
@@ -207,8 +207,8 @@ impl CmaPolicy {
         CmaPolicy {
             mean,
             log_var,
-            mean_optim: AdamConfig::new().init(),
-            var_optim: AdamConfig::new().init(),
+            mean_optim: crate::learn::adam::adam(),
+            var_optim: crate::learn::adam::adam(),
             history: VecDeque::new(),
             config,
             bound,
@@ -608,7 +608,7 @@ impl PpoPolicy {
         ));
         PpoPolicy {
             policy: GaussPolicy { mean, log_std },
-            optim: AdamConfig::new().init(),
+            optim: crate::learn::adam::adam(),
             config,
             device: device.clone(),
         }
