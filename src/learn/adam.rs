@@ -8,6 +8,7 @@
 //! the calling thread between minibatch steps while the shard threads wait: ≈ 8 % of a
 //! 3 × 512 fit's wall time (docs/learning.md).
 
+use super::fused::dense;
 use burn::backend::{BackendTensor, DispatchAutodiffContext, DispatchTensor, DispatchTensorKind};
 use burn::optim::{Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate};
 use burn::optim::{ModuleOptimizer, Optimizer};
@@ -144,15 +145,6 @@ fn tensor_of<const D: usize>(f: FlexTensor, autodiff: DispatchAutodiffContext) -
         kind: DispatchTensorKind::Flex(BackendTensor::Float(f)),
         autodiff,
     })
-}
-
-/// `t` contiguous, its storage exactly its elements (a copy only where it is a view).
-fn dense(t: FlexTensor) -> FlexTensor {
-    let n = burn::backend::TensorMetadata::shape(&t).num_elements();
-    match t.layout().contiguous_offsets() {
-        Some((0, end)) if end == n && t.storage::<f32>().len() == n => t,
-        _ => t.to_contiguous(),
-    }
 }
 
 /// Steps the fused loop took (tests check the fused path is the one they measure).

@@ -130,8 +130,8 @@ impl<C: CheckpointStrategy> FusedBiasActivation for Autodiff<Flex, C> {
 }
 
 /// `t` as a contiguous f32 tensor whose storage is exactly its elements (a copy only where
-/// it is a view).
-fn dense(t: FlexTensor) -> FlexTensor {
+/// it is a view): what the in-place loops here and in [`super::adam`] write through.
+pub(super) fn dense(t: FlexTensor) -> FlexTensor {
     let n = t.shape().num_elements();
     match t.layout().contiguous_offsets() {
         Some((0, end)) if end == n && t.storage::<f32>().len() == n => t,

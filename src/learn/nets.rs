@@ -153,16 +153,22 @@ impl Mlp {
     /// The hidden layers' bias and nonlinearity run as one fused pass each
     /// ([`super::fused`]); the output layer is burn's `Linear`.
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
-        let n = self.layers.len();
-        for (i, layer) in self.layers.iter().enumerate() {
-            x = if i + 1 < n {
-                self.activation
-                    .after_product(x.matmul(layer.weight.val()), layer)
-            } else {
-                layer.forward(x)
-            };
+        for i in 0..self.layers.len() {
+            x = self.layer_forward(i, x);
         }
         x
+    }
+
+    /// Layer `i` on `x`: a hidden layer's product then its fused bias and nonlinearity, or
+    /// the output layer's `Linear`.
+    fn layer_forward(&self, i: usize, x: Tensor<2>) -> Tensor<2> {
+        let layer = &self.layers[i];
+        if i + 1 < self.layers.len() {
+            self.activation
+                .after_product(x.matmul(layer.weight.val()), layer)
+        } else {
+            layer.forward(x)
+        }
     }
 }
 
@@ -195,14 +201,10 @@ impl Mlp {
         let n = self.layers.len();
         let mut hidden = Vec::with_capacity(n);
         let mut h = x;
-        for (i, layer) in self.layers.iter().enumerate() {
+        for i in 0..n {
+            h = self.layer_forward(i, h);
             if i + 1 < n {
-                h = self
-                    .activation
-                    .after_product(h.matmul(layer.weight.val()), layer);
                 hidden.push(h.clone());
-            } else {
-                h = layer.forward(h);
             }
         }
         let out_weight = self.layers[n - 1].weight.val();
