@@ -1,18 +1,22 @@
-//! A hidden layer's bias and nonlinearity in one pass: `f(y + b)` for the matrix product
-//! `y = x·W`, with its backward in one pass too (`∂y = g ⊙ f′`, `∂b = Σ_rows ∂y`).
+//! A network layer in one operation: `f(x·W + b)`, the matrix product written straight
+//! into the layer's own output buffer, then the bias and the nonlinearity in place in one
+//! pass; backward, `∂z = g ⊙ f′` in the incoming gradient's buffer while `∂b = Σ_rows ∂z`
+//! is summed, then `∂W = xᵀ·∂z` and `∂x = ∂z·Wᵀ` as two more products.
 //!
 //! Why: burn-autodiff has no leaky ReLU of its own (its default is a mask, a scaled copy and
-//! a select, 27 % of an update here), so [`Activation::LeakyRelu`](super::nets::Activation)
-//! was written as `0.9·relu(x) + 0.1·x`: with the bias, five element-wise passes forward and
-//! five backward per hidden layer, where PyTorch runs one each. `tanh` was the bias pass,
-//! burn-flex's `tanh` and, backward, autodiff's recomputation of `tanh` from the input and
-//! four passes more.
+//! a select, 27 % of an update here), and burn's `tanh` backward recomputes `tanh` and runs
+//! four passes more, where PyTorch runs one pass each way. And every burn-flex matrix
+//! product allocates its output zero-filled and then copies it once more into a 16-byte
+//! aligned buffer (`FlexTensor::empty` → `Bytes::from_bytes_vec`: a `Vec<u8>` declares
+//! alignment 1), ≈ 4 % of an update at 3 × 512 (`memset` + `memmove` in a profile); here
+//! the product fills a fresh `Vec<f32>`, handed to the tensor as it is.
 //!
-//! How: a burn backend extension (`#[backend_extension]`) with a hand-written autodiff
-//! implementation. The forward pass is computed in place in the product's buffer where it
-//! owns it; the backward pass keeps the layer's output (as PyTorch's saves it) and writes
-//! the pre-activation gradient into the incoming gradient's buffer while it sums the bias
-//! gradient over the rows. Both run on the shard's own thread (`learn::shards`).
+//! How: a burn backend extension (`#[backend_extension]`) with a hand-written autodiff step
+//! whose state is the layer's input, weights and output (as PyTorch's saves them); the
+//! products call `gemm`, the crate burn-flex multiplies with, with the same arguments
+//! burn-flex's matmul and its autodiff backward pass (so the same numbers), split over the
+//! rayon pool above burn-flex's 192³ threshold, which inside a minibatch shard
+//! (`learn::shards`) is one thread.
 
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
@@ -21,109 +25,142 @@ use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, Dispatch, TensorMetadata, backend_extension};
 use burn::prelude::*;
-use burn_flex::{Flex, FlexTensor};
+use burn::tensor::{Bytes, DType};
+use burn_flex::{Flex, FlexTensor, Layout};
 
-/// A hidden layer's nonlinearity, as the fused kernels name it.
+/// A layer's nonlinearity, as the fused kernels name it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Kind {
-    /// `x` where `x > 0`, else `slope · x` (ppocma's `tf.nn.leaky_relu`, gradient likewise).
+    /// `z` where `z > 0`, else `slope · z` (ppocma's `tf.nn.leaky_relu`, gradient likewise).
     LeakyRelu(f32),
     Tanh,
+    /// None: the output layer.
+    Identity,
 }
 
 impl Kind {
-    fn code(self) -> (bool, f32) {
+    fn code(self) -> (u8, f32) {
         match self {
-            Kind::LeakyRelu(slope) => (true, slope),
-            Kind::Tanh => (false, 0.0),
+            Kind::LeakyRelu(slope) => (0, slope),
+            Kind::Tanh => (1, 0.0),
+            Kind::Identity => (2, 0.0),
         }
     }
 
-    fn of_code(leaky: bool, slope: f32) -> Self {
-        if leaky {
-            Kind::LeakyRelu(slope)
-        } else {
-            Kind::Tanh
+    fn of_code(code: u8, slope: f32) -> Self {
+        match code {
+            0 => Kind::LeakyRelu(slope),
+            1 => Kind::Tanh,
+            _ => Kind::Identity,
         }
     }
 }
 
-/// The backend operation: `f(y + bias)`, `bias` broadcast over the rows of `y`.
+/// The backend operation: `f(x·weight + bias)`, `bias` broadcast over the rows.
 #[backend_extension(Flex, Autodiff)]
-pub trait FusedBiasActivation: Backend {
-    /// `leaky`: leaky ReLU with `slope`, else tanh (`slope` unused).
-    fn bias_activation(
-        y: FloatTensor<Self>,
+pub trait FusedLinear: Backend {
+    /// `kind`: 0 leaky ReLU with `slope`, 1 tanh, 2 none (`slope` unused but for 0).
+    fn fused_linear(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        leaky: bool,
+        kind: u8,
         slope: f32,
     ) -> FloatTensor<Self>;
 }
 
-/// `f(y + bias)` on burn tensors: leaky ReLU with `slope` for negative inputs.
-pub fn bias_leaky_relu(y: Tensor<2>, bias: Tensor<1>, slope: f32) -> Tensor<2> {
-    apply(y, bias, Kind::LeakyRelu(slope))
+/// `f(x·W + b)` with leaky ReLU of `slope` for negative inputs: a hidden layer.
+pub fn linear_leaky_relu(
+    x: Tensor<2>,
+    weight: Tensor<2>,
+    bias: Tensor<1>,
+    slope: f32,
+) -> Tensor<2> {
+    apply(x, weight, bias, Kind::LeakyRelu(slope))
 }
 
-/// `tanh(y + bias)` on burn tensors.
-pub fn bias_tanh(y: Tensor<2>, bias: Tensor<1>) -> Tensor<2> {
-    apply(y, bias, Kind::Tanh)
+/// `tanh(x·W + b)`: a hidden layer.
+pub fn linear_tanh(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<2> {
+    apply(x, weight, bias, Kind::Tanh)
 }
 
-fn apply(y: Tensor<2>, bias: Tensor<1>, kind: Kind) -> Tensor<2> {
-    let (leaky, slope) = kind.code();
-    Tensor::from_dispatch(<Dispatch as FusedBiasActivation>::bias_activation(
-        y.into_dispatch(),
+/// `x·W + b`: an output layer (burn's `Linear::forward`).
+pub fn linear(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<2> {
+    apply(x, weight, bias, Kind::Identity)
+}
+
+fn apply(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>, kind: Kind) -> Tensor<2> {
+    let (code, slope) = kind.code();
+    Tensor::from_dispatch(<Dispatch as FusedLinear>::fused_linear(
+        x.into_dispatch(),
+        weight.into_dispatch(),
         bias.into_dispatch(),
-        leaky,
+        code,
         slope,
     ))
 }
 
-impl FusedBiasActivation for Flex {
-    fn bias_activation(y: FlexTensor, bias: FlexTensor, leaky: bool, slope: f32) -> FlexTensor {
-        forward(y, &bias, Kind::of_code(leaky, slope))
+impl FusedLinear for Flex {
+    fn fused_linear(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        kind: u8,
+        slope: f32,
+    ) -> FlexTensor {
+        forward(&dense(x), &dense(weight), &bias, Kind::of_code(kind, slope))
     }
 }
 
-/// The backward step: the layer's output is its state (the derivative of both nonlinearities
-/// is a function of the output, since both are monotone).
+/// The backward step; its state is the layer's input, weights and output (the derivative
+/// of each nonlinearity is a function of the output, since both are monotone).
 #[derive(Debug)]
-struct BiasActivationBackward;
+struct LinearBackward;
 
-impl Backward<Flex, 2> for BiasActivationBackward {
-    type State = (FlexTensor, bool, f32);
+impl Backward<Flex, 3> for LinearBackward {
+    type State = (FlexTensor, FlexTensor, FlexTensor, u8, f32);
 
-    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let (output, leaky, slope) = ops.state;
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let (x, weight, output, code, slope) = ops.state;
         let grad = grads.consume::<Flex>(&ops.node);
-        let [y_parent, bias_parent] = ops.parents;
-        let (grad_y, grad_bias) = backward(&output, grad, Kind::of_code(leaky, slope));
+        let [x_parent, weight_parent, bias_parent] = ops.parents;
+        let (grad_z, grad_bias) =
+            pre_activation_gradient(&output, grad, Kind::of_code(code, slope));
         if let Some(node) = bias_parent {
             grads.register::<Flex>(node.id, grad_bias);
         }
-        if let Some(node) = y_parent {
-            grads.register::<Flex>(node.id, grad_y);
+        if let Some(node) = weight_parent {
+            // ∂W = xᵀ·∂z: [in, rows] × [rows, out].
+            grads.register::<Flex>(node.id, product(Transposed(&x), Plain(&grad_z)));
+        }
+        if let Some(node) = x_parent {
+            // ∂x = ∂z·Wᵀ: [rows, out] × [out, in].
+            grads.register::<Flex>(node.id, product(Plain(&grad_z), Transposed(&weight)));
         }
     }
 }
 
-impl<C: CheckpointStrategy> FusedBiasActivation for Autodiff<Flex, C> {
-    fn bias_activation(
-        y: FloatTensor<Self>,
+impl<C: CheckpointStrategy> FusedLinear for Autodiff<Flex, C> {
+    fn fused_linear(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        leaky: bool,
+        kind: u8,
         slope: f32,
     ) -> FloatTensor<Self> {
-        let kind = Kind::of_code(leaky, slope);
-        let prep = BiasActivationBackward
-            .prepare::<C>([y.node(), bias.node()])
+        let prep = LinearBackward
+            .prepare::<C>([x.node(), weight.node(), bias.node()])
             .compute_bound()
             .stateful();
-        let bias = bias.into_primitive();
-        let output = forward(y.into_primitive(), &bias, kind);
+        let (x, weight) = (dense(x.into_primitive()), dense(weight.into_primitive()));
+        let output = forward(
+            &x,
+            &weight,
+            &bias.into_primitive(),
+            Kind::of_code(kind, slope),
+        );
         match prep {
-            OpsKind::Tracked(prep) => prep.finish((output.clone(), leaky, slope), output),
+            OpsKind::Tracked(prep) => prep.finish((x, weight, output.clone(), kind, slope), output),
             OpsKind::UnTracked(prep) => prep.finish(output),
         }
     }
@@ -139,9 +176,93 @@ pub(super) fn dense(t: FlexTensor) -> FlexTensor {
     }
 }
 
-fn forward(y: FlexTensor, bias: &FlexTensor, kind: Kind) -> FlexTensor {
-    let dims = y.shape().dims::<2>();
-    let width = dims[1];
+/// A row-major matrix operand of [`product`], as it is or transposed (a view: strides only).
+#[derive(Clone, Copy)]
+enum Operand<'a> {
+    Plain(&'a FlexTensor),
+    Transposed(&'a FlexTensor),
+}
+use Operand::{Plain, Transposed};
+
+impl<'a> Operand<'a> {
+    /// The operand as gemm reads it: rows, columns, column stride, row stride, and the
+    /// storage (of a [`dense`] tensor: the entries row-major from the start).
+    fn strides(self) -> (usize, usize, isize, isize, &'a [f32]) {
+        let (t, transposed) = match self {
+            Plain(t) => (t, false),
+            Transposed(t) => (t, true),
+        };
+        let [rows, cols] = t.shape().dims::<2>();
+        let values = t.storage::<f32>();
+        assert_eq!(values.len(), rows * cols, "a dense operand");
+        if transposed {
+            (cols, rows, cols as isize, 1, values)
+        } else {
+            (rows, cols, 1, cols as isize, values)
+        }
+    }
+}
+
+/// The matrix product of two dense row-major operands, into a new tensor (`gemm` writes
+/// every entry; nothing is zero-filled or copied). `gemm` is told burn-flex's strides for
+/// the same product, so the numbers are burn's.
+fn product(lhs: Operand, rhs: Operand) -> FlexTensor {
+    let (m, k, lhs_cs, lhs_rs, lhs) = lhs.strides();
+    let (k2, n, rhs_cs, rhs_rs, rhs) = rhs.strides();
+    assert_eq!(k, k2, "matmul: inner dimensions must match");
+    let mut out: Vec<f32> = Vec::with_capacity(m * n);
+    if k == 0 {
+        out.resize(m * n, 0.0);
+    } else {
+        // burn-flex's threshold for splitting a product over the pool (192³ multiply-adds).
+        let parallelism = if m.saturating_mul(n).saturating_mul(k) >= 192 * 192 * 192 {
+            gemm::Parallelism::Rayon(0)
+        } else {
+            gemm::Parallelism::None
+        };
+        // SAFETY: the operands' pointers and strides address their `m × k` and `k × n`
+        // entries inside their dense storage; `dst` has room for `m × n` entries and, with
+        // `read_dst` false, gemm writes each of them once without reading any, so the
+        // length is set after it returns over initialised entries only.
+        unsafe {
+            gemm::gemm(
+                m,
+                n,
+                k,
+                out.as_mut_ptr(),
+                1,
+                n as isize,
+                false,
+                lhs.as_ptr(),
+                lhs_cs,
+                lhs_rs,
+                rhs.as_ptr(),
+                rhs_cs,
+                rhs_rs,
+                0.0,
+                1.0,
+                false,
+                false,
+                false,
+                parallelism,
+            );
+            out.set_len(m * n);
+        }
+    }
+    from_vec(out, [m, n])
+}
+
+fn from_vec<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+    FlexTensor::new(
+        Bytes::from_elems(values),
+        Layout::contiguous(Shape::from(shape)),
+        DType::F32,
+    )
+}
+
+fn forward(x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor, kind: Kind) -> FlexTensor {
+    let mut out = product(Plain(x), Plain(weight));
+    let width = out.shape().dims::<2>()[1];
     assert_eq!(
         bias.shape().num_elements(),
         width,
@@ -149,15 +270,15 @@ fn forward(y: FlexTensor, bias: &FlexTensor, kind: Kind) -> FlexTensor {
     );
     let bias = dense(bias.clone());
     let bias = bias.storage::<f32>();
-    let mut out = dense(y);
-    // In place where the product's buffer is ours alone (copy-on-write otherwise).
-    let values = out.storage_mut::<f32>();
+    let values = out
+        .try_storage_mut::<f32>()
+        .expect("a fresh product is ours alone");
     for row in values.chunks_exact_mut(width) {
         match kind {
             Kind::LeakyRelu(slope) => {
                 for (v, b) in row.iter_mut().zip(bias) {
-                    let x = *v + b;
-                    *v = if x > 0.0 { x } else { slope * x };
+                    let z = *v + b;
+                    *v = if z > 0.0 { z } else { slope * z };
                 }
             }
             Kind::Tanh => {
@@ -165,14 +286,23 @@ fn forward(y: FlexTensor, bias: &FlexTensor, kind: Kind) -> FlexTensor {
                     *v = (*v + b).tanh();
                 }
             }
+            Kind::Identity => {
+                for (v, b) in row.iter_mut().zip(bias) {
+                    *v += b;
+                }
+            }
         }
     }
     out
 }
 
-/// The gradients of the product and of the bias, given the layer's output and the
-/// gradient arriving at it.
-fn backward(output: &FlexTensor, grad: FlexTensor, kind: Kind) -> (FlexTensor, FlexTensor) {
+/// The gradients of the pre-activation `z = x·W + b` and of the bias, given the layer's
+/// output and the gradient arriving at it.
+fn pre_activation_gradient(
+    output: &FlexTensor,
+    grad: FlexTensor,
+    kind: Kind,
+) -> (FlexTensor, FlexTensor) {
     let width = output.shape().dims::<2>()[1];
     let output = dense(output.clone());
     let output = output.storage::<f32>();
@@ -201,10 +331,14 @@ fn backward(output: &FlexTensor, grad: FlexTensor, kind: Kind) -> (FlexTensor, F
                     *sum += *g;
                 }
             }
+            Kind::Identity => {
+                for (g, sum) in g_row.iter().zip(bias.iter_mut()) {
+                    *sum += *g;
+                }
+            }
         }
     }
-    let bias = FlexTensor::from_data(TensorData::new(bias, [width]));
-    (grad, bias)
+    (grad, from_vec(bias, [width]))
 }
 
 #[cfg(test)]
@@ -214,73 +348,92 @@ mod tests {
     use crate::rng::Rng;
     use burn::tensor::activation::tanh;
 
-    /// Against the unfused composition, forward and both gradients, for both kinds.
+    /// Against burn's composition (matmul, bias, nonlinearity): the output and the
+    /// gradients of the input, the weights and the bias, for every kind.
     #[test]
-    fn the_fused_layer_equals_bias_then_activation_with_its_gradients() {
+    fn the_fused_layer_equals_product_bias_then_activation_with_its_gradients() {
         let device = crate::learn::device();
-        let (m, n) = (7, 5);
+        let (m, d, n) = (7, 4, 5);
         let mut rng = Rng::new(3);
-        let yv: Vec<f32> = (0..m * n).map(|_| rng.range_f32(-2.0, 2.0)).collect();
-        let bv: Vec<f32> = (0..n).map(|_| rng.range_f32(-1.0, 1.0)).collect();
-        let wv: Vec<f32> = (0..m * n).map(|_| rng.range_f32(-1.0, 1.0)).collect();
-        for leaky in [true, false] {
+        let mut uniform = |len: usize, bound: f32| -> Vec<f32> {
+            (0..len).map(|_| rng.range_f32(-bound, bound)).collect()
+        };
+        let (xv, wv, bv, lv) = (
+            uniform(m * d, 2.0),
+            uniform(d * n, 1.0),
+            uniform(n, 1.0),
+            uniform(m * n, 1.0),
+        );
+        for kind in [Kind::LeakyRelu(0.1), Kind::Tanh, Kind::Identity] {
             let run = |fused: bool| {
-                let y = tensor2(&yv, m, n, &device).require_grad();
+                let x = tensor2(&xv, m, d, &device).require_grad();
+                let w = tensor2(&wv, d, n, &device).require_grad();
                 let b = Tensor::<1>::from_data(TensorData::new(bv.clone(), [n]), &device)
                     .require_grad();
-                let pre = || y.clone() + b.clone().unsqueeze::<2>();
-                let out = match (fused, leaky) {
-                    (true, true) => bias_leaky_relu(y.clone(), b.clone(), 0.1),
-                    (true, false) => bias_tanh(y.clone(), b.clone()),
-                    (false, true) => {
-                        let x = pre();
-                        let negative = x.clone().lower_equal_elem(0.0);
-                        x.clone().mask_where(negative, x * 0.1)
+                let out = if fused {
+                    apply(x.clone(), w.clone(), b.clone(), kind)
+                } else {
+                    let z = x.clone().matmul(w.clone()) + b.clone().unsqueeze::<2>();
+                    match kind {
+                        Kind::LeakyRelu(slope) => {
+                            let negative = z.clone().lower_equal_elem(0.0);
+                            z.clone().mask_where(negative, z * slope)
+                        }
+                        Kind::Tanh => tanh(z),
+                        Kind::Identity => z,
                     }
-                    (false, false) => tanh(pre()),
                 };
                 // A weighted sum, so every entry's gradient differs.
-                let loss = (out.clone() * tensor2(&wv, m, n, &device)).sum();
+                let loss = (out.clone() * tensor2(&lv, m, n, &device)).sum();
                 let grads = loss.backward();
+                let grad = |t: &Tensor<2>| values(t.grad(&grads).map(Tensor::from_inner).unwrap());
                 (
                     values(out),
-                    values(y.grad(&grads).map(Tensor::from_inner).unwrap()),
+                    grad(&x),
+                    grad(&w),
                     values(b.grad(&grads).map(Tensor::from_inner).unwrap()),
                 )
             };
             let (fused, plain) = (run(true), run(false));
             for (what, a, b) in [
                 ("output", &fused.0, &plain.0),
-                ("∂y", &fused.1, &plain.1),
-                ("∂b", &fused.2, &plain.2),
+                ("∂x", &fused.1, &plain.1),
+                ("∂W", &fused.2, &plain.2),
+                ("∂b", &fused.3, &plain.3),
             ] {
                 assert_eq!(a.len(), b.len());
                 for (x, z) in a.iter().zip(b) {
                     assert!(
                         (x - z).abs() <= 1e-6 + 1e-6 * z.abs(),
-                        "leaky {leaky} {what}: {a:?} vs {b:?}"
+                        "{kind:?} {what}: {a:?} vs {b:?}"
                     );
                 }
             }
         }
     }
 
-    /// On a tensor without autodiff (inference), the same values as with it.
+    /// On tensors without autodiff (inference), the same values as with it, and by hand.
     #[test]
     fn inference_takes_the_plain_backend_path() {
         let device = crate::learn::device();
-        let y = tensor2(&[-1.0, 0.5, 2.0, -0.25], 2, 2, &device);
+        // x = [[1, 0], [0, 1]], so x·W = W.
+        let x = tensor2(&[1.0, 0.0, 0.0, 1.0], 2, 2, &device);
+        let w = tensor2(&[-1.0, 0.5, 2.0, -0.25], 2, 2, &device);
         let b = Tensor::<1>::from_data(TensorData::new(vec![0.5f32, -1.0], [2]), &device);
-        let tracked = values(bias_leaky_relu(y.clone(), b.clone(), 0.1));
-        let plain = values(Tensor::from_inner(bias_leaky_relu(
-            y.inner(),
-            b.inner(),
+        let tracked = values(linear_leaky_relu(x.clone(), w.clone(), b.clone(), 0.1));
+        let plain = values(Tensor::from_inner(linear_leaky_relu(
+            x.clone().inner(),
+            w.clone().inner(),
+            b.clone().inner(),
             0.1,
         )));
         assert_eq!(tracked, plain);
-        let want = [-0.05f32, -0.05, 2.5, -0.125];
-        for (got, want) in plain.iter().zip(want) {
+        for (got, want) in plain.iter().zip([-0.05f32, -0.05, 2.5, -0.125]) {
             assert!((got - want).abs() < 1e-6, "{plain:?}");
+        }
+        let out = values(linear(x.inner(), w.inner(), b.inner()));
+        for (got, want) in out.iter().zip([-0.5f32, -0.5, 2.5, -1.25]) {
+            assert!((got - want).abs() < 1e-6, "{out:?}");
         }
     }
 }

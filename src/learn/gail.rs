@@ -126,6 +126,13 @@ impl Discriminator {
     }
 
     fn inputs(&self, pairs: Pairs, rows: &[usize]) -> Tensor<2> {
+        let x = self.input_rows(pairs, rows);
+        let width = x.len() / rows.len().max(1);
+        tensor2(&x, rows.len(), width, &self.device)
+    }
+
+    /// The network's input rows (row-major) for the pairs `rows`.
+    fn input_rows(&self, pairs: Pairs, rows: &[usize]) -> Vec<f32> {
         let (d, k) = (self.obs_dim, self.act_dim);
         let width = d + if self.config.use_actions { k } else { 0 };
         let mut x = Vec::with_capacity(rows.len() * width);
@@ -139,20 +146,20 @@ impl Discriminator {
                 x.extend_from_slice(&pairs.actions[i * k..(i + 1) * k]);
             }
         }
-        tensor2(&x, rows.len(), width, &self.device)
+        x
     }
 
     /// D for every pair.
     pub fn prob_expert(&self, pairs: Pairs) -> Vec<f32> {
         let rows: Vec<usize> = (0..pairs.len(self.act_dim)).collect();
-        let logits = values(self.net.valid().forward(self.inputs(pairs, &rows).inner()));
+        let logits = self.net.infer(&self.input_rows(pairs, &rows), rows.len());
         logits.iter().map(|l| 1.0 / (1.0 + (-l).exp())).collect()
     }
 
     /// `−log(1 − D)` for every pair: high where the pair looks like the expert's.
     pub fn imitation_reward(&self, pairs: Pairs) -> Vec<f32> {
         let rows: Vec<usize> = (0..pairs.len(self.act_dim)).collect();
-        let logits = values(self.net.valid().forward(self.inputs(pairs, &rows).inner()));
+        let logits = self.net.infer(&self.input_rows(pairs, &rows), rows.len());
         // −log(1 − σ(l)) = softplus(l), computed stably.
         logits
             .iter()

@@ -1,7 +1,7 @@
 //! Networks: MLPs (tanh or leaky-ReLU hidden layers), and the regression helpers built
 //! on them.
 
-use super::shards::{rows_of, sharded_gradients};
+use super::shards::{by_row_shards, rows_of, sharded_gradients};
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::nn::{Linear, LinearConfig};
@@ -42,18 +42,14 @@ impl Activation {
         }
     }
 
-    /// `f(y + b)` for a hidden layer's product `y = x·W` and its bias `b`, in one fused
-    /// pass forward and one backward.
-    fn after_product(self, y: Tensor<2>, layer: &Linear) -> Tensor<2> {
-        let bias = layer
-            .bias
-            .as_ref()
-            .expect("hidden layers have a bias")
-            .val();
+    /// `f(x·W + b)` for a hidden layer `layer`: the product, the bias and the
+    /// nonlinearity in one fused operation, forward and backward ([`super::fused`]).
+    fn hidden_layer(self, x: Tensor<2>, layer: &Linear) -> Tensor<2> {
+        let (weight, bias) = weight_and_bias(layer);
         match self {
-            Activation::Tanh => super::fused::bias_tanh(y, bias),
+            Activation::Tanh => super::fused::linear_tanh(x, weight, bias),
             Activation::LeakyRelu => {
-                super::fused::bias_leaky_relu(y, bias, LEAKY_RELU_SLOPE as f32)
+                super::fused::linear_leaky_relu(x, weight, bias, LEAKY_RELU_SLOPE as f32)
             }
         }
     }
@@ -70,6 +66,12 @@ impl Activation {
             }
         }
     }
+}
+
+/// A layer's weights and bias (every layer here has one).
+fn weight_and_bias(layer: &Linear) -> (Tensor<2>, Tensor<1>) {
+    let bias = layer.bias.as_ref().expect("every layer has a bias").val();
+    (layer.weight.val(), bias)
 }
 
 /// A multilayer perceptron with `activation` between layers and a linear output.
@@ -150,8 +152,8 @@ impl Mlp {
         self.layers.last().map_or(0, |l| l.weight.val().dims()[1])
     }
 
-    /// The hidden layers' bias and nonlinearity run as one fused pass each
-    /// ([`super::fused`]); the output layer is burn's `Linear`.
+    /// Every layer is one fused operation ([`super::fused`]): product, bias and, but for
+    /// the output layer, the nonlinearity.
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         for i in 0..self.layers.len() {
             x = self.layer_forward(i, x);
@@ -159,15 +161,30 @@ impl Mlp {
         x
     }
 
-    /// Layer `i` on `x`: a hidden layer's product then its fused bias and nonlinearity, or
-    /// the output layer's `Linear`.
+    /// The outputs (row-major) on `rows` rows of the row-major `inputs`, without autodiff:
+    /// inference, split by rows over the cores ([`by_row_shards`], the same numbers).
+    pub fn infer(&self, inputs: &[f32], rows: usize) -> Vec<f32> {
+        if rows == 0 {
+            return Vec::new();
+        }
+        let width = inputs.len() / rows;
+        let net = self.valid();
+        let device = self.devices()[0].clone();
+        by_row_shards(rows, &|r| {
+            let x = tensor2(rows_of(inputs, rows, &r), r.len(), width, &device);
+            values(net.forward(x.inner()))
+        })
+    }
+
+    /// Layer `i` on `x`: `f(x·W + b)` for a hidden layer, `x·W + b` for the output layer
+    /// (burn's `Linear::forward`).
     fn layer_forward(&self, i: usize, x: Tensor<2>) -> Tensor<2> {
         let layer = &self.layers[i];
         if i + 1 < self.layers.len() {
-            self.activation
-                .after_product(x.matmul(layer.weight.val()), layer)
+            self.activation.hidden_layer(x, layer)
         } else {
-            layer.forward(x)
+            let (weight, bias) = weight_and_bias(layer);
+            super::fused::linear(x, weight, bias)
         }
     }
 }
@@ -315,6 +332,29 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Inference split over the cores gives the one-pass forward's numbers, bit for bit,
+    /// on enough rows to be split and on too few.
+    #[test]
+    fn inference_in_row_shards_equals_the_whole_forward() {
+        let device = crate::learn::device();
+        let d = 6;
+        let net = Mlp::new(d, &[32, 16], 2, &mut Rng::new(8), &device)
+            .with_activation(Activation::LeakyRelu);
+        let mut rng = Rng::new(9);
+        for rows in [301, 5] {
+            let x: Vec<f32> = (0..rows * d).map(|_| rng.range_f32(-1.0, 1.0)).collect();
+            let whole = values(net.forward(tensor2(&x, rows, d, &device)));
+            let inferred = net.infer(&x, rows);
+            assert_eq!(inferred.len(), rows * 2);
+            let same = whole
+                .iter()
+                .zip(&inferred)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{rows} rows: the split changed the outputs");
+        }
+        assert!(net.infer(&[], 0).is_empty());
     }
 
     #[test]

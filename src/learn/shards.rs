@@ -84,6 +84,24 @@ fn run_shards<R: Send>(count: usize, f: &(dyn Fn(usize) -> R + Sync)) -> Vec<R> 
     })
 }
 
+/// The fewest rows an inference shard gets: below twice this, [`by_row_shards`] runs on the
+/// calling thread (the rollout's few rows per decision), where the hand-off would cost more
+/// than the split saves.
+const MIN_ROWS_PER_INFERENCE_SHARD: usize = 128;
+
+/// `f` over rows `0..n` in the shards' row ranges, run at once where there are cores,
+/// outputs (row-major) concatenated in row order. For inference on many rows: a row's
+/// output depends on its row alone, so the split changes no number. Each shard runs
+/// single-threaded, where burn-flex would otherwise split a product over the pool in the
+/// middle of every layer (a 4,096-row pass of a 3 × 512 network: ≈ 70 ms → 40 ms here).
+pub fn by_row_shards(n: usize, f: &(dyn Fn(Range<usize>) -> Vec<f32> + Sync)) -> Vec<f32> {
+    if n < SHARDS * MIN_ROWS_PER_INFERENCE_SHARD {
+        return f(0..n);
+    }
+    let shards = shard_rows(n);
+    run_shards(shards.len(), &|s| f(shards[s].clone())).concat()
+}
+
 /// The gradient of a minibatch's mean loss with respect to `net`'s parameters, computed
 /// shard by shard: `loss(copy, rows)` builds the mean loss of the minibatch rows `rows`
 /// on `copy` (a [`leaf_copy`] of `net`). Returns the summed gradients and the minibatch

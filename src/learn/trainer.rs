@@ -18,11 +18,10 @@ use super::bc::BcConfig;
 use super::checkpoint::{load_trained, save_trained};
 use super::gae::{GaeStep, gae, scale_by_std};
 use super::gail::{Discriminator, DiscriminatorStats, GailConfig, Pairs, absorbing_bonus};
-use super::nets::{Activation, Mlp, regress, tensor2, values};
+use super::nets::{Activation, Mlp, regress};
 use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
-use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -710,7 +709,6 @@ pub struct Trainer {
     bc_optim: Option<ModuleOptimizer>,
     expert: ExpertData,
     pub state: TrainerState,
-    device: Device,
 }
 
 impl Trainer {
@@ -875,7 +873,6 @@ impl Trainer {
                 rng: Rng::new(seed),
             },
             config,
-            device,
         };
         if clone_first && pretrain_updates > 0 {
             trainer.clone_demos(pretrain_updates)?;
@@ -952,12 +949,7 @@ impl Trainer {
         if x.is_empty() {
             return Vec::new();
         }
-        let rows = x.len() / self.input_dim;
-        values(
-            self.value
-                .valid()
-                .forward(tensor2(x, rows, self.input_dim, &self.device).inner()),
-        )
+        self.value.infer(x, x.len() / self.input_dim)
     }
 
     /// One iteration: roll the policy out for `samples_per_iteration` steps over `envs`,

@@ -303,22 +303,24 @@ impl CmaPolicy {
 
     /// Mean and variance for `n` (normalised) observations.
     pub fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
-        let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
-        let mean = self.mean_of(self.mean.valid().forward(x.clone().inner()));
-        let var = self.var_of(self.log_var.valid().forward(x.inner()));
-        (values(mean), values(var))
+        (self.mean_only(obs, n), self.var_only(obs, n))
     }
 
     /// The mean alone for `n` observations (what [`CmaPolicy::mean_var`] gives first).
     fn mean_only(&self, obs: &[f32], n: usize) -> Vec<f32> {
-        let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
-        values(self.mean_of(self.mean.valid().forward(x.inner())))
+        let out = self.soft_clip_input(self.mean.infer(obs, n), n);
+        values(self.mean_of(out))
     }
 
     /// The variance alone for `n` observations (what [`CmaPolicy::mean_var`] gives second).
     fn var_only(&self, obs: &[f32], n: usize) -> Vec<f32> {
-        let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
-        values(self.var_of(self.log_var.valid().forward(x.inner())))
+        let out = self.soft_clip_input(self.log_var.infer(obs, n), n);
+        values(self.var_of(out))
+    }
+
+    /// A network's inferred outputs (`n` rows) as a plain tensor for the soft clips.
+    fn soft_clip_input(&self, out: Vec<f32>, n: usize) -> Tensor<2> {
+        tensor2(&out, n, out.len() / n.max(1), &self.device).inner()
     }
 
     /// One PPO-CMA iteration (ppocma `Policy.train`): the variance network first, K
@@ -642,10 +644,8 @@ impl PpoPolicy {
     }
 
     pub fn mean_var(&self, obs: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
-        let x = tensor2(obs, n, obs.len() / n.max(1), &self.device);
-        let policy = self.policy.valid();
-        let mean = values(policy.mean.forward(x.inner()));
-        let var: Vec<f32> = values(policy.log_std.val())
+        let mean = self.policy.mean.infer(obs, n);
+        let var: Vec<f32> = values(self.policy.log_std.val().inner())
             .iter()
             .map(|s| (2.0 * s).exp())
             .collect();
