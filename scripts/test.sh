@@ -13,6 +13,7 @@ start=$(date +%s)
 cargo fmt --all --check
 echo "== headless build and tests (--no-default-features)"
 cargo test --locked --no-default-features
+cargo test --locked -p agvuav-kernels
 echo "== Python package (maturin) and its tests"
 scripts/python-tests.sh
 echo "== windowed build and tests (default features)"

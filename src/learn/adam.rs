@@ -9,6 +9,7 @@
 //! 3 × 512 fit's wall time (docs/learning.md).
 
 use super::fused::dense;
+use agvuav_kernels::AdamStep;
 use burn::backend::{BackendTensor, DispatchAutodiffContext, DispatchTensor, DispatchTensorKind};
 use burn::optim::{Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate};
 use burn::optim::{ModuleOptimizer, Optimizer};
@@ -97,8 +98,13 @@ fn fused_step(
     let bias_correction2_sqrt = (1.0 - BETA_2.powi(t)).sqrt();
     let combined_factor = bias_correction2_sqrt / (1.0 - BETA_1.powi(t));
     let epsilon = EPSILON * bias_correction2_sqrt;
-    let (f1, f2) = (1.0 - BETA_1, 1.0 - BETA_2);
-    let lr = lr as f32;
+    let step = AdamStep {
+        beta_1: BETA_1,
+        beta_2: BETA_2,
+        learning_rate: lr as f32,
+        combined_factor,
+        epsilon,
+    };
     let (mut param, grad, mut m, mut v) = (dense(param), dense(grad), dense(m), dense(v));
     {
         let g = grad.storage::<f32>();
@@ -114,14 +120,7 @@ fn fused_step(
             .zip(m.par_chunks_mut(CHUNK))
             .zip(v.par_chunks_mut(CHUNK))
             .zip(g.par_chunks(CHUNK))
-            .for_each(|(((p, m), v), g)| {
-                for (((p, m), v), g) in p.iter_mut().zip(m).zip(v).zip(g) {
-                    *m = *m * BETA_1 + *g * f1;
-                    *v = *v * BETA_2 + (*g * *g) * f2;
-                    let update = (*m * combined_factor) / (v.sqrt() + epsilon);
-                    *p -= update * lr;
-                }
-            });
+            .for_each(|(((p, m), v), g)| step.apply(p, m, v, g));
     }
     (param, m, v)
 }

@@ -12,12 +12,13 @@
 //! the product fills a fresh `Vec<f32>`, handed to the tensor as it is.
 //!
 //! How: a burn backend extension (`#[backend_extension]`) with a hand-written autodiff step
-//! whose state is the layer's input, weights and output (as PyTorch's saves them); the
-//! products call `gemm`, the crate burn-flex multiplies with, with the same arguments
-//! burn-flex's matmul and its autodiff backward pass (so the same numbers), split over the
-//! rayon pool above burn-flex's 192³ threshold, which inside a minibatch shard
-//! (`learn::shards`) is one thread.
+//! whose state is the layer's input, weights and output (as PyTorch's saves them). The loops
+//! and the products are `agvuav-kernels` (kernels/, optimised in every build): the products
+//! call `gemm`, the crate burn-flex multiplies with, with the arguments burn-flex's matmul and
+//! its autodiff backward pass give it (so the same numbers), split over the rayon pool above
+//! burn-flex's 192³ threshold, which inside a minibatch shard (`learn::shards`) is one thread.
 
+use agvuav_kernels::{Matrix, Nonlinearity};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
@@ -28,31 +29,20 @@ use burn::prelude::*;
 use burn::tensor::{Bytes, DType};
 use burn_flex::{Flex, FlexTensor, Layout};
 
-/// A layer's nonlinearity, as the fused kernels name it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Kind {
-    /// `z` where `z > 0`, else `slope · z` (ppocma's `tf.nn.leaky_relu`, gradient likewise).
-    LeakyRelu(f32),
-    Tanh,
-    /// None: the output layer.
-    Identity,
+/// The nonlinearity as the backend operation's two scalar arguments carry it.
+fn code(f: Nonlinearity) -> (u8, f32) {
+    match f {
+        Nonlinearity::LeakyRelu(slope) => (0, slope),
+        Nonlinearity::Tanh => (1, 0.0),
+        Nonlinearity::Identity => (2, 0.0),
+    }
 }
 
-impl Kind {
-    fn code(self) -> (u8, f32) {
-        match self {
-            Kind::LeakyRelu(slope) => (0, slope),
-            Kind::Tanh => (1, 0.0),
-            Kind::Identity => (2, 0.0),
-        }
-    }
-
-    fn of_code(code: u8, slope: f32) -> Self {
-        match code {
-            0 => Kind::LeakyRelu(slope),
-            1 => Kind::Tanh,
-            _ => Kind::Identity,
-        }
+fn of_code(code: u8, slope: f32) -> Nonlinearity {
+    match code {
+        0 => Nonlinearity::LeakyRelu(slope),
+        1 => Nonlinearity::Tanh,
+        _ => Nonlinearity::Identity,
     }
 }
 
@@ -76,21 +66,21 @@ pub fn linear_leaky_relu(
     bias: Tensor<1>,
     slope: f32,
 ) -> Tensor<2> {
-    apply(x, weight, bias, Kind::LeakyRelu(slope))
+    apply(x, weight, bias, Nonlinearity::LeakyRelu(slope))
 }
 
 /// `tanh(x·W + b)`: a hidden layer.
 pub fn linear_tanh(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<2> {
-    apply(x, weight, bias, Kind::Tanh)
+    apply(x, weight, bias, Nonlinearity::Tanh)
 }
 
 /// `x·W + b`: an output layer (burn's `Linear::forward`).
 pub fn linear(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>) -> Tensor<2> {
-    apply(x, weight, bias, Kind::Identity)
+    apply(x, weight, bias, Nonlinearity::Identity)
 }
 
-fn apply(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>, kind: Kind) -> Tensor<2> {
-    let (code, slope) = kind.code();
+fn apply(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>, kind: Nonlinearity) -> Tensor<2> {
+    let (code, slope) = code(kind);
     Tensor::from_dispatch(<Dispatch as FusedLinear>::fused_linear(
         x.into_dispatch(),
         weight.into_dispatch(),
@@ -108,7 +98,7 @@ impl FusedLinear for Flex {
         kind: u8,
         slope: f32,
     ) -> FlexTensor {
-        forward(&dense(x), &dense(weight), &bias, Kind::of_code(kind, slope))
+        forward(&dense(x), &dense(weight), &bias, of_code(kind, slope))
     }
 }
 
@@ -124,18 +114,20 @@ impl Backward<Flex, 3> for LinearBackward {
         let (x, weight, output, code, slope) = ops.state;
         let grad = grads.consume::<Flex>(&ops.node);
         let [x_parent, weight_parent, bias_parent] = ops.parents;
-        let (grad_z, grad_bias) =
-            pre_activation_gradient(&output, grad, Kind::of_code(code, slope));
+        let (grad_z, grad_bias) = pre_activation_gradient(&output, grad, of_code(code, slope));
         if let Some(node) = bias_parent {
             grads.register::<Flex>(node.id, grad_bias);
         }
         if let Some(node) = weight_parent {
             // ∂W = xᵀ·∂z: [in, rows] × [rows, out].
-            grads.register::<Flex>(node.id, product(Transposed(&x), Plain(&grad_z)));
+            grads.register::<Flex>(node.id, product(matrix(&x, true), matrix(&grad_z, false)));
         }
         if let Some(node) = x_parent {
             // ∂x = ∂z·Wᵀ: [rows, out] × [out, in].
-            grads.register::<Flex>(node.id, product(Plain(&grad_z), Transposed(&weight)));
+            grads.register::<Flex>(
+                node.id,
+                product(matrix(&grad_z, false), matrix(&weight, true)),
+            );
         }
     }
 }
@@ -153,12 +145,7 @@ impl<C: CheckpointStrategy> FusedLinear for Autodiff<Flex, C> {
             .compute_bound()
             .stateful();
         let (x, weight) = (dense(x.into_primitive()), dense(weight.into_primitive()));
-        let output = forward(
-            &x,
-            &weight,
-            &bias.into_primitive(),
-            Kind::of_code(kind, slope),
-        );
+        let output = forward(&x, &weight, &bias.into_primitive(), of_code(kind, slope));
         match prep {
             OpsKind::Tracked(prep) => prep.finish((x, weight, output.clone(), kind, slope), output),
             OpsKind::UnTracked(prep) => prep.finish(output),
@@ -176,80 +163,24 @@ pub(super) fn dense(t: FlexTensor) -> FlexTensor {
     }
 }
 
-/// A row-major matrix operand of [`product`], as it is or transposed (a view: strides only).
-#[derive(Clone, Copy)]
-enum Operand<'a> {
-    Plain(&'a FlexTensor),
-    Transposed(&'a FlexTensor),
-}
-use Operand::{Plain, Transposed};
-
-impl<'a> Operand<'a> {
-    /// The operand as gemm reads it: rows, columns, column stride, row stride, and the
-    /// storage (of a [`dense`] tensor: the entries row-major from the start).
-    fn strides(self) -> (usize, usize, isize, isize, &'a [f32]) {
-        let (t, transposed) = match self {
-            Plain(t) => (t, false),
-            Transposed(t) => (t, true),
-        };
-        let [rows, cols] = t.shape().dims::<2>();
-        let values = t.storage::<f32>();
-        assert_eq!(values.len(), rows * cols, "a dense operand");
-        if transposed {
-            (cols, rows, cols as isize, 1, values)
-        } else {
-            (rows, cols, 1, cols as isize, values)
-        }
+/// A [`dense`] 2-D tensor as a product's operand, as it is or transposed.
+fn matrix(t: &FlexTensor, transposed: bool) -> Matrix<'_> {
+    let [rows, cols] = t.shape().dims::<2>();
+    Matrix {
+        values: t.storage::<f32>(),
+        rows,
+        cols,
+        transposed,
     }
 }
 
-/// The matrix product of two dense row-major operands, into a new tensor (`gemm` writes
-/// every entry; nothing is zero-filled or copied). `gemm` is told burn-flex's strides for
-/// the same product, so the numbers are burn's.
-fn product(lhs: Operand, rhs: Operand) -> FlexTensor {
-    let (m, k, lhs_cs, lhs_rs, lhs) = lhs.strides();
-    let (k2, n, rhs_cs, rhs_rs, rhs) = rhs.strides();
-    assert_eq!(k, k2, "matmul: inner dimensions must match");
-    let mut out: Vec<f32> = Vec::with_capacity(m * n);
-    if k == 0 {
-        out.resize(m * n, 0.0);
-    } else {
-        // burn-flex's threshold for splitting a product over the pool (192³ multiply-adds).
-        let parallelism = if m.saturating_mul(n).saturating_mul(k) >= 192 * 192 * 192 {
-            gemm::Parallelism::Rayon(0)
-        } else {
-            gemm::Parallelism::None
-        };
-        // SAFETY: the operands' pointers and strides address their `m × k` and `k × n`
-        // entries inside their dense storage; `dst` has room for `m × n` entries and, with
-        // `read_dst` false, gemm writes each of them once without reading any, so the
-        // length is set after it returns over initialised entries only.
-        unsafe {
-            gemm::gemm(
-                m,
-                n,
-                k,
-                out.as_mut_ptr(),
-                1,
-                n as isize,
-                false,
-                lhs.as_ptr(),
-                lhs_cs,
-                lhs_rs,
-                rhs.as_ptr(),
-                rhs_cs,
-                rhs_rs,
-                0.0,
-                1.0,
-                false,
-                false,
-                false,
-                parallelism,
-            );
-            out.set_len(m * n);
-        }
-    }
-    from_vec(out, [m, n])
+/// The product of two operands into a new tensor (nothing zero-filled or copied).
+fn product(lhs: Matrix, rhs: Matrix) -> FlexTensor {
+    let shape = [
+        if lhs.transposed { lhs.cols } else { lhs.rows },
+        if rhs.transposed { rhs.rows } else { rhs.cols },
+    ];
+    from_vec(agvuav_kernels::product(lhs, rhs), shape)
 }
 
 fn from_vec<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
@@ -260,39 +191,23 @@ fn from_vec<const D: usize>(values: Vec<f32>, shape: [usize; D]) -> FlexTensor {
     )
 }
 
-fn forward(x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor, kind: Kind) -> FlexTensor {
-    let mut out = product(Plain(x), Plain(weight));
-    let width = out.shape().dims::<2>()[1];
+fn forward(
+    x: &FlexTensor,
+    weight: &FlexTensor,
+    bias: &FlexTensor,
+    kind: Nonlinearity,
+) -> FlexTensor {
+    let mut out = product(matrix(x, false), matrix(weight, false));
     assert_eq!(
         bias.shape().num_elements(),
-        width,
+        out.shape().dims::<2>()[1],
         "one bias per output column"
     );
     let bias = dense(bias.clone());
-    let bias = bias.storage::<f32>();
     let values = out
         .try_storage_mut::<f32>()
         .expect("a fresh product is ours alone");
-    for row in values.chunks_exact_mut(width) {
-        match kind {
-            Kind::LeakyRelu(slope) => {
-                for (v, b) in row.iter_mut().zip(bias) {
-                    let z = *v + b;
-                    *v = if z > 0.0 { z } else { slope * z };
-                }
-            }
-            Kind::Tanh => {
-                for (v, b) in row.iter_mut().zip(bias) {
-                    *v = (*v + b).tanh();
-                }
-            }
-            Kind::Identity => {
-                for (v, b) in row.iter_mut().zip(bias) {
-                    *v += b;
-                }
-            }
-        }
-    }
+    agvuav_kernels::add_bias_then(values, bias.storage::<f32>(), kind);
     out
 }
 
@@ -301,43 +216,17 @@ fn forward(x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor, kind: Kind) -
 fn pre_activation_gradient(
     output: &FlexTensor,
     grad: FlexTensor,
-    kind: Kind,
+    kind: Nonlinearity,
 ) -> (FlexTensor, FlexTensor) {
     let width = output.shape().dims::<2>()[1];
     let output = dense(output.clone());
-    let output = output.storage::<f32>();
     let mut grad = dense(grad);
-    assert_eq!(
-        grad.shape().num_elements(),
-        output.len(),
-        "a gradient per output"
+    let bias = agvuav_kernels::pre_activation_gradient(
+        grad.storage_mut::<f32>(),
+        output.storage::<f32>(),
+        width,
+        kind,
     );
-    let mut bias = vec![0.0f32; width];
-    let values = grad.storage_mut::<f32>();
-    for (g_row, out_row) in values
-        .chunks_exact_mut(width)
-        .zip(output.chunks_exact(width))
-    {
-        match kind {
-            Kind::LeakyRelu(slope) => {
-                for ((g, out), sum) in g_row.iter_mut().zip(out_row).zip(bias.iter_mut()) {
-                    *g = if *out > 0.0 { *g } else { slope * *g };
-                    *sum += *g;
-                }
-            }
-            Kind::Tanh => {
-                for ((g, out), sum) in g_row.iter_mut().zip(out_row).zip(bias.iter_mut()) {
-                    *g *= 1.0 - out * out;
-                    *sum += *g;
-                }
-            }
-            Kind::Identity => {
-                for (g, sum) in g_row.iter().zip(bias.iter_mut()) {
-                    *sum += *g;
-                }
-            }
-        }
-    }
     (grad, from_vec(bias, [width]))
 }
 
@@ -364,7 +253,11 @@ mod tests {
             uniform(n, 1.0),
             uniform(m * n, 1.0),
         );
-        for kind in [Kind::LeakyRelu(0.1), Kind::Tanh, Kind::Identity] {
+        for kind in [
+            Nonlinearity::LeakyRelu(0.1),
+            Nonlinearity::Tanh,
+            Nonlinearity::Identity,
+        ] {
             let run = |fused: bool| {
                 let x = tensor2(&xv, m, d, &device).require_grad();
                 let w = tensor2(&wv, d, n, &device).require_grad();
@@ -375,12 +268,12 @@ mod tests {
                 } else {
                     let z = x.clone().matmul(w.clone()) + b.clone().unsqueeze::<2>();
                     match kind {
-                        Kind::LeakyRelu(slope) => {
+                        Nonlinearity::LeakyRelu(slope) => {
                             let negative = z.clone().lower_equal_elem(0.0);
                             z.clone().mask_where(negative, z * slope)
                         }
-                        Kind::Tanh => tanh(z),
-                        Kind::Identity => z,
+                        Nonlinearity::Tanh => tanh(z),
+                        Nonlinearity::Identity => z,
                     }
                 };
                 // A weighted sum, so every entry's gradient differs.
