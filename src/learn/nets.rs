@@ -13,8 +13,9 @@ use serde::{Deserialize, Serialize};
 
 /// The hidden layers' nonlinearity. `Tanh` is this project's first choice and the default
 /// (every config and checkpoint without the field); `LeakyRelu` is ppocma's (`MLP.py`,
-/// `tf.nn.leaky_relu(h, alpha=0.1)`), and about twice as fast on the CPU here because
-/// burn's `flex` backend evaluates `tanh` one scalar at a time (docs/learning.md).
+/// `tf.nn.leaky_relu(h, alpha=0.1)`). Both run at about the same speed: the fused layers
+/// compute `tanh` as Eigen's and MLAS's rational approximation, vectorised
+/// (`agvuav_kernels::tanh`, docs/learning.md).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Activation {
     #[default]
