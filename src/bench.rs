@@ -185,12 +185,6 @@ fn learn_iteration(
         .map(|_| rng.range_f32(-1.0, 1.0))
         .collect();
 
-    for _ in 0..5 {
-        let t = Instant::now();
-        let _ = policy.mean_var(&obs, samples);
-        let a = t.elapsed().as_secs_f64();
-        eprintln!("mean_var {a:.4}");
-    }
     let start = Instant::now();
     let (old_mean, old_var) = policy.mean_var(&obs, samples);
     let inference_s = start.elapsed().as_secs_f64();
