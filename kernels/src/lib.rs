@@ -210,6 +210,15 @@ pub struct Matrix<'a> {
 }
 
 impl<'a> Matrix<'a> {
+    /// Rows and columns of the matrix as used (transposed or not).
+    pub fn shape(&self) -> [usize; 2] {
+        if self.transposed {
+            [self.cols, self.rows]
+        } else {
+            [self.rows, self.cols]
+        }
+    }
+
     /// The matrix as gemm reads it: rows, columns, column stride, row stride.
     fn as_used(&self) -> (usize, usize, isize, isize) {
         assert_eq!(
@@ -217,11 +226,13 @@ impl<'a> Matrix<'a> {
             self.rows * self.cols,
             "a dense row-major operand"
         );
-        if self.transposed {
-            (self.cols, self.rows, self.cols as isize, 1)
+        let [rows, cols] = self.shape();
+        let (cs, rs) = if self.transposed {
+            (self.cols as isize, 1)
         } else {
-            (self.rows, self.cols, 1, self.cols as isize)
-        }
+            (1, self.cols as isize)
+        };
+        (rows, cols, cs, rs)
     }
 }
 

@@ -176,10 +176,7 @@ fn matrix(t: &FlexTensor, transposed: bool) -> Matrix<'_> {
 
 /// The product of two operands into a new tensor (nothing zero-filled or copied).
 fn product(lhs: Matrix, rhs: Matrix) -> FlexTensor {
-    let shape = [
-        if lhs.transposed { lhs.cols } else { lhs.rows },
-        if rhs.transposed { rhs.rows } else { rhs.cols },
-    ];
+    let shape = [lhs.shape()[0], rhs.shape()[1]];
     from_vec(agvuav_kernels::product(lhs, rhs), shape)
 }
 

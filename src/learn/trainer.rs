@@ -946,9 +946,6 @@ impl Trainer {
     }
 
     fn values_normalized(&self, x: &[f32]) -> Vec<f32> {
-        if x.is_empty() {
-            return Vec::new();
-        }
         self.value.infer(x, x.len() / self.input_dim)
     }
 
