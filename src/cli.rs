@@ -102,9 +102,15 @@ pub enum Command {
         /// Drive this many whole episodes (layouts) instead of `--steps`.
         #[arg(long, conflicts_with = "steps")]
         episodes: Option<u64>,
-        /// Env steps each decision is held for (the trained models' period).
-        #[arg(long, default_value_t = 5)]
-        decision_period: u32,
+        /// Env steps each decision is held for (the trained models' period; default 5, and
+        /// 1 with --keyboard).
+        #[arg(long)]
+        decision_period: Option<u32>,
+        /// Drive as a person at the window's keys does: each entry −1 / 0 / +1, a key
+        /// changing no faster than a person reacts (0.2 s), recorded every env step with no
+        /// clean label, as `record` writes a person's drive (docs/demos.md).
+        #[arg(long, conflicts_with_all = ["noise", "dagger"])]
+        keyboard: bool,
         /// Gaussian noise (std) added to each executed decision (DART); the demo keeps
         /// the planner's clean choice as the label learners imitate.
         #[arg(long, default_value_t = 0.0)]
@@ -157,13 +163,15 @@ pub enum Command {
         algo: crate::learn::trainer::Model,
         #[arg(long, default_value = DEFAULT_SCENE)]
         scene: PathBuf,
-        /// Demonstrations for bc, gail, iadrl and ppo-cma-gail (default: the shipped
-        /// planner demo of the scene, demos/planner-<scene>.ron). Several files (repeat
+        /// Demonstrations for bc, gail, iadrl and ppo-cma-gail (default: the scene's shipped
+        /// keyboard demo, demos/keyboard-<scene>.ron, else its planner demo,
+        /// demos/planner-<scene>.ron). Several files (repeat
         /// the flag, or separate with commas) are pooled; DAgger demos (`expert --dagger`)
         /// feed behaviour cloning but not the discriminator.
         #[arg(long, value_delimiter = ',')]
         demos: Vec<PathBuf>,
-        /// A RON config (see configs/); default: the paper's setup for --algo.
+        /// A RON config (see configs/); default: configs/<scene name>/<algo>.ron where it
+        /// exists, else the paper's setup for --algo.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Parallel env instances (overrides the config).
@@ -244,7 +252,8 @@ pub enum Command {
         /// Folder of `<model>.ron` configs (default: configs/<scene name>).
         #[arg(long)]
         configs: Option<PathBuf>,
-        /// Demo files for the models that need them (default: demos/planner-<scene>.ron).
+        /// Demo files for the models that need them (default: demos/keyboard-<scene>.ron
+        /// where shipped, else demos/planner-<scene>.ron).
         #[arg(long, value_delimiter = ',')]
         demos: Vec<PathBuf>,
         /// Evaluation episodes per run (and for the reference rows).
@@ -576,8 +585,12 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
             })
         }
-        Some(Command::Expert { scene, steps, episodes, decision_period, noise, dagger, beta, max_episode_steps, decisions_only, flights, seed, out, json }) => load_scene(&scene).and_then(|scene| {
-            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only, flights };
+        Some(Command::Expert { scene, steps, episodes, decision_period, keyboard, noise, dagger, beta, max_episode_steps, decisions_only, flights, seed, out, json }) => load_scene(&scene).and_then(|scene| {
+            let decision_period = decision_period.unwrap_or(if keyboard { 1 } else { 5 });
+            if keyboard && decision_period != 1 {
+                return Err("error: --keyboard decides every env step, as a person at the keys does; drop --decision-period".into());
+            }
+            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only, flights, keyboard };
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let policy = dagger
                 .map(|dir| crate::train::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))
@@ -595,7 +608,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 println!(
                     "{} on {}: {} steps, {} episodes ({} finished, {} completed, {} cut), {} collisions, \
                      mean finished-episode return {:.2} over {:.0} steps{}",
-                    if policy.is_some() { "policy labelled by the planner (DAgger)" } else { "planner" },
+                    if policy.is_some() { "policy labelled by the planner (DAgger)" } else if keyboard { "planner at the keyboard" } else { "planner" },
                     stats.scene,
                     stats.steps,
                     stats.episodes,
@@ -676,7 +689,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let scene = load_scene(&scene_path)?;
             let mut config = match &config {
                 Some(path) => crate::learn::trainer::TrainConfig::load(&resolve_scene_path(path)).map_err(|e| format!("error: {e}"))?,
-                None => crate::learn::trainer::TrainConfig::for_model(algo),
+                None => default_config(&scene, algo)?,
             };
             if let Some(envs) = envs {
                 config.envs = envs;
@@ -685,7 +698,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 config.total_steps = steps;
             }
             let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
-            let default = shipped_demo(&scene);
+            let default = default_demo(&scene);
             if demos.is_empty() && algo.needs_demos() && default.exists() {
                 demos.push(default);
             }
@@ -739,7 +752,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let demo_sizes = parse_sizes(&demo_sizes)?;
             let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
             if demos.is_empty() {
-                demos.push(shipped_demo(&scene));
+                demos.push(default_demo(&scene));
             }
             if seeds == 0 {
                 return Err("error: --seeds must be at least 1".to_string());
@@ -1108,6 +1121,41 @@ fn parse_sizes(text: &str) -> Result<Vec<usize>, String> {
 /// The planner demo shipped for `scene` (`demos/planner-<name>.ron`).
 fn shipped_demo(scene: &crate::scene::Scene) -> PathBuf {
     resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)))
+}
+
+/// The demo `train` and `experiment` learn from by default: the 10,000-step keyboard demo
+/// of `scene` where one is shipped (`demos/keyboard-<name>.ron`, what a person records),
+/// else its planner demo.
+fn default_demo(scene: &crate::scene::Scene) -> PathBuf {
+    let keyboard = resolve_scene_path(Path::new(&format!("demos/keyboard-{}.ron", scene.name)));
+    if keyboard.exists() {
+        keyboard
+    } else {
+        shipped_demo(scene)
+    }
+}
+
+/// The config `train --algo M` uses without `--config`: `configs/<scene>/<M>.ron` where it
+/// exists (what `experiment` runs), else the paper's setup for M.
+fn default_config(
+    scene: &crate::scene::Scene,
+    model: crate::learn::trainer::Model,
+) -> Result<crate::learn::trainer::TrainConfig, String> {
+    let shipped = resolve_scene_path(Path::new(&format!(
+        "configs/{}/{}.ron",
+        scene.name,
+        model.name()
+    )));
+    if shipped.exists() {
+        eprintln!(
+            "note: using {} (the scene's config for {}; --config picks another)",
+            shipped.display(),
+            model.name()
+        );
+        crate::learn::trainer::TrainConfig::load(&shipped).map_err(|e| format!("error: {e}"))
+    } else {
+        Ok(crate::learn::trainer::TrainConfig::for_model(model))
+    }
 }
 
 fn finish(result: Result<(), String>) -> ExitCode {

@@ -4,6 +4,8 @@
 //! learned policy is compared with. It reads the true target positions (privileged).
 
 use crate::demo::{DemoHeader, DemoStep, DemoWriter};
+use crate::floor_grid::FloorGrid;
+use crate::keyboard_hands::KeyboardHands;
 use crate::learn::updates::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
@@ -13,19 +15,9 @@ use crate::sim::{Action, NO_ACTION};
 use crate::train::LoadedPolicy;
 use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 use std::path::Path;
 use std::sync::Arc;
 
-/// Grid cell size, metres.
-const CELL_M: f32 = 0.25;
-/// Cells whose AGV footprint comes closer than this to a rack or wall are blocked, metres.
-const HARD_CLEARANCE_M: f32 = 0.2;
-/// Below this clearance a cell costs extra, so paths keep their distance when they can.
-const SOFT_CLEARANCE_M: f32 = 1.2;
-/// How strongly the planner avoids low clearance (extra cost at zero clearance, × length).
-const CLEARANCE_WEIGHT: f32 = 4.0;
 /// Pure-pursuit look-ahead along the path, metres.
 const LOOKAHEAD_M: f32 = 1.0;
 /// Cruise speed as a share of the AGV's limit.
@@ -55,239 +47,6 @@ const TAKEOFF_MARGIN_M: f32 = 0.2;
 /// Free flight: above the AGV within this distance and slower than this, it lands (m, m/s).
 const LAND_ALIGN_M: f32 = 0.08;
 const LAND_ALIGN_MPS: f32 = 0.1;
-
-/// The floor as free cells with their clearance.
-#[derive(Clone, Debug)]
-pub struct FloorGrid {
-    nx: usize,
-    nz: usize,
-    origin: Vec2,
-    /// Distance from the AGV's footprint centred on the cell to the nearest rack or wall.
-    clearance: Vec<f32>,
-}
-
-impl FloorGrid {
-    /// The AGV's grid: every rack blocks.
-    pub fn new(scene: &Scene) -> Self {
-        let half = Vec2::new(scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]);
-        Self::for_footprint(scene, half, 0.0)
-    }
-
-    /// The free UAV's grid at a flight level whose box bottom is `bottom_m` above the
-    /// floor: only racks reaching above that level (less the hard clearance) block.
-    pub fn at_altitude(scene: &Scene, bottom_m: f32) -> Self {
-        let half = Vec2::new(scene.uav.half_extents_m[0], scene.uav.half_extents_m[2]);
-        Self::for_footprint(scene, half, bottom_m - HARD_CLEARANCE_M)
-    }
-
-    /// Cells for a footprint of half size `half`, among the racks taller than `above_m`.
-    fn for_footprint(scene: &Scene, half: Vec2, above_m: f32) -> Self {
-        let (sx, sz) = (scene.room.size_x_m, scene.room.size_z_m);
-        let (nx, nz) = (
-            (sx / CELL_M).floor() as usize,
-            (sz / CELL_M).floor() as usize,
-        );
-        let origin = Vec2::new(-sx / 2.0, -sz / 2.0);
-        let mut clearance = vec![0.0; nx * nz];
-        for j in 0..nz {
-            for i in 0..nx {
-                let c = origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M);
-                let to_walls = (sx / 2.0 - c.x.abs() - half.x).min(sz / 2.0 - c.y.abs() - half.y);
-                let to_racks = scene
-                    .racks
-                    .iter()
-                    .filter(|r| r.size_m[1] > above_m)
-                    .map(|r| {
-                        let rc = Vec2::new(r.center_m.0, r.center_m.1);
-                        let rh = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0;
-                        let d = ((c - rc).abs() - rh - half).max(Vec2::ZERO);
-                        let inside = (c - rc).abs().cmplt(rh + half).all();
-                        if inside { -1.0 } else { d.length() }
-                    })
-                    .fold(f32::INFINITY, f32::min);
-                clearance[j * nx + i] = to_walls.min(to_racks);
-            }
-        }
-        FloorGrid {
-            nx,
-            nz,
-            origin,
-            clearance,
-        }
-    }
-
-    fn cell_of(&self, p: Vec2) -> (usize, usize) {
-        let q = (p - self.origin) / CELL_M;
-        (
-            (q.x.max(0.0) as usize).min(self.nx - 1),
-            (q.y.max(0.0) as usize).min(self.nz - 1),
-        )
-    }
-
-    fn center(&self, (i, j): (usize, usize)) -> Vec2 {
-        self.origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M)
-    }
-
-    fn clearance(&self, (i, j): (usize, usize)) -> f32 {
-        self.clearance[j * self.nx + i]
-    }
-
-    fn free(&self, c: (usize, usize)) -> bool {
-        self.clearance(c) >= HARD_CLEARANCE_M
-    }
-
-    fn cost(&self, c: (usize, usize)) -> f32 {
-        1.0 + CLEARANCE_WEIGHT
-            * ((SOFT_CLEARANCE_M - self.clearance(c)) / SOFT_CLEARANCE_M).max(0.0)
-    }
-
-    /// The cheapest 8-connected path from `from` to `to` (no corner cutting), as floor
-    /// points from start to goal, with its cost in metres; `None` when unreachable.
-    pub fn plan(&self, from: Vec2, to: Vec2) -> Option<(Vec<Vec2>, f32)> {
-        let (start, goal) = (self.cell_of(from), self.cell_of(to));
-        let index = |c: (usize, usize)| c.1 * self.nx + c.0;
-        let mut best = vec![f32::INFINITY; self.nx * self.nz];
-        let mut came_from = vec![usize::MAX; self.nx * self.nz];
-        let mut open = BinaryHeap::new();
-        let h = |c: (usize, usize)| {
-            let (dx, dz) = (
-                (c.0 as f32 - goal.0 as f32).abs(),
-                (c.1 as f32 - goal.1 as f32).abs(),
-            );
-            CELL_M * (dx.max(dz) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dz))
-        };
-        best[index(start)] = 0.0;
-        open.push(Open {
-            f: h(start),
-            cell: start,
-        });
-        while let Some(Open { cell, .. }) = open.pop() {
-            if cell == goal {
-                let mut path = vec![to];
-                let mut k = index(goal);
-                while k != index(start) {
-                    k = came_from[k];
-                    path.push(self.center((k % self.nx, k / self.nx)));
-                }
-                path.push(from);
-                path.reverse();
-                return Some((path, best[index(goal)]));
-            }
-            let g = best[index(cell)];
-            for (next, step) in self.steps(cell, goal) {
-                let cost = g + step * self.cost(next);
-                if cost < best[index(next)] {
-                    best[index(next)] = cost;
-                    came_from[index(next)] = index(cell);
-                    open.push(Open {
-                        f: cost + h(next),
-                        cell: next,
-                    });
-                }
-            }
-        }
-        None
-    }
-
-    /// The cells one move from `cell`, 8-connected without cutting corners, with the
-    /// move's length; the cell `goal` may sit in the soft margin, never in a rack.
-    fn steps(
-        &self,
-        cell: (usize, usize),
-        goal: (usize, usize),
-    ) -> impl Iterator<Item = ((usize, usize), f32)> + '_ {
-        const MOVES: [(i64, i64); 8] = [
-            (-1, 0),
-            (1, 0),
-            (0, -1),
-            (0, 1),
-            (-1, -1),
-            (-1, 1),
-            (1, -1),
-            (1, 1),
-        ];
-        MOVES.into_iter().filter_map(move |(di, dj)| {
-            let (ni, nj) = (cell.0 as i64 + di, cell.1 as i64 + dj);
-            if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
-                return None;
-            }
-            let next = (ni as usize, nj as usize);
-            let diagonal = di != 0 && dj != 0;
-            let cuts_corner =
-                diagonal && !(self.free((next.0, cell.1)) && self.free((cell.0, next.1)));
-            if !(self.free(next) || next == goal) || cuts_corner {
-                return None;
-            }
-            let step = if diagonal {
-                std::f32::consts::SQRT_2
-            } else {
-                1.0
-            } * CELL_M;
-            Some((next, step))
-        })
-    }
-
-    /// The cost (as [`FloorGrid::plan`] counts it) of the cheapest path from every cell to
-    /// `to`, at most `limit` (cells beyond it stay infinite): a Dijkstra from `to`.
-    pub fn costs_to(&self, to: Vec2, limit: f32) -> Vec<f32> {
-        let start = self.cell_of(to);
-        let index = |c: (usize, usize)| c.1 * self.nx + c.0;
-        let mut best = vec![f32::INFINITY; self.nx * self.nz];
-        let mut open = BinaryHeap::new();
-        best[index(start)] = 0.0;
-        open.push(Open {
-            f: 0.0,
-            cell: start,
-        });
-        while let Some(Open { f, cell }) = open.pop() {
-            if f > best[index(cell)] {
-                continue;
-            }
-            for (next, step) in self.steps(cell, start) {
-                // Moves are symmetric but for the cost of the cell entered: charge the
-                // cell left, as the path from `next` towards `to` does.
-                let cost = f + step * self.cost(cell);
-                if cost <= limit && cost < best[index(next)] {
-                    best[index(next)] = cost;
-                    open.push(Open {
-                        f: cost,
-                        cell: next,
-                    });
-                }
-            }
-        }
-        best
-    }
-
-    /// [`FloorGrid::costs_to`]'s entry for the cell holding `p`.
-    fn cost_at(&self, costs: &[f32], p: Vec2) -> f32 {
-        let (i, j) = self.cell_of(p);
-        costs[j * self.nx + i]
-    }
-}
-
-#[derive(PartialEq)]
-struct Open {
-    f: f32,
-    cell: (usize, usize),
-}
-
-impl Eq for Open {}
-
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then_with(|| other.cell.cmp(&self.cell))
-    }
-}
-
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
 
 /// The expert's controller for one coalition of one env.
 pub struct Expert {
@@ -863,6 +622,11 @@ pub struct ExpertRun {
     pub max_episode_steps: Option<u32>,
     /// In a `Free` scene: what the planner weighs a flight leg by.
     pub flights: FlightObjective,
+    /// Drive as a person at the keyboard does ([`KeyboardHands`]): the planner is asked
+    /// every env step, each entry is snapped to −1 / 0 / +1 and held for a person's
+    /// reaction time; the demo is written as `record` writes one (source `keyboard`-style,
+    /// decision period 1, no labels). `decision_period` and `noise` must be 1 and 0.
+    pub keyboard: bool,
 }
 
 /// DAgger (Ross et al. 2011): a trained policy drives and the planner labels every
@@ -873,6 +637,9 @@ pub struct Dagger<'a> {
     pub policy: &'a LoadedPolicy,
     pub beta: f32,
 }
+
+/// The demo header's `source` for a keyboard-style planner demo (`expert --keyboard`).
+pub const KEYBOARD_PLANNER_SOURCE: &str = "keyboard-planner";
 
 /// The demo header's `source` for a DAgger demo: its states are the policy's, so the
 /// discriminator does not take them for the expert's.
@@ -895,10 +662,21 @@ pub fn run_expert(
     for expert in &mut team {
         expert.flight_objective = run.flights;
     }
+    if run.keyboard && (period != 1 || run.noise > 0.0 || dagger.is_some() || coalitions != 1) {
+        return Err(std::io::Error::other(
+            "a keyboard demo drives one coalition and decides every env step, \
+             with no noise and no DAgger policy",
+        ));
+    }
+    let mut hands = run
+        .keyboard
+        .then(|| KeyboardHands::new(scene.physics.step_hz));
     let mut writer = match out {
         Some(path) => {
             let source = if dagger.is_some() {
                 DAGGER_SOURCE
+            } else if run.keyboard {
+                KEYBOARD_PLANNER_SOURCE
             } else {
                 "planner"
             };
@@ -935,6 +713,9 @@ pub fn run_expert(
             let episode_seed = derive_seed(seed, stats.episodes);
             env.reset_in_place(episode_seed);
             Expert::begin_team(&mut team, &mut env);
+            if let Some(h) = hands.as_mut() {
+                h.release();
+            }
             if let Some(w) = writer.as_mut() {
                 w.begin_episode(stats.episodes, episode_seed)?;
             }
@@ -957,6 +738,9 @@ pub fn run_expert(
                         *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
                     }
                 }
+            }
+            if let (Some(h), [action]) = (hands.as_mut(), &mut actions[..]) {
+                *action = h.press(action);
             }
         }
         let transitions = env.step_all_in_place(&actions).to_vec();

@@ -18,8 +18,10 @@ use crate::learn::trainer::{
 };
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
-use crate::sim::env::Env;
+use crate::shaping::PathShaping;
+use crate::sim::env::{Env, Transition};
 use crate::sim::obs::ObsLayout;
+use crate::sim::starts::{DemoStarts, DemoStartsConfig};
 use crate::sim::vec_env::{VecEnv, VecEnvSnapshot};
 use crate::sim::{Action, action_from};
 use rayon::prelude::*;
@@ -53,6 +55,13 @@ pub struct WarehouseEnvs {
     action_len: usize,
     /// Where env 0's state goes after each step, when a window watches.
     pub live: Option<SharedLiveView>,
+    /// Potential-based shaping added to each decision's reward (`shaping` in the config).
+    pub shaping: Option<PathShaping>,
+    /// Demo states a share of new episodes starts from, and that share's schedule
+    /// (`demo_starts` in the config).
+    starts: Option<(Arc<DemoStarts>, DemoStartsConfig)>,
+    /// Env steps taken over all instances (the trainer's count; the share's clock).
+    env_steps: u64,
 }
 
 impl WarehouseEnvs {
@@ -68,6 +77,9 @@ impl WarehouseEnvs {
             decision_period,
             action_len,
             live: None,
+            shaping: None,
+            starts: None,
+            env_steps: 0,
         }
     }
 
@@ -87,11 +99,28 @@ impl WarehouseEnvs {
             decision_period,
             action_len,
             live: None,
+            shaping: None,
+            starts: None,
+            env_steps: 0,
         })
     }
 
     pub fn layout(&self) -> &ObsLayout {
         self.vec_env.layout()
+    }
+
+    /// From now on, new episodes start from `starts` by `schedule`, whose clock stands at
+    /// `env_steps` (the trainer's count: 0 for a new run, the checkpoint's on resume).
+    pub fn start_from_demos(
+        &mut self,
+        starts: Arc<DemoStarts>,
+        schedule: DemoStartsConfig,
+        env_steps: u64,
+    ) {
+        self.env_steps = env_steps;
+        self.vec_env
+            .set_demo_starts(Some(starts.clone()), schedule.share_at(env_steps));
+        self.starts = Some((starts, schedule));
     }
 
     fn save(&self, path: &Path) -> Result<(), String> {
@@ -112,8 +141,49 @@ impl WarehouseEnvs {
                     .collect(),
             );
         }
+        // Demo starts under way: per env a flag and the demo seed as four 16-bit quarters.
+        if !snapshot.demo_seeds.is_empty() {
+            arrays.push(
+                snapshot
+                    .demo_seeds
+                    .iter()
+                    .flat_map(|s| {
+                        let v = s.unwrap_or(0);
+                        [
+                            f32::from(u8::from(s.is_some())),
+                            (v >> 48) as f32,
+                            ((v >> 32) & 0xffff) as f32,
+                            ((v >> 16) & 0xffff) as f32,
+                            (v & 0xffff) as f32,
+                        ]
+                    })
+                    .collect(),
+            );
+        }
         let refs: Vec<&[f32]> = arrays.iter().map(|a| &a[..]).collect();
         write_arrays(path, &refs)
+    }
+
+    /// Each agent's shaping term `F` for the decision just stepped from `before`.
+    fn shaped_rewards(&mut self, before: &[f32], transitions: &[(Transition, u32)]) -> Vec<f32> {
+        let dim = self.vec_env.obs_len();
+        let Some(shaping) = self.shaping.as_mut() else {
+            return vec![0.0; transitions.len()];
+        };
+        transitions
+            .iter()
+            .enumerate()
+            .map(|(i, (t, _))| {
+                let after = if t.terminated {
+                    None
+                } else if t.truncated {
+                    self.vec_env.final_observation(i)
+                } else {
+                    Some(&self.vec_env.observations()[i * dim..(i + 1) * dim])
+                };
+                shaping.reward(i, &before[i * dim..(i + 1) * dim], after)
+            })
+            .collect()
     }
 
     /// Reads what [`WarehouseEnvs::save`] wrote, for a scene with `action_len` entries.
@@ -125,16 +195,28 @@ impl WarehouseEnvs {
             .chunks_exact(2)
             .map(|c| ((c[0] as u64) << 24) | c[1] as u64)
             .collect();
-        let actions: Vec<Vec<Action>> = arrays[1..]
+        let n = episodes_started.len();
+        if arrays.len() != n + 1 && arrays.len() != n + 2 {
+            return Err(garbled());
+        }
+        let actions: Vec<Vec<Action>> = arrays[1..=n]
             .iter()
             .map(|a| a.chunks_exact(action_len).map(action_from).collect())
             .collect();
-        if actions.len() != episodes_started.len() {
-            return Err(garbled());
-        }
+        let demo_seeds: Vec<Option<u64>> = match arrays.get(n + 1) {
+            Some(seeds) if seeds.len() == 5 * n => seeds
+                .chunks_exact(5)
+                .map(|c| {
+                    (c[0] == 1.0).then(|| c[1..].iter().fold(0u64, |v, q| (v << 16) | *q as u64))
+                })
+                .collect(),
+            Some(_) => return Err(garbled()),
+            None => Vec::new(),
+        };
         Ok(VecEnvSnapshot {
             episodes_started,
             actions,
+            demo_seeds,
         })
     }
 }
@@ -159,14 +241,23 @@ impl Envs for WarehouseEnvs {
             .collect();
         // The state before the step: after it, a finished env is already reset.
         let before = self.vec_env.env(0).state();
+        let obs_before = self
+            .shaping
+            .is_some()
+            .then(|| self.vec_env.observations().to_vec());
         self.path.push([
             before.agv_position.to_array(),
             before.uav_position.to_array(),
         ]);
+        if let Some((starts, schedule)) = &self.starts {
+            self.vec_env
+                .set_demo_starts(Some(starts.clone()), schedule.share_at(self.env_steps));
+        }
         let transitions = self
             .vec_env
             .step_repeated(&batch, self.decision_period)
             .to_vec();
+        self.env_steps += transitions.iter().map(|(_, n)| u64::from(*n)).sum::<u64>();
         // Completion is the team's: the targets every coalition of the instance collected.
         let c = self.vec_env.coalitions();
         let team_collected: Vec<u32> = transitions
@@ -184,6 +275,7 @@ impl Envs for WarehouseEnvs {
                 l.env = Some(view);
             }
         }
+        let shaped = obs_before.map(|before| self.shaped_rewards(&before, &transitions));
         transitions
             .iter()
             .enumerate()
@@ -191,7 +283,7 @@ impl Envs for WarehouseEnvs {
                 let done = t.terminated || t.truncated;
                 EnvOutcome {
                     steps: *steps,
-                    reward: t.reward,
+                    reward: t.reward + shaped.as_ref().map_or(0.0, |f| f[i]),
                     terminated: t.terminated,
                     truncated: t.truncated,
                     final_obs: self.vec_env.final_observation(i).map(<[f32]>::to_vec),
@@ -345,6 +437,51 @@ fn load_expert_steps(
         },
         demo.steps.len(),
     ))
+}
+
+/// The demo episodes new episodes may start in (`demo_starts`): each episode of the
+/// demonstrated files (not DAgger demos) with its seed and every step's executed action,
+/// within the first `limit` env steps of the files in the order given.
+pub fn load_demo_starts(
+    paths: &[PathBuf],
+    layout: &ObsLayout,
+    limit: Option<usize>,
+) -> Result<DemoStarts, String> {
+    let mut left = limit.unwrap_or(usize::MAX);
+    let mut episodes = Vec::new();
+    for path in paths {
+        let mut demo = Demo::load(path).map_err(|e| e.to_string())?;
+        demo.check_layout(layout)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        if demo.header.source == crate::expert::DAGGER_SOURCE {
+            continue;
+        }
+        if demo.header.decisions_only || demo.header.coalitions != 1 {
+            return Err(format!(
+                "{}: demo starts replay every step of one coalition; this demo {}",
+                path.display(),
+                if demo.header.decisions_only {
+                    "stores only the decision steps"
+                } else {
+                    "holds several coalitions"
+                }
+            ));
+        }
+        demo.steps.truncate(left);
+        left -= demo.steps.len();
+        for &(index, seed) in &demo.episodes {
+            let actions: Vec<Action> = demo
+                .steps
+                .iter()
+                .filter(|s| s.episode == index)
+                .map(|s| s.action)
+                .collect();
+            episodes.push((seed, actions));
+        }
+    }
+    DemoStarts::new(episodes).ok_or_else(|| {
+        "demo_starts needs a demo episode of at least two steps; the demos hold none".to_string()
+    })
 }
 
 /// The pairs of several demo files pooled: the demonstrations first, then the DAgger
@@ -660,6 +797,23 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         )
     };
     envs.live = options.live.clone();
+    if !config.demo_starts.is_off() {
+        let starts = load_demo_starts(&options.demos, &layout, options.demo_steps)?;
+        envs.start_from_demos(
+            Arc::new(starts),
+            config.demo_starts,
+            trainer.state.env_steps,
+        );
+    }
+    if config.shaping.is_on() {
+        envs.shaping = Some(PathShaping::new(
+            &options.scene,
+            envs.layout(),
+            config.shaping,
+            config.gamma,
+            envs.len(),
+        )?);
+    }
     if options.resume {
         trim_progress(
             &options.out.join("progress.jsonl"),

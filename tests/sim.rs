@@ -697,6 +697,7 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
         noise: 0.0,
         max_episode_steps: None,
         flights: Default::default(),
+        keyboard: false,
         decisions_only: false,
     };
     run_expert(s, run, 3, Some(&path), None).unwrap();
@@ -737,6 +738,63 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
 }
 
 #[test]
+fn a_keyboard_demo_holds_key_states_a_person_could_press_and_still_finishes_layouts() {
+    let s = Arc::new(scene("small.ron"));
+    let path = temp("keyboard.ron");
+    let run = ExpertRun {
+        steps: 3000,
+        episodes: None,
+        decision_period: 1,
+        noise: 0.0,
+        max_episode_steps: None,
+        flights: Default::default(),
+        keyboard: true,
+        decisions_only: false,
+    };
+    let stats = run_expert(s.clone(), run, 5, Some(&path), None).unwrap();
+    // Bang-bang keys with a 0.2 s reaction still drive the planner's routes to the end.
+    assert!(stats.completed_episodes >= 2, "{stats:?}");
+    assert_eq!(
+        stats.completed_episodes, stats.finished_episodes,
+        "{stats:?}"
+    );
+    let demo = Demo::load(&path).unwrap();
+    assert_eq!(demo.header.source, "keyboard-planner");
+    assert_eq!(demo.header.decision_period, 1);
+    assert_eq!(demo.steps.len(), 3000);
+    let mut last = NO_ACTION;
+    let mut since = [u32::MAX; 5];
+    for step in &demo.steps {
+        assert!(step.label.is_none(), "a person's recording has no labels");
+        if step.step == 0 {
+            (last, since) = (NO_ACTION, [u32::MAX; 5]);
+        }
+        for k in 0..5 {
+            let a = step.action[k];
+            assert!(a == -1.0 || a == 0.0 || a == 1.0, "{a} is not a key state");
+            if a != last[k] {
+                assert!(since[k] >= 10, "entry {k} changed after {} steps", since[k]);
+                since[k] = 0;
+            }
+            since[k] = since[k].saturating_add(1);
+        }
+        last = step.action;
+    }
+    // The same run with another decision period is refused, not silently changed.
+    let refused = run_expert(
+        s,
+        ExpertRun {
+            decision_period: 5,
+            ..run
+        },
+        5,
+        None,
+        None,
+    );
+    assert!(refused.is_err());
+}
+
+#[test]
 fn a_demo_of_another_layout_version_is_refused_saying_so() {
     let s = scene("small.ron");
     let path = temp("version.ron");
@@ -768,6 +826,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
         noise: 0.3,
         max_episode_steps: None,
         flights: Default::default(),
+        keyboard: false,
         decisions_only: false,
     };
     let stats = run_expert(s.clone(), run, 4, Some(&path), None).unwrap();
@@ -1479,6 +1538,7 @@ fn the_expert_records_every_coalition_as_an_episode_of_its_own() {
         noise: 0.2,
         max_episode_steps: None,
         flights: Default::default(),
+        keyboard: false,
         decisions_only: true,
     };
     let stats = run_expert(s.clone(), run, 6, Some(&path), None).unwrap();
@@ -1815,4 +1875,126 @@ fn a_demo_step_writes_three_action_entries_when_tethered_and_five_in_free_flight
         assert_eq!(got.action, want.action);
         assert_eq!(got.label, want.label);
     }
+}
+
+// ---- episodes that start from demo states, and the path-distance shaping
+
+/// A keyboard demo of the small scene, its episodes as demo starts take them.
+fn keyboard_episodes(steps: u64) -> (Demo, Vec<(u64, Vec<Action>)>) {
+    let path = temp(&format!("keyboard-starts-{steps}.ron"));
+    let run = ExpertRun {
+        steps,
+        episodes: None,
+        decision_period: 1,
+        noise: 0.0,
+        max_episode_steps: None,
+        flights: Default::default(),
+        keyboard: true,
+        decisions_only: false,
+    };
+    run_expert(Arc::new(scene("small.ron")), run, 9, Some(&path), None).unwrap();
+    let demo = Demo::load(&path).unwrap();
+    let episodes = demo
+        .episodes
+        .iter()
+        .map(|&(index, seed)| {
+            let actions = demo
+                .steps
+                .iter()
+                .filter(|s| s.episode == index)
+                .map(|s| s.action);
+            (seed, actions.collect())
+        })
+        .collect();
+    (demo, episodes)
+}
+
+#[test]
+fn an_episode_started_from_a_demo_state_is_that_state_and_survives_a_snapshot() {
+    use agvuav::sim::starts::DemoStarts;
+    let (demo, episodes) = keyboard_episodes(1500);
+    let starts = Arc::new(DemoStarts::new(episodes).unwrap());
+    let s = Arc::new(scene("small.ron"));
+    let mut vec_env = VecEnv::new(s.clone(), 6, 4);
+    vec_env.set_demo_starts(Some(starts.clone()), 1.0);
+    let obs = vec_env.reset().to_vec();
+    let len = vec_env.obs_len();
+    // Every env starts at some recorded state of the demo (its obs, to the file's 4 decimals).
+    for i in 0..6 {
+        let own = &obs[i * len..(i + 1) * len];
+        let matched = demo
+            .steps
+            .iter()
+            .any(|step| step.obs.iter().zip(own).all(|(a, b)| (a - b).abs() < 1e-3));
+        assert!(matched, "env {i} does not start in a demo state");
+    }
+    // Step on, snapshot mid-episode, restore: the same observations, and the same future.
+    let actions = vec![[0.4, -0.3, 0.2, 0.0, 0.0]; 6];
+    for _ in 0..40 {
+        vec_env.step_repeated(&actions, 5);
+    }
+    let snapshot = vec_env.snapshot();
+    assert_eq!(snapshot.demo_seeds.len(), 6);
+    let mut restored = VecEnv::restore(s, 4, &snapshot).unwrap();
+    restored.set_demo_starts(Some(starts), 1.0);
+    assert_eq!(restored.observations(), vec_env.observations());
+    for _ in 0..200 {
+        let a: Vec<f32> = vec_env
+            .step_repeated(&actions, 5)
+            .iter()
+            .map(|t| t.0.reward)
+            .collect();
+        let b: Vec<f32> = restored
+            .step_repeated(&actions, 5)
+            .iter()
+            .map(|t| t.0.reward)
+            .collect();
+        assert_eq!(a, b);
+        assert_eq!(restored.observations(), vec_env.observations());
+    }
+}
+
+#[test]
+fn the_shaping_of_a_finished_episode_adds_up_to_its_first_potential() {
+    use agvuav::shaping::{PathShaping, ShapingConfig};
+    let s = Arc::new(scene("small.ron"));
+    let layout = ObsLayout::for_scene(&s);
+    let gamma = 0.99f32;
+    let mut shaping =
+        PathShaping::new(&s, &layout, ShapingConfig { per_m: 1.0 }, gamma, 1).unwrap();
+    let mut env = Env::new(s.clone());
+    env.reset_in_place(31);
+    let mut expert = Expert::new(s.clone());
+    expert.begin_episode(&mut env);
+    let first = env.observations().to_vec();
+    let phi0 = shaping.potential(0, &first);
+    // The planner's path is at least the straight line, and its potential falls as it goes.
+    let (mut discounted, mut discount, mut decisions) = (0.0f64, 1.0f64, 0);
+    let mut closer = 0;
+    loop {
+        let before = env.observations().to_vec();
+        let action = expert.act(&mut env);
+        env.step_held_all(&[action], 5);
+        let t = env.transitions()[0];
+        let after = (!t.terminated).then(|| env.observations().to_vec());
+        let f = shaping.reward(0, &before, after.as_deref());
+        closer += usize::from(f > 0.0);
+        discounted += discount * f64::from(f);
+        discount *= f64::from(gamma);
+        decisions += 1;
+        if t.terminated || t.truncated {
+            assert!(t.terminated, "the planner finishes the layout");
+            break;
+        }
+    }
+    // Σ γ^t F_t telescopes to γ^T Φ(s_T) − Φ(s_0) = −Φ(s_0): the shaping pays back exactly
+    // the potential it started from, whatever the path.
+    assert!(
+        (discounted + f64::from(phi0)).abs() < 1e-2,
+        "{discounted} vs {phi0}"
+    );
+    assert!(
+        closer * 2 > decisions,
+        "{closer} of {decisions} decisions gained"
+    );
 }

@@ -21,6 +21,8 @@ use super::gail::{Discriminator, DiscriminatorStats, GailConfig, Pairs, absorbin
 use super::nets::{Activation, Mlp, regress};
 use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
 use crate::rng::Rng;
+use crate::shaping::ShapingConfig;
+use crate::sim::starts::DemoStartsConfig;
 use burn::optim::ModuleOptimizer;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -132,6 +134,16 @@ pub struct TrainConfig {
     /// horizontal distance ([`TargetFeatures`]). Every network reads them after the
     /// observation. Off by default (the paper's agent reads the observation as it is).
     pub target_directions: bool,
+    /// Potential-based reward shaping on the path distance to the nearest target
+    /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
+    /// reward). Not written when off, so configs without it read and print as before.
+    #[serde(skip_serializing_if = "ShapingConfig::is_off")]
+    pub shaping: ShapingConfig,
+    /// A share of episodes starts from states of the demos ([`crate::sim::starts`]),
+    /// fading over `fade_steps`; off by default and in `configs/paper/`. Not written when
+    /// off.
+    #[serde(skip_serializing_if = "DemoStartsConfig::is_off")]
+    pub demo_starts: DemoStartsConfig,
 }
 
 impl Default for TrainConfig {
@@ -166,6 +178,8 @@ impl TrainConfig {
             hidden_observations: Vec::new(),
             activation: Activation::Tanh,
             target_directions: false,
+            shaping: ShapingConfig::default(),
+            demo_starts: DemoStartsConfig::default(),
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -312,11 +326,30 @@ impl TrainConfig {
             ("bc.rollout_std", self.bc.rollout_std),
             ("bc.auxiliary_strength", self.bc.auxiliary_strength),
             ("ppo.entropy", self.ppo.entropy),
+            ("shaping.per_m", self.shaping.per_m),
         ];
+        if !(0.0..=1.0).contains(&self.demo_starts.share) {
+            return Err(format!(
+                "demo_starts.share is a share of episodes, in [0, 1], not {}",
+                self.demo_starts.share
+            ));
+        }
+        if !self.demo_starts.is_off() && !self.model.needs_demos() {
+            return Err(format!(
+                "demo_starts needs demos, which model {} does not read",
+                self.model.name()
+            ));
+        }
         for (name, v) in not_negative {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("{name} must be zero or positive, not {v}"));
             }
+        }
+        if self.shaping.is_on() && self.model.env_reward_weight() == 0.0 {
+            return Err(format!(
+                "shaping adds to the environment's reward, which model {} does not train on",
+                self.model.name()
+            ));
         }
         if let Some(clip) = self.ppo.clip
             && !(clip.is_finite() && clip > 0.0)
@@ -1359,6 +1392,44 @@ mod tests {
         assert_eq!(auxiliary_fade(1000, 1000), 0.0);
         assert_eq!(auxiliary_fade(5000, 1000), 0.0);
         assert_eq!(auxiliary_fade(5000, 0), 1.0, "0 means constant");
+    }
+
+    #[test]
+    fn shaping_and_demo_starts_are_checked_and_left_out_of_a_config_without_them() {
+        let plain = TrainConfig::for_model(Model::PpoCmaGail);
+        assert!(!plain.to_ron().contains("shaping") && !plain.to_ron().contains("demo_starts"));
+        let mut on = plain.clone();
+        on.shaping.per_m = 2.0;
+        on.demo_starts = DemoStartsConfig {
+            share: 0.5,
+            fade_steps: 1000,
+        };
+        on.validate().unwrap();
+        let back: TrainConfig = ron::from_str(&on.to_ron()).unwrap();
+        assert_eq!(back, on);
+        let gail = TrainConfig {
+            shaping: on.shaping,
+            ..TrainConfig::for_model(Model::Gail)
+        };
+        assert!(gail.validate().unwrap_err().contains("shaping"));
+        let no_demos = TrainConfig {
+            demo_starts: on.demo_starts,
+            ..TrainConfig::for_model(Model::PpoCma)
+        };
+        assert!(no_demos.validate().unwrap_err().contains("demo_starts"));
+        let too_many = TrainConfig {
+            demo_starts: DemoStartsConfig {
+                share: 1.5,
+                fade_steps: 0,
+            },
+            ..plain.clone()
+        };
+        assert!(too_many.validate().unwrap_err().contains("demo_starts.share"));
+        let negative = TrainConfig {
+            shaping: ShapingConfig { per_m: -1.0 },
+            ..plain
+        };
+        assert!(negative.validate().unwrap_err().contains("shaping.per_m"));
     }
 
     #[test]

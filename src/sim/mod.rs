@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod obs;
 pub mod sensors;
 pub mod spawn;
+pub mod starts;
 pub mod targets;
 pub mod vec_env;
 

@@ -13,6 +13,7 @@
 use super::Action;
 use super::env::{Env, Transition};
 use super::obs::ObsLayout;
+use super::starts::DemoStarts;
 use crate::rng::derive_seed;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -29,6 +30,9 @@ pub struct VecEnv {
     repeated: Vec<(Transition, u32)>,
     /// Steps each instance took in the last [`VecEnv::step_repeated`].
     taken: Vec<u32>,
+    /// Demo states episodes may start from, and the share that does ([`VecEnv::set_demo_starts`]).
+    starts: Option<Arc<DemoStarts>>,
+    start_share: f32,
 }
 
 struct Slot {
@@ -38,8 +42,15 @@ struct Slot {
     /// The observations (every coalition's, coalition-major) that ended the last episode,
     /// when the last step ended one.
     final_obs: Option<Vec<f32>>,
-    /// The actions of the episode under way, step by step, each step's coalitions in order.
+    /// The actions of the episode under way, step by step, each step's coalitions in order
+    /// (a demo start's replayed prefix first).
     actions: Vec<Action>,
+    /// The seed the episode under way was reset with, when it started from a demo state
+    /// (else it is the slot's own episode seed).
+    demo_seed: Option<u64>,
+    /// The transitions of the step that ended the last episode, when the last step ended
+    /// one (the reset that followed may have stepped the env: a demo start's replay).
+    ended: Option<Vec<Transition>>,
 }
 
 /// Where every instance stands: episodes started and the unfinished episode's actions
@@ -48,6 +59,10 @@ struct Slot {
 pub struct VecEnvSnapshot {
     pub episodes_started: Vec<u64>,
     pub actions: Vec<Vec<Action>>,
+    /// Per instance, the demo episode's seed its unfinished episode was reset with, when it
+    /// started from a demo state (its `actions` then begin with the demo's); empty when no
+    /// episode did (as in snapshots written before demo starts existed).
+    pub demo_seeds: Vec<Option<u64>>,
 }
 
 impl Slot {
@@ -57,19 +72,48 @@ impl Slot {
         s
     }
 
+    /// Resets for the next episode: a fresh layout from the slot's seed stream, or, for the
+    /// share `starts` picks, a demo state (the demo episode's reset and its actions).
+    fn begin_episode(&mut self, starts: Option<(&DemoStarts, f32)>) {
+        let seed = self.next_episode_seed();
+        self.actions.clear();
+        match starts.and_then(|(s, share)| s.pick(seed, share)) {
+            Some(start) => {
+                self.env.reset_in_place(start.seed);
+                for action in start.prefix {
+                    self.env.step_all_in_place(std::slice::from_ref(action));
+                }
+                self.actions.extend_from_slice(start.prefix);
+                self.demo_seed = Some(start.seed);
+            }
+            None => {
+                self.env.reset_in_place(seed);
+                self.demo_seed = None;
+            }
+        }
+    }
+
     /// Holds `actions` (one per coalition) for up to `period` steps
     /// ([`Env::step_held_all`]), resets a finished env, writes the observations to `out`;
     /// the steps taken. The transitions are in the env's [`Env::transitions`].
-    fn step_held(&mut self, actions: &[Action], period: u32, out: &mut [f32]) -> u32 {
+    fn step_held(
+        &mut self,
+        actions: &[Action],
+        period: u32,
+        starts: Option<(&DemoStarts, f32)>,
+        out: &mut [f32],
+    ) -> u32 {
         let taken = self.env.step_held_all(actions, period);
         let t = self.env.transitions()[0];
         if t.terminated || t.truncated {
             self.final_obs = Some(self.env.observations().to_vec());
-            let seed = self.next_episode_seed();
-            // The reset leaves the transitions of the step that ended the episode alone.
-            self.env.reset_in_place(seed);
-            self.actions.clear();
+            // The reset (and a demo start's replay, whose transitions are the env's until
+            // the next step) must leave the step that ended the episode readable.
+            let ended = self.env.transitions().to_vec();
+            self.begin_episode(starts);
+            self.ended = Some(ended);
         } else {
+            self.ended = None;
             self.final_obs = None;
             for _ in 0..taken {
                 self.actions.extend_from_slice(actions);
@@ -92,6 +136,8 @@ impl VecEnv {
                 episodes: 0,
                 final_obs: None,
                 actions: Vec::new(),
+                demo_seed: None,
+                ended: None,
             })
             .collect();
         let obs_len = ObsLayout::for_scene(&scene).len();
@@ -104,7 +150,21 @@ impl VecEnv {
             transitions: Vec::with_capacity(n * coalitions),
             repeated: Vec::with_capacity(n * coalitions),
             taken: Vec::with_capacity(n),
+            starts: None,
+            start_share: 0.0,
         }
+    }
+
+    /// From now on, a `share` of new episodes starts from a state of `starts` (see
+    /// [`DemoStarts::pick`]); `None` or a share of 0: every episode is a fresh layout.
+    /// Episodes under way go on as they are. One coalition per instance only.
+    pub fn set_demo_starts(&mut self, starts: Option<Arc<DemoStarts>>, share: f32) {
+        assert!(
+            starts.is_none() || self.coalitions == 1,
+            "demo starts drive one coalition"
+        );
+        self.starts = starts;
+        self.start_share = share;
     }
 
     /// The number of instances (worlds).
@@ -137,24 +197,34 @@ impl VecEnv {
     /// Resets every instance; returns the observations (`agents() × obs_len()`).
     pub fn reset(&mut self) -> &[f32] {
         let row = self.obs_len * self.coalitions;
+        let starts = self.starts.clone();
+        let starts = starts
+            .as_deref()
+            .filter(|_| self.start_share > 0.0)
+            .map(|s| (s, self.start_share));
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
             .for_each(|(slot, out)| {
-                let seed = slot.next_episode_seed();
-                slot.env.reset_in_place(seed);
+                slot.begin_episode(starts);
                 out.copy_from_slice(slot.env.observations());
                 slot.final_obs = None;
-                slot.actions.clear();
+                slot.ended = None;
             });
         &self.obs
     }
 
     /// Every instance's place, for [`VecEnv::restore`].
     pub fn snapshot(&self) -> VecEnvSnapshot {
+        let demo_seeds: Vec<Option<u64>> = self.envs.iter().map(|s| s.demo_seed).collect();
         VecEnvSnapshot {
             episodes_started: self.envs.iter().map(|s| s.episodes).collect(),
             actions: self.envs.iter().map(|s| s.actions.clone()).collect(),
+            demo_seeds: if demo_seeds.iter().any(Option::is_some) {
+                demo_seeds
+            } else {
+                Vec::new()
+            },
         }
     }
 
@@ -185,7 +255,8 @@ impl VecEnv {
                 }
                 slot.episodes = started - 1;
                 let seed = slot.next_episode_seed();
-                slot.env.reset_in_place(seed);
+                slot.demo_seed = snapshot.demo_seeds.get(i).copied().flatten();
+                slot.env.reset_in_place(slot.demo_seed.unwrap_or(seed));
                 if !snapshot.actions[i].len().is_multiple_of(coalitions) {
                     return Err(format!(
                         "environment {i}'s replayed actions do not divide among its {coalitions} coalitions: the snapshot is from another scene"
@@ -228,16 +299,22 @@ impl VecEnv {
         let c = self.coalitions;
         let row = self.obs_len * c;
         let period = period.max(1);
+        let starts = self.starts.clone();
+        let starts = starts
+            .as_deref()
+            .filter(|_| self.start_share > 0.0)
+            .map(|s| (s, self.start_share));
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
             .zip(actions.par_chunks(c))
-            .map(|((slot, out), actions)| slot.step_held(actions, period, out))
+            .map(|((slot, out), actions)| slot.step_held(actions, period, starts, out))
             .collect_into_vec(&mut self.taken);
         self.repeated.clear();
         for (slot, &taken) in self.envs.iter().zip(&self.taken) {
+            let transitions = slot.ended.as_deref().unwrap_or(slot.env.transitions());
             self.repeated
-                .extend(slot.env.transitions().iter().map(|t| (*t, taken)));
+                .extend(transitions.iter().map(|t| (*t, taken)));
         }
         &self.repeated
     }

@@ -1,0 +1,296 @@
+//! The floor as a grid of 0.25 m cells with their clearance from racks and walls, and the
+//! paths over it: A* between two points (the planner's routes) and Dijkstra from one point
+//! to every cell (flight staging, reward shaping's path distance).
+
+use crate::scene::Scene;
+use bevy::math::Vec2;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Grid cell size, metres.
+pub const CELL_M: f32 = 0.25;
+/// Cells whose AGV footprint comes closer than this to a rack or wall are blocked, metres.
+pub const HARD_CLEARANCE_M: f32 = 0.2;
+/// Below this clearance a cell costs extra, so paths keep their distance when they can.
+pub const SOFT_CLEARANCE_M: f32 = 1.2;
+/// How strongly the planner avoids low clearance (extra cost at zero clearance, × length).
+pub const CLEARANCE_WEIGHT: f32 = 4.0;
+/// The floor as free cells with their clearance.
+#[derive(Clone, Debug)]
+pub struct FloorGrid {
+    nx: usize,
+    nz: usize,
+    origin: Vec2,
+    /// Distance from the AGV's footprint centred on the cell to the nearest rack or wall.
+    clearance: Vec<f32>,
+}
+
+impl FloorGrid {
+    /// The AGV's grid: every rack blocks.
+    pub fn new(scene: &Scene) -> Self {
+        let half = Vec2::new(scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]);
+        Self::for_footprint(scene, half, 0.0)
+    }
+
+    /// The free UAV's grid at a flight level whose box bottom is `bottom_m` above the
+    /// floor: only racks reaching above that level (less the hard clearance) block.
+    pub fn at_altitude(scene: &Scene, bottom_m: f32) -> Self {
+        let half = Vec2::new(scene.uav.half_extents_m[0], scene.uav.half_extents_m[2]);
+        Self::for_footprint(scene, half, bottom_m - HARD_CLEARANCE_M)
+    }
+
+    /// Cells for a footprint of half size `half`, among the racks taller than `above_m`.
+    fn for_footprint(scene: &Scene, half: Vec2, above_m: f32) -> Self {
+        let (sx, sz) = (scene.room.size_x_m, scene.room.size_z_m);
+        let (nx, nz) = (
+            (sx / CELL_M).floor() as usize,
+            (sz / CELL_M).floor() as usize,
+        );
+        let origin = Vec2::new(-sx / 2.0, -sz / 2.0);
+        let mut clearance = vec![0.0; nx * nz];
+        for j in 0..nz {
+            for i in 0..nx {
+                let c = origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M);
+                let to_walls = (sx / 2.0 - c.x.abs() - half.x).min(sz / 2.0 - c.y.abs() - half.y);
+                let to_racks = scene
+                    .racks
+                    .iter()
+                    .filter(|r| r.size_m[1] > above_m)
+                    .map(|r| {
+                        let rc = Vec2::new(r.center_m.0, r.center_m.1);
+                        let rh = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0;
+                        let d = ((c - rc).abs() - rh - half).max(Vec2::ZERO);
+                        let inside = (c - rc).abs().cmplt(rh + half).all();
+                        if inside { -1.0 } else { d.length() }
+                    })
+                    .fold(f32::INFINITY, f32::min);
+                clearance[j * nx + i] = to_walls.min(to_racks);
+            }
+        }
+        FloorGrid {
+            nx,
+            nz,
+            origin,
+            clearance,
+        }
+    }
+
+    fn cell_of(&self, p: Vec2) -> (usize, usize) {
+        let q = (p - self.origin) / CELL_M;
+        (
+            (q.x.max(0.0) as usize).min(self.nx - 1),
+            (q.y.max(0.0) as usize).min(self.nz - 1),
+        )
+    }
+
+    fn center(&self, (i, j): (usize, usize)) -> Vec2 {
+        self.origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M)
+    }
+
+    fn clearance(&self, (i, j): (usize, usize)) -> f32 {
+        self.clearance[j * self.nx + i]
+    }
+
+    fn free(&self, c: (usize, usize)) -> bool {
+        self.clearance(c) >= HARD_CLEARANCE_M
+    }
+
+    fn cost(&self, c: (usize, usize)) -> f32 {
+        1.0 + CLEARANCE_WEIGHT
+            * ((SOFT_CLEARANCE_M - self.clearance(c)) / SOFT_CLEARANCE_M).max(0.0)
+    }
+
+    /// The cheapest 8-connected path from `from` to `to` (no corner cutting), as floor
+    /// points from start to goal, with its cost in metres; `None` when unreachable.
+    pub fn plan(&self, from: Vec2, to: Vec2) -> Option<(Vec<Vec2>, f32)> {
+        let (start, goal) = (self.cell_of(from), self.cell_of(to));
+        let index = |c: (usize, usize)| c.1 * self.nx + c.0;
+        let mut best = vec![f32::INFINITY; self.nx * self.nz];
+        let mut came_from = vec![usize::MAX; self.nx * self.nz];
+        let mut open = BinaryHeap::new();
+        let h = |c: (usize, usize)| {
+            let (dx, dz) = (
+                (c.0 as f32 - goal.0 as f32).abs(),
+                (c.1 as f32 - goal.1 as f32).abs(),
+            );
+            CELL_M * (dx.max(dz) + (std::f32::consts::SQRT_2 - 1.0) * dx.min(dz))
+        };
+        best[index(start)] = 0.0;
+        open.push(Open {
+            f: h(start),
+            cell: start,
+        });
+        while let Some(Open { cell, .. }) = open.pop() {
+            if cell == goal {
+                let mut path = vec![to];
+                let mut k = index(goal);
+                while k != index(start) {
+                    k = came_from[k];
+                    path.push(self.center((k % self.nx, k / self.nx)));
+                }
+                path.push(from);
+                path.reverse();
+                return Some((path, best[index(goal)]));
+            }
+            let g = best[index(cell)];
+            for (next, step) in self.steps(cell, goal) {
+                let cost = g + step * self.cost(next);
+                if cost < best[index(next)] {
+                    best[index(next)] = cost;
+                    came_from[index(next)] = index(cell);
+                    open.push(Open {
+                        f: cost + h(next),
+                        cell: next,
+                    });
+                }
+            }
+        }
+        None
+    }
+
+    /// The cells one move from `cell`, 8-connected without cutting corners, with the
+    /// move's length; the cell `goal` may sit in the soft margin, never in a rack.
+    fn steps(
+        &self,
+        cell: (usize, usize),
+        goal: (usize, usize),
+    ) -> impl Iterator<Item = ((usize, usize), f32)> + '_ {
+        const MOVES: [(i64, i64); 8] = [
+            (-1, 0),
+            (1, 0),
+            (0, -1),
+            (0, 1),
+            (-1, -1),
+            (-1, 1),
+            (1, -1),
+            (1, 1),
+        ];
+        MOVES.into_iter().filter_map(move |(di, dj)| {
+            let (ni, nj) = (cell.0 as i64 + di, cell.1 as i64 + dj);
+            if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
+                return None;
+            }
+            let next = (ni as usize, nj as usize);
+            let diagonal = di != 0 && dj != 0;
+            let cuts_corner =
+                diagonal && !(self.free((next.0, cell.1)) && self.free((cell.0, next.1)));
+            if !(self.free(next) || next == goal) || cuts_corner {
+                return None;
+            }
+            let step = if diagonal {
+                std::f32::consts::SQRT_2
+            } else {
+                1.0
+            } * CELL_M;
+            Some((next, step))
+        })
+    }
+
+    /// The cost (as [`FloorGrid::plan`] counts it) of the cheapest path from every cell to
+    /// `to`, at most `limit` (cells beyond it stay infinite): a Dijkstra from `to`.
+    pub fn costs_to(&self, to: Vec2, limit: f32) -> Vec<f32> {
+        self.dijkstra_from(to, limit, true)
+    }
+
+    /// The length in metres of the shortest free path from every cell to `to`, clearance
+    /// not weighed (infinite where no path leads).
+    pub fn lengths_to(&self, to: Vec2) -> Vec<f32> {
+        self.dijkstra_from(to, f32::INFINITY, false)
+    }
+
+    /// [`FloorGrid::lengths_to`]'s path length from `p`: its cell's entry, or where that
+    /// cell is blocked (the AGV pressed against a rack), the cheapest way through the
+    /// cells within 1 m (their length plus the straight line to them); the straight line
+    /// to `to` when none of them leads anywhere.
+    pub fn length_at(&self, lengths: &[f32], p: Vec2, to: Vec2) -> f32 {
+        let (i, j) = self.cell_of(p);
+        let own = lengths[j * self.nx + i];
+        if own.is_finite() {
+            return own;
+        }
+        let reach = (1.0 / CELL_M).ceil() as i64;
+        let mut best = f32::INFINITY;
+        for dj in -reach..=reach {
+            for di in -reach..=reach {
+                let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
+                    continue;
+                }
+                let cell = (ni as usize, nj as usize);
+                let via = lengths[cell.1 * self.nx + cell.0] + p.distance(self.center(cell));
+                best = best.min(via);
+            }
+        }
+        if best.is_finite() {
+            best
+        } else {
+            p.distance(to)
+        }
+    }
+
+    /// Dijkstra from `to`'s cell over the free cells, in metres, each move weighted
+    /// by the cost of the cell it leaves when `weigh_clearance`.
+    fn dijkstra_from(&self, to: Vec2, limit: f32, weigh_clearance: bool) -> Vec<f32> {
+        let start = self.cell_of(to);
+        let index = |c: (usize, usize)| c.1 * self.nx + c.0;
+        let mut best = vec![f32::INFINITY; self.nx * self.nz];
+        let mut open = BinaryHeap::new();
+        best[index(start)] = 0.0;
+        open.push(Open {
+            f: 0.0,
+            cell: start,
+        });
+        while let Some(Open { f, cell }) = open.pop() {
+            if f > best[index(cell)] {
+                continue;
+            }
+            for (next, step) in self.steps(cell, start) {
+                // Moves are symmetric but for the cost of the cell entered: charge the
+                // cell left, as the path from `next` towards `to` does.
+                let weight = if weigh_clearance {
+                    self.cost(cell)
+                } else {
+                    1.0
+                };
+                let cost = f + step * weight;
+                if cost <= limit && cost < best[index(next)] {
+                    best[index(next)] = cost;
+                    open.push(Open {
+                        f: cost,
+                        cell: next,
+                    });
+                }
+            }
+        }
+        best
+    }
+
+    /// [`FloorGrid::costs_to`]'s entry for the cell holding `p`.
+    pub fn cost_at(&self, costs: &[f32], p: Vec2) -> f32 {
+        let (i, j) = self.cell_of(p);
+        costs[j * self.nx + i]
+    }
+}
+
+#[derive(PartialEq)]
+struct Open {
+    f: f32,
+    cell: (usize, usize),
+}
+
+impl Eq for Open {}
+
+impl Ord for Open {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other
+            .f
+            .total_cmp(&self.f)
+            .then_with(|| other.cell.cmp(&self.cell))
+    }
+}
+
+impl PartialOrd for Open {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
