@@ -1424,7 +1424,12 @@ mod tests {
             },
             ..plain.clone()
         };
-        assert!(too_many.validate().unwrap_err().contains("demo_starts.share"));
+        assert!(
+            too_many
+                .validate()
+                .unwrap_err()
+                .contains("demo_starts.share")
+        );
         let negative = TrainConfig {
             shaping: ShapingConfig { per_m: -1.0 },
             ..plain
