@@ -737,12 +737,10 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
     assert!(!whole.truncated);
 }
 
-#[test]
-fn a_keyboard_demo_holds_key_states_a_person_could_press_and_still_finishes_layouts() {
-    let s = Arc::new(scene("small.ron"));
-    let path = temp("keyboard.ron");
-    let run = ExpertRun {
-        steps: 3000,
+/// `expert --keyboard --steps N`: the planner at the keys, every step recorded.
+fn keyboard_run(steps: u64) -> ExpertRun {
+    ExpertRun {
+        steps,
         episodes: None,
         decision_period: 1,
         noise: 0.0,
@@ -750,7 +748,14 @@ fn a_keyboard_demo_holds_key_states_a_person_could_press_and_still_finishes_layo
         flights: Default::default(),
         keyboard: true,
         decisions_only: false,
-    };
+    }
+}
+
+#[test]
+fn a_keyboard_demo_holds_key_states_a_person_could_press_and_still_finishes_layouts() {
+    let s = Arc::new(scene("small.ron"));
+    let path = temp("keyboard.ron");
+    let run = keyboard_run(3000);
     let stats = run_expert(s.clone(), run, 5, Some(&path), None).unwrap();
     // Bang-bang keys with a 0.2 s reaction still drive the planner's routes to the end.
     assert!(stats.completed_episodes >= 2, "{stats:?}");
@@ -1882,17 +1887,14 @@ fn a_demo_step_writes_three_action_entries_when_tethered_and_five_in_free_flight
 /// A keyboard demo of the small scene, its episodes as demo starts take them.
 fn keyboard_episodes(steps: u64) -> (Demo, Vec<(u64, Vec<Action>)>) {
     let path = temp(&format!("keyboard-starts-{steps}.ron"));
-    let run = ExpertRun {
-        steps,
-        episodes: None,
-        decision_period: 1,
-        noise: 0.0,
-        max_episode_steps: None,
-        flights: Default::default(),
-        keyboard: true,
-        decisions_only: false,
-    };
-    run_expert(Arc::new(scene("small.ron")), run, 9, Some(&path), None).unwrap();
+    run_expert(
+        Arc::new(scene("small.ron")),
+        keyboard_run(steps),
+        9,
+        Some(&path),
+        None,
+    )
+    .unwrap();
     let demo = Demo::load(&path).unwrap();
     let episodes = demo
         .episodes

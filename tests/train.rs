@@ -88,6 +88,11 @@ fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
         "--out",
         out.to_str().unwrap(),
     ];
+    // The demo these runs (and their recorded figures) were made with, whatever the
+    // scene's default demo is now.
+    if !extra.contains(&"--demos") && model != "ppo" && model != "ppo-cma" {
+        args.extend_from_slice(&["--demos", "demos/planner-small.ron"]);
+    }
     args.extend_from_slice(extra);
     json(&ok(&args))
 }
