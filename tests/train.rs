@@ -88,11 +88,6 @@ fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
         "--out",
         out.to_str().unwrap(),
     ];
-    // The demo these runs (and their recorded figures) were made with, whatever the
-    // scene's default demo is now.
-    if !extra.contains(&"--demos") && model != "ppo" && model != "ppo-cma" {
-        args.extend_from_slice(&["--demos", "demos/planner-small.ron"]);
-    }
     args.extend_from_slice(extra);
     json(&ok(&args))
 }
@@ -172,7 +167,9 @@ fn each_paper_model_trains_and_writes_a_checkpoint_and_a_verified_rrd_with_the_n
 #[test]
 fn a_fixed_run_gives_the_losses_recorded_before_the_speed_work() {
     let out = temp("fixed-losses");
-    train_small("ppo-cma-gail", &out, &["--steps", "3840"]);
+    // The demo the figures were recorded with (before the keyboard demo became the default).
+    let demo = ["--steps", "3840", "--demos", "demos/planner-small.ron"];
+    train_small("ppo-cma-gail", &out, &demo);
     let recorded: [[(&str, f64); 4]; 3] = [
         [
             ("discriminator", 7.2345862),
