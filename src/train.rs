@@ -57,9 +57,9 @@ pub struct WarehouseEnvs {
     pub live: Option<SharedLiveView>,
     /// Potential-based shaping added to each decision's reward (`shaping` in the config).
     pub shaping: Option<PathShaping>,
-    /// Demo states a share of new episodes starts from, and that share's schedule
-    /// (`demo_starts` in the config).
-    starts: Option<(Arc<DemoStarts>, DemoStartsConfig)>,
+    /// The schedule of the share of new episodes that starts from demo states
+    /// (`demo_starts` in the config; the states themselves are the vec env's).
+    start_schedule: Option<DemoStartsConfig>,
     /// Env steps taken over all instances (the trainer's count; the share's clock).
     env_steps: u64,
 }
@@ -78,7 +78,7 @@ impl WarehouseEnvs {
             action_len,
             live: None,
             shaping: None,
-            starts: None,
+            start_schedule: None,
             env_steps: 0,
         }
     }
@@ -100,7 +100,7 @@ impl WarehouseEnvs {
             action_len,
             live: None,
             shaping: None,
-            starts: None,
+            start_schedule: None,
             env_steps: 0,
         })
     }
@@ -119,8 +119,8 @@ impl WarehouseEnvs {
     ) {
         self.env_steps = env_steps;
         self.vec_env
-            .set_demo_starts(Some(starts.clone()), schedule.share_at(env_steps));
-        self.starts = Some((starts, schedule));
+            .set_demo_starts(Some(starts), schedule.share_at(env_steps));
+        self.start_schedule = Some(schedule);
     }
 
     fn save(&self, path: &Path) -> Result<(), String> {
@@ -164,13 +164,16 @@ impl WarehouseEnvs {
         write_arrays(path, &refs)
     }
 
-    /// Each agent's shaping term `F` for the decision just stepped from `before`.
-    fn shaped_rewards(&mut self, before: &[f32], transitions: &[(Transition, u32)]) -> Vec<f32> {
+    /// Each agent's shaping term `F` for the decision just stepped from `before` (the
+    /// observations before the step, taken when shaping is on).
+    fn shaped_rewards(
+        &mut self,
+        before: Option<Vec<f32>>,
+        transitions: &[(Transition, u32)],
+    ) -> Option<Vec<f32>> {
         let dim = self.vec_env.obs_len();
-        let Some(shaping) = self.shaping.as_mut() else {
-            return vec![0.0; transitions.len()];
-        };
-        transitions
+        let (shaping, before) = (self.shaping.as_mut()?, before?);
+        let shaped = transitions
             .iter()
             .enumerate()
             .map(|(i, (t, _))| {
@@ -183,7 +186,8 @@ impl WarehouseEnvs {
                 };
                 shaping.reward(i, &before[i * dim..(i + 1) * dim], after)
             })
-            .collect()
+            .collect();
+        Some(shaped)
     }
 
     /// Reads what [`WarehouseEnvs::save`] wrote, for a scene with `action_len` entries.
@@ -249,9 +253,9 @@ impl Envs for WarehouseEnvs {
             before.agv_position.to_array(),
             before.uav_position.to_array(),
         ]);
-        if let Some((starts, schedule)) = &self.starts {
+        if let Some(schedule) = &self.start_schedule {
             self.vec_env
-                .set_demo_starts(Some(starts.clone()), schedule.share_at(self.env_steps));
+                .set_demo_share(schedule.share_at(self.env_steps));
         }
         let transitions = self
             .vec_env
@@ -275,7 +279,7 @@ impl Envs for WarehouseEnvs {
                 l.env = Some(view);
             }
         }
-        let shaped = obs_before.map(|before| self.shaped_rewards(&before, &transitions));
+        let shaped = self.shaped_rewards(obs_before, &transitions);
         transitions
             .iter()
             .enumerate()

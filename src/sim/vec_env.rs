@@ -31,8 +31,7 @@ pub struct VecEnv {
     /// Steps each instance took in the last [`VecEnv::step_repeated`].
     taken: Vec<u32>,
     /// Demo states episodes may start from, and the share that does ([`VecEnv::set_demo_starts`]).
-    starts: Option<Arc<DemoStarts>>,
-    start_share: f32,
+    starts: Option<(Arc<DemoStarts>, f32)>,
 }
 
 struct Slot {
@@ -48,8 +47,8 @@ struct Slot {
     /// The seed the episode under way was reset with, when it started from a demo state
     /// (else it is the slot's own episode seed).
     demo_seed: Option<u64>,
-    /// The transitions of the step that ended the last episode, when the last step ended
-    /// one (the reset that followed may have stepped the env: a demo start's replay).
+    /// The transitions of the step that ended the last episode, kept when the reset that
+    /// followed stepped the env (a demo start's replay); else they are the env's own.
     ended: Option<Vec<Transition>>,
 }
 
@@ -79,6 +78,9 @@ impl Slot {
         self.actions.clear();
         match starts.and_then(|(s, share)| s.pick(seed, share)) {
             Some(start) => {
+                if !start.prefix.is_empty() {
+                    self.ended = Some(self.env.transitions().to_vec());
+                }
                 self.env.reset_in_place(start.seed);
                 for action in start.prefix {
                     self.env.step_all_in_place(std::slice::from_ref(action));
@@ -107,11 +109,10 @@ impl Slot {
         let t = self.env.transitions()[0];
         if t.terminated || t.truncated {
             self.final_obs = Some(self.env.observations().to_vec());
-            // The reset (and a demo start's replay, whose transitions are the env's until
-            // the next step) must leave the step that ended the episode readable.
-            let ended = self.env.transitions().to_vec();
+            // The reset leaves the transitions of the step that ended the episode alone; a
+            // demo start's replay keeps a copy in `ended`.
+            self.ended = None;
             self.begin_episode(starts);
-            self.ended = Some(ended);
         } else {
             self.ended = None;
             self.final_obs = None;
@@ -122,6 +123,14 @@ impl Slot {
         out.copy_from_slice(self.env.observations());
         taken
     }
+}
+
+/// The demo starts as [`Slot::begin_episode`] takes them: `None` when unset or at share 0.
+fn active(starts: &Option<(Arc<DemoStarts>, f32)>) -> Option<(&DemoStarts, f32)> {
+    starts
+        .as_ref()
+        .filter(|(_, share)| *share > 0.0)
+        .map(|(s, share)| (&**s, *share))
 }
 
 impl VecEnv {
@@ -151,7 +160,6 @@ impl VecEnv {
             repeated: Vec::with_capacity(n * coalitions),
             taken: Vec::with_capacity(n),
             starts: None,
-            start_share: 0.0,
         }
     }
 
@@ -163,8 +171,15 @@ impl VecEnv {
             starts.is_none() || self.coalitions == 1,
             "demo starts drive one coalition"
         );
-        self.starts = starts;
-        self.start_share = share;
+        self.starts = starts.map(|s| (s, share));
+    }
+
+    /// The share of new episodes that starts from the demo states set by
+    /// [`VecEnv::set_demo_starts`] (no effect without them).
+    pub fn set_demo_share(&mut self, share: f32) {
+        if let Some((_, s)) = self.starts.as_mut() {
+            *s = share;
+        }
     }
 
     /// The number of instances (worlds).
@@ -197,11 +212,7 @@ impl VecEnv {
     /// Resets every instance; returns the observations (`agents() × obs_len()`).
     pub fn reset(&mut self) -> &[f32] {
         let row = self.obs_len * self.coalitions;
-        let starts = self.starts.clone();
-        let starts = starts
-            .as_deref()
-            .filter(|_| self.start_share > 0.0)
-            .map(|s| (s, self.start_share));
+        let starts = active(&self.starts);
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
@@ -299,11 +310,7 @@ impl VecEnv {
         let c = self.coalitions;
         let row = self.obs_len * c;
         let period = period.max(1);
-        let starts = self.starts.clone();
-        let starts = starts
-            .as_deref()
-            .filter(|_| self.start_share > 0.0)
-            .map(|s| (s, self.start_share));
+        let starts = active(&self.starts);
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
