@@ -470,6 +470,10 @@ pub struct View {
     /// Start with the ray casts shown (`G` toggles them).
     #[arg(long)]
     pub rays: bool,
+    /// Start without the HUD panel (`H` toggles it): a clean view for figures, and a
+    /// screenshot with nothing over the floor.
+    #[arg(long)]
+    pub no_hud: bool,
 }
 
 impl Default for View {
@@ -478,6 +482,7 @@ impl Default for View {
             screenshot: None,
             camera: Camera::Follow,
             rays: false,
+            no_hud: false,
         }
     }
 }
@@ -1270,6 +1275,7 @@ fn open_window(args: WindowArgs) -> Result<(), String> {
         },
         mode,
         show_rays: args.view.rays,
+        show_hud: !args.view.no_hud,
     })
     .map_err(|e| format!("error: {e}"))
 }

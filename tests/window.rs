@@ -533,12 +533,14 @@ fn training_with_the_window_open_shows_env_0_and_writes_a_checkpoint() {
         run.to_str().unwrap(),
         "--camera",
         "top-down",
+        "--no-hud",
         "--screenshot",
         out.to_str().unwrap(),
     ]);
     // Env 0 is wherever training took it: a lifted UAV near a wall can be out of the
     // top-down frame (perspective pushes it outwards), so only the AGV and targets are
-    // required.
+    // required. Without `--no-hud` the panel covers the room's north-west strip, where an
+    // AGV against the west wall hides (CI saw that once).
     assert_shows(&out, "scenes/small.ron", false);
     // The screenshot closed the window, which stopped the run early, with a checkpoint.
     assert!(stdout.contains("(interrupted)"), "{stdout}");

@@ -1,5 +1,5 @@
 //! The HUD (egui): step, episode return and the last step's reward terms, collisions,
-//! targets left, the mode, the action, and the controls.
+//! targets left, the mode, the action, and the controls; `H` hides and shows it.
 
 use super::autopilot::Autopilot;
 use super::camera::CameraMode;
@@ -15,7 +15,29 @@ use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 
 pub(super) fn plugin(app: &mut App) {
-    app.add_systems(EguiPrimaryContextPass, draw_hud);
+    app.init_resource::<ShowHud>();
+    app.add_systems(Update, toggle_hud);
+    app.add_systems(EguiPrimaryContextPass, draw_hud.run_if(hud_shown));
+}
+
+/// Whether the HUD is drawn (`--no-hud` starts without it, `H` toggles it).
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct ShowHud(pub bool);
+
+impl Default for ShowHud {
+    fn default() -> Self {
+        ShowHud(true)
+    }
+}
+
+fn toggle_hud(keys: Res<ButtonInput<KeyCode>>, mut show: ResMut<ShowHud>) {
+    if keys.just_pressed(KeyCode::KeyH) {
+        show.0 = !show.0;
+    }
+}
+
+fn hud_shown(show: Res<ShowHud>) -> bool {
+    show.0
 }
 
 const CONTROLS: &[(&str, &str)] = &[
@@ -29,6 +51,7 @@ const CONTROLS: &[(&str, &str)] = &[
     ("C", "cycle camera (follow, orbit, top-down)"),
     ("mouse drag, wheel", "orbit, zoom"),
     ("G", "show rays"),
+    ("H", "hide this panel (H again shows it)"),
     ("P", "pause (N: one step while paused)"),
     ("Delete", "discard the episode (record)"),
     ("+ / -", "replay faster, slower"),

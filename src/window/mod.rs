@@ -39,6 +39,8 @@ pub struct WindowOptions {
     pub mode: ModeOptions,
     /// Start with the ray gizmos on.
     pub show_rays: bool,
+    /// Start with the HUD drawn.
+    pub show_hud: bool,
 }
 
 /// Drive, record to a file, or replay a file.
@@ -155,6 +157,7 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         app.insert_resource(screenshot::ScreenshotRequest::new(path));
     }
     app.insert_resource(rays::ShowRays(options.show_rays));
+    app.insert_resource(hud::ShowHud(options.show_hud));
     app.insert_resource(input::PilotMapping {
         free_flight: !options.scene.uav.mode.is_tethered(),
     });
