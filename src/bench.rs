@@ -168,7 +168,8 @@ fn learn_iteration(
     activation: crate::learn::nets::Activation,
 ) -> LearnBench {
     use crate::learn::nets::{Mlp, regress};
-    use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
+    use crate::learn::policy::Batch;
+    use crate::learn::ppo_cma::{CmaConfig, CmaPolicy};
     use crate::rng::Rng;
 
     let device = crate::learn::device();
@@ -259,14 +260,15 @@ pub struct TrainBench {
 /// and the paper's other settings; the demos feed the discriminator or BC.
 pub fn bench_train(
     scene: Arc<Scene>,
-    model: crate::learn::trainer::Model,
+    model: crate::learn::config::Model,
     hidden: &[usize],
     iterations: usize,
     decision_period: Option<u32>,
     activation: crate::learn::nets::Activation,
-    expert: crate::learn::trainer::ExpertData,
+    expert: crate::learn::envs::ExpertData,
 ) -> Result<TrainBench, String> {
-    use crate::learn::trainer::{TrainConfig, Trainer};
+    use crate::learn::config::TrainConfig;
+    use crate::learn::trainer::Trainer;
     let mut config = TrainConfig::for_model(model);
     config.activation = activation;
     config.policy_hidden = hidden.to_vec();

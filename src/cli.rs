@@ -160,7 +160,7 @@ pub enum Command {
     /// checkpoints, resume and Rerun curves.
     Train {
         #[arg(long, value_enum)]
-        algo: crate::learn::trainer::Model,
+        algo: crate::learn::config::Model,
         #[arg(long, default_value = DEFAULT_SCENE)]
         scene: PathBuf,
         /// Demonstrations for bc, gail, iadrl and ppo-cma-gail (default: the scene's shipped
@@ -269,7 +269,7 @@ pub enum Command {
     /// Prints a model's default config (the paper's setup) as RON, to copy and edit.
     Config {
         #[arg(long, value_enum)]
-        algo: crate::learn::trainer::Model,
+        algo: crate::learn::config::Model,
     },
     /// Evaluates a checkpoint (or a random policy) headless: completion, steps, collisions
     /// and return, mean ± std over N episodes.
@@ -320,7 +320,7 @@ pub enum Command {
         #[arg(long, value_enum, default_value = "pendulum")]
         env: GymTask,
         #[arg(long, value_enum, default_value = "ppo-cma")]
-        algo: crate::learn::trainer::Model,
+        algo: crate::learn::config::Model,
         #[arg(long, default_value_t = 50)]
         iterations: usize,
         #[arg(long, default_value_t = 4000)]
@@ -399,7 +399,7 @@ pub enum BenchCommand {
     /// End-to-end training steps per second of a model on a scene (rollouts + updates).
     Train {
         #[arg(long, value_enum, default_value = "ppo-cma-gail")]
-        algo: crate::learn::trainer::Model,
+        algo: crate::learn::config::Model,
         #[arg(long, default_value = DEFAULT_SCENE)]
         scene: PathBuf,
         /// Hidden layers of the policy and value networks (the bar: 128 128; paper: 512 512 512).
@@ -693,7 +693,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let scene_path = resolve_scene_path(&scene);
             let scene = load_scene(&scene_path)?;
             let mut config = match &config {
-                Some(path) => crate::learn::trainer::TrainConfig::load(&resolve_scene_path(path)).map_err(|e| format!("error: {e}"))?,
+                Some(path) => crate::learn::config::TrainConfig::load(&resolve_scene_path(path)).map_err(|e| format!("error: {e}"))?,
                 None => default_config(&scene, algo)?,
             };
             if let Some(envs) = envs {
@@ -784,7 +784,7 @@ pub fn run(cli: Cli) -> ExitCode {
             Ok(())
         })(),
         Some(Command::Config { algo }) => {
-            println!("{}", crate::learn::trainer::TrainConfig::for_model(algo).to_ron());
+            println!("{}", crate::learn::config::TrainConfig::for_model(algo).to_ron());
             Ok(())
         }
         Some(Command::Eval { checkpoint, random, planner, flights, decision_period, stochastic, scene, episodes, seed, json }) => (|| {
@@ -798,7 +798,7 @@ pub fn run(cli: Cli) -> ExitCode {
                 }
                 None => (load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?, None),
             };
-            let default_period = crate::learn::trainer::TrainConfig::default().decision_period;
+            let default_period = crate::learn::config::TrainConfig::default().decision_period;
             let (driver, period) = match &policy {
                 Some(p) => (Driver::Policy { policy: p, stochastic }, p.trainer.config.decision_period),
                 None if planner => (Driver::Planner(flights), default_period),
@@ -872,10 +872,10 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Soak { scene, env_steps, envs, train_scene, train_config, train_steps, max_growth_pct, json }) => (|| {
             let scene = load_scene(&resolve_scene_path(&scene))?;
             let train_scene = load_scene(&resolve_scene_path(&train_scene))?;
-            let mut config = crate::learn::trainer::TrainConfig::load(&resolve_scene_path(&train_config))
+            let mut config = crate::learn::config::TrainConfig::load(&resolve_scene_path(&train_config))
                 .map_err(|e| format!("error: {e}"))?;
             config.total_steps = train_steps;
-            let defaults = crate::learn::trainer::TrainConfig::default();
+            let defaults = crate::learn::config::TrainConfig::default();
             let envs = envs.unwrap_or(defaults.envs).max(1);
             eprintln!("soak: {env_steps} env steps on {} ({envs} envs, period {})…", scene.name, defaults.decision_period);
             let (env_memory, env_seconds, env_episodes) =
@@ -955,7 +955,7 @@ pub fn run(cli: Cli) -> ExitCode {
             let expert = if algo.needs_demos() {
                 crate::train::load_expert(&demos, &layout).map_err(|e| format!("error: {e}"))?
             } else {
-                crate::learn::trainer::ExpertData::default()
+                crate::learn::envs::ExpertData::default()
             };
             let b = crate::bench::bench_train(scene, algo, &hidden, iterations, decision_period, activation.into(), expert).map_err(|e| format!("error: {e}"))?;
             if json {
@@ -972,7 +972,7 @@ pub fn run(cli: Cli) -> ExitCode {
         })(),
         Some(Command::Bench { what: BenchCommand::Env { scene, envs, period, seconds, json } }) => {
             load_scene(&scene).map(|scene| {
-                let defaults = crate::learn::trainer::TrainConfig::default();
+                let defaults = crate::learn::config::TrainConfig::default();
                 let envs = envs.unwrap_or(defaults.envs);
                 let period = period.unwrap_or(defaults.decision_period).max(1);
                 let b = bench_env(scene, envs.max(1), period, seconds);
@@ -996,7 +996,7 @@ pub fn run(cli: Cli) -> ExitCode {
 #[allow(clippy::too_many_arguments)]
 fn run_gym(
     env: GymTask,
-    algo: crate::learn::trainer::Model,
+    algo: crate::learn::config::Model,
     iterations: usize,
     samples: usize,
     lr: Option<f64>,
@@ -1042,7 +1042,7 @@ fn run_gym(
 /// One `agvuav gym` run's settings.
 pub(crate) struct GymRun {
     pub env: GymTask,
-    pub algo: crate::learn::trainer::Model,
+    pub algo: crate::learn::config::Model,
     pub iterations: usize,
     pub samples: usize,
     pub lr: Option<f64>,
@@ -1054,10 +1054,10 @@ pub(crate) struct GymRun {
 /// Trains PPO-CMA or PPO on a gym port; every iteration's report.
 pub(crate) fn train_gym_task(
     task: &GymRun,
-    on_iteration: impl FnMut(&crate::learn::trainer::IterationReport),
-) -> Result<Vec<crate::learn::trainer::IterationReport>, String> {
+    on_iteration: impl FnMut(&crate::learn::report::IterationReport),
+) -> Result<Vec<crate::learn::report::IterationReport>, String> {
+    use crate::learn::config::Model;
     use crate::learn::gym_train::{gym_config, train_gym};
-    use crate::learn::trainer::Model;
     if !matches!(task.algo, Model::Ppo | Model::PpoCma) {
         return Err(format!(
             "the gym tasks have no demonstrations: --algo ppo or ppo-cma, not {}",
@@ -1086,8 +1086,8 @@ pub(crate) fn train_gym_task(
 }
 
 /// `all` (the paper's five models) or a comma-separated list of model names.
-fn parse_models(text: &str) -> Result<Vec<crate::learn::trainer::Model>, String> {
-    use crate::learn::trainer::Model;
+fn parse_models(text: &str) -> Result<Vec<crate::learn::config::Model>, String> {
+    use crate::learn::config::Model;
     use clap::ValueEnum;
     if text.trim() == "all" {
         return Ok(vec![
@@ -1144,8 +1144,8 @@ fn default_demo(scene: &crate::scene::Scene) -> PathBuf {
 /// exists (what `experiment` runs), else the paper's setup for M.
 fn default_config(
     scene: &crate::scene::Scene,
-    model: crate::learn::trainer::Model,
-) -> Result<crate::learn::trainer::TrainConfig, String> {
+    model: crate::learn::config::Model,
+) -> Result<crate::learn::config::TrainConfig, String> {
     let shipped = resolve_scene_path(Path::new(&format!(
         "configs/{}/{}.ron",
         scene.name,
@@ -1157,9 +1157,9 @@ fn default_config(
             shipped.display(),
             model.name()
         );
-        crate::learn::trainer::TrainConfig::load(&shipped).map_err(|e| format!("error: {e}"))
+        crate::learn::config::TrainConfig::load(&shipped).map_err(|e| format!("error: {e}"))
     } else {
-        Ok(crate::learn::trainer::TrainConfig::for_model(model))
+        Ok(crate::learn::config::TrainConfig::for_model(model))
     }
 }
 

@@ -6,7 +6,7 @@
 use crate::demo::{DemoHeader, DemoStep, DemoWriter};
 use crate::floor_grid::FloorGrid;
 use crate::keyboard_hands::KeyboardHands;
-use crate::learn::updates::normal;
+use crate::learn::policy::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
 use crate::sim::coalition::RELEASE_ACTION;

@@ -167,7 +167,7 @@ impl TrainLog {
     /// Logs one iteration's series and its episodes.
     pub fn iteration(
         &mut self,
-        report: &crate::learn::trainer::IterationReport,
+        report: &crate::learn::report::IterationReport,
     ) -> Result<(), String> {
         self.say_if_the_stream_was_lost();
         let Some(rec) = &self.rec else {

@@ -12,10 +12,11 @@
 use crate::demo::Demo;
 use crate::expert::Expert;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
+use crate::learn::config::{Model, TrainConfig};
+use crate::learn::envs::{EnvOutcome, Envs, EpisodeEnd, ExpertData};
+use crate::learn::report::IterationReport;
 use crate::learn::store::{read_arrays, write_arrays};
-use crate::learn::trainer::{
-    EnvOutcome, Envs, EpisodeEnd, ExpertData, IterationReport, Model, TrainConfig, Trainer,
-};
+use crate::learn::trainer::Trainer;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
 use crate::shaping::PathShaping;
@@ -705,7 +706,7 @@ impl LoadedPolicy {
         let drawn: Vec<f32> = mean
             .iter()
             .zip(&var)
-            .map(|(m, v)| (m + v.sqrt() * crate::learn::updates::normal(rng)).clamp(-1.0, 1.0))
+            .map(|(m, v)| (m + v.sqrt() * crate::learn::policy::normal(rng)).clamp(-1.0, 1.0))
             .collect();
         action_from(&drawn)
     }

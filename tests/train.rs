@@ -584,7 +584,7 @@ fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             let config =
-                agvuav::learn::trainer::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                agvuav::learn::config::TrainConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
             config
                 .validate()
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -605,18 +605,16 @@ fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
 fn the_shipped_configs_parse_and_the_paper_ones_are_the_defaults() {
     for model in ["ppo", "ppo-cma", "bc", "gail", "iadrl", "ppo-cma-gail"] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/paper/{model}.ron"));
-        let shipped = agvuav::learn::trainer::TrainConfig::load(&path).unwrap();
+        let shipped = agvuav::learn::config::TrainConfig::load(&path).unwrap();
         let printed = ok(&["config", "--algo", model]);
-        let default: agvuav::learn::trainer::TrainConfig = ron::from_str(&printed).unwrap();
+        let default: agvuav::learn::config::TrainConfig = ron::from_str(&printed).unwrap();
         assert_eq!(
             shipped, default,
             "configs/paper/{model}.ron is not `agvuav config --algo {model}`"
         );
         let ci = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/ci/{model}.ron"));
         assert_eq!(
-            agvuav::learn::trainer::TrainConfig::load(&ci)
-                .unwrap()
-                .model,
+            agvuav::learn::config::TrainConfig::load(&ci).unwrap().model,
             shipped.model
         );
     }
@@ -1471,7 +1469,7 @@ fn survive_damage(
 
 #[test]
 fn every_file_the_cli_reads_survives_seeded_damage_without_a_panic() {
-    use agvuav::learn::trainer::TrainConfig;
+    use agvuav::learn::config::TrainConfig;
     use agvuav::scene::Scene;
     use agvuav::sim::env::Env;
     use agvuav::sim::obs::ObsLayout;

@@ -14,7 +14,7 @@
 pub mod figures;
 pub mod report;
 
-use crate::learn::trainer::{Model, TrainConfig};
+use crate::learn::config::{Model, TrainConfig};
 use crate::scene::Scene;
 use crate::train::{Driver, EvalReport, LoadedPolicy, TrainOptions};
 use serde::{Deserialize, Serialize};

@@ -4,7 +4,7 @@
 
 use super::figures::{Curve, Dots, Panel, across_runs, mean_std, model_color, smooth, write_png};
 use super::{GymCurve, RunRecord, RunSpec, StudyOptions, read_json};
-use crate::learn::trainer::Model;
+use crate::learn::config::Model;
 use crate::train::EvalReport;
 use plotters::style::RGBColor;
 use serde::Deserialize;

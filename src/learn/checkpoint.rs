@@ -7,7 +7,7 @@
 //! checksum; loading verifies them, so a damaged, truncated or missing file is refused
 //! with a sentence naming it instead of acting with garbage weights.
 
-use super::trainer::Model;
+use super::config::Model;
 use crate::sim::obs::ObsLayout;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -213,7 +213,8 @@ pub fn gym_layout(task: &str, names: &[(&str, f32, f32)]) -> ObsLayout {
 mod tests {
     use super::*;
     use crate::learn::nets::Mlp;
-    use crate::learn::updates::{Batch, CmaConfig, CmaPolicy};
+    use crate::learn::policy::Batch;
+    use crate::learn::ppo_cma::{CmaConfig, CmaPolicy};
     use crate::rng::Rng;
 
     fn policy(hidden: &[usize]) -> CmaPolicy {

@@ -256,7 +256,7 @@ pub fn augmented_reward(env_reward: f32, imitation: f32, strength: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learn::updates::normal;
+    use crate::learn::policy::normal;
 
     fn gaussian_pairs(center: f32, n: usize, rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
         let obs = (0..2 * n).map(|_| center + 0.5 * normal(rng)).collect();

@@ -1,9 +1,10 @@
 //! The gym ports (Pendulum, MountainCarContinuous) as [`Envs`] for the shared trainer, and
 //! the settings that prove PPO-CMA and PPO on them (the paper's §4.1 check).
 
-use super::trainer::{
-    EnvOutcome, Envs, EpisodeEnd, ExpertData, IterationReport, Model, TrainConfig, Trainer,
-};
+use super::config::{Model, TrainConfig};
+use super::envs::{EnvOutcome, Envs, EpisodeEnd, ExpertData};
+use super::report::IterationReport;
+use super::trainer::Trainer;
 use crate::gym::GymEnv;
 use crate::rng::Rng;
 

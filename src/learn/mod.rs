@@ -1,20 +1,26 @@
 //! Learners in burn 0.22 on the `flex` CPU backend, independent of the window: networks,
-//! GAE, and the policy updates of PPO and PPO-CMA(-m), proven on known-answer problems
+//! GAE, and the policy updates of PPO (`ppo`) and PPO-CMA(-m) (`ppo_cma`), proven on known-answer problems
 //! (the paper's Fig. 1 task in [`toy`]).
 
 pub mod adam;
 pub mod bc;
 pub mod checkpoint;
+pub mod config;
+pub mod envs;
 pub mod fused;
 pub mod gae;
 pub mod gail;
 pub mod gym_train;
 pub mod nets;
+pub mod norm;
+pub mod policy;
+pub mod ppo;
+pub mod ppo_cma;
+pub mod report;
 pub mod shards;
 pub mod store;
 pub mod toy;
 pub mod trainer;
-pub mod updates;
 
 use burn::prelude::Device;
 

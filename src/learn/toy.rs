@@ -5,7 +5,9 @@
 
 use super::gae::scale_by_std;
 use super::nets::Mlp;
-use super::updates::{Batch, CmaConfig, CmaPolicy, Policy, PpoConfig, PpoPolicy, normal};
+use super::policy::{Batch, Policy, normal};
+use super::ppo::{PpoConfig, PpoPolicy};
+use super::ppo_cma::{CmaConfig, CmaPolicy};
 use crate::rng::Rng;
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,393 @@
+//! What a training run is: the [`Model`] (the paper's five and PPO-CMA alone) and every
+//! hyperparameter of a run ([`TrainConfig`], loadable from RON) with its validation.
+
+use super::bc::BcConfig;
+use super::gail::GailConfig;
+use super::nets::Activation;
+use super::ppo::PpoConfig;
+use super::ppo_cma::CmaConfig;
+use crate::shaping::ShapingConfig;
+use crate::sim::starts::DemoStartsConfig;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The paper's five models, plus PPO-CMA alone (the gym check).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Model {
+    Ppo,
+    PpoCma,
+    Bc,
+    Gail,
+    Iadrl,
+    PpoCmaGail,
+}
+
+impl Model {
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Ppo => "ppo",
+            Model::PpoCma => "ppo-cma",
+            Model::Bc => "bc",
+            Model::Gail => "gail",
+            Model::Iadrl => "iadrl",
+            Model::PpoCmaGail => "ppo-cma-gail",
+        }
+    }
+
+    /// The generator is PPO-CMA (else PPO, or BC's regression).
+    pub fn uses_cma(self) -> bool {
+        matches!(self, Model::PpoCma | Model::PpoCmaGail)
+    }
+
+    /// It trains a discriminator and pays the imitation reward.
+    pub fn uses_gail(self) -> bool {
+        matches!(self, Model::Gail | Model::Iadrl | Model::PpoCmaGail)
+    }
+
+    /// It needs demonstrations.
+    pub fn needs_demos(self) -> bool {
+        self == Model::Bc || self.uses_gail()
+    }
+
+    /// Weight of the environment's reward in the training reward.
+    pub fn env_reward_weight(self) -> f32 {
+        if self == Model::Gail { 0.0 } else { 1.0 }
+    }
+}
+
+/// Every hyperparameter of a training run, loadable from RON (`configs/*.ron`); fields left
+/// out keep these defaults, the paper's sizes and the references' settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Which model this config is for (`--algo` must agree).
+    pub model: Model,
+    /// Env steps to train for, over all envs.
+    pub total_steps: u64,
+    /// Env steps per iteration, over all envs (ppocma: 4,000–8,000).
+    pub samples_per_iteration: usize,
+    /// Env instances stepped side by side.
+    pub envs: usize,
+    /// Env steps each action is held for (ML-Agents' DecisionRequester period, 5 by
+    /// default there): one sample per decision. Gym tasks use 1.
+    pub decision_period: u32,
+    /// Hidden layers of the policy's networks (paper: 3 × 512).
+    pub policy_hidden: Vec<usize>,
+    /// Hidden layers of the value network (paper: 3 × 512).
+    pub value_hidden: Vec<usize>,
+    /// Discount γ.
+    pub gamma: f32,
+    /// GAE's λ.
+    pub gae_lambda: f32,
+    /// Rewards are multiplied by this before GAE (keeps value targets near 1).
+    pub reward_scale: f32,
+    /// The policy's initial standard deviation, per action entry.
+    pub initial_std: f32,
+    /// Adam learning rate of the value network.
+    pub value_learning_rate: f64,
+    /// Value minibatch updates per iteration.
+    pub value_updates_per_iteration: usize,
+    /// Rounds the value updates are split into, each on λ-returns recomputed with the
+    /// refitted critic (PPO-CMA trains the critic before computing advantages).
+    pub value_rounds: usize,
+    /// Value minibatch size.
+    pub value_minibatch: usize,
+    /// Iterations between checkpoints (one is always written at the end).
+    pub checkpoint_every: usize,
+    /// Behaviour-cloning pretraining of the policy mean on the demos before the first
+    /// iteration, in minibatch steps (`bc.minibatch`, `bc.learning_rate`); 0 is the
+    /// paper's setup (no pretraining). Models with demos only.
+    pub bc_pretrain_updates: usize,
+    /// PPO-CMA's update (models `ppo-cma`, `ppo-cma-gail`).
+    pub cma: CmaConfig,
+    /// PPO's update (models `ppo`, `gail`, `iadrl`).
+    pub ppo: PpoConfig,
+    /// The discriminator and the imitation reward (models `gail`, `iadrl`, `ppo-cma-gail`).
+    pub gail: GailConfig,
+    /// Behaviour cloning (model `bc`).
+    pub bc: BcConfig,
+    /// Observation entries (by layout name, e.g. `"episode/progress"`) that no network
+    /// sees: they are normalised to 0 for the policy, the critic and the discriminator.
+    /// Empty by default (the paper's agent sees everything).
+    pub hidden_observations: Vec<String>,
+    /// Every network's hidden-layer nonlinearity (policy, critic, discriminator): `Tanh`
+    /// (default) or `LeakyRelu` (ppocma's, slope 0.1, faster here).
+    pub activation: Activation,
+    /// Adds, for each target, features derived from its `target/<name>/dx`, `dz` and
+    /// `collected` entries: the unit direction of its horizontal offset and the log of its
+    /// horizontal distance ([`TargetFeatures`]). Every network reads them after the
+    /// observation. Off by default (the paper's agent reads the observation as it is).
+    pub target_directions: bool,
+    /// Potential-based reward shaping on the path distance to the nearest target
+    /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
+    /// reward). Not written when off, so configs without it read and print as before.
+    #[serde(skip_serializing_if = "ShapingConfig::is_off")]
+    pub shaping: ShapingConfig,
+    /// A share of episodes starts from states of the demos ([`crate::sim::starts`]),
+    /// fading over `fade_steps`; off by default and in `configs/paper/`. Not written when
+    /// off.
+    #[serde(skip_serializing_if = "DemoStartsConfig::is_off")]
+    pub demo_starts: DemoStartsConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig::for_model(Model::PpoCmaGail)
+    }
+}
+
+impl TrainConfig {
+    /// The paper's setup for `model`.
+    pub fn for_model(model: Model) -> Self {
+        let samples = 4096;
+        let minibatch = 512;
+        TrainConfig {
+            model,
+            total_steps: 5_000_000,
+            samples_per_iteration: samples,
+            envs: 16,
+            decision_period: 5,
+            policy_hidden: vec![512, 512, 512],
+            value_hidden: vec![512, 512, 512],
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            reward_scale: 0.01,
+            initial_std: 1.0,
+            value_learning_rate: 1e-3,
+            value_updates_per_iteration: 200,
+            value_rounds: 4,
+            value_minibatch: minibatch,
+            checkpoint_every: 10,
+            bc_pretrain_updates: 0,
+            hidden_observations: Vec::new(),
+            activation: Activation::Tanh,
+            target_directions: false,
+            shaping: ShapingConfig::default(),
+            demo_starts: DemoStartsConfig::default(),
+            cma: CmaConfig::default(),
+            ppo: PpoConfig {
+                // PPO's usual 10 epochs of minibatches over the samples.
+                updates_per_iteration: 10 * samples / minibatch,
+                ..PpoConfig::default()
+            },
+            gail: GailConfig {
+                // Pure GAIL learns from the imitation reward alone, at full weight.
+                strength: if model == Model::Gail { 1.0 } else { 0.1 },
+                ..GailConfig::default()
+            },
+            bc: BcConfig::default(),
+        }
+    }
+
+    /// Reads a RON config; errors name the file and line.
+    pub fn load(path: &Path) -> Result<TrainConfig, String> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let config: TrainConfig = ron::from_str(&text)
+            .map_err(|e| format!("{}:{}: {}", path.display(), e.span.start.line, e.code))?;
+        config
+            .validate()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(config)
+    }
+
+    pub fn to_ron(&self) -> String {
+        ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())
+            .expect("a config serialises")
+    }
+
+    /// Iterations `total_steps` takes (each of `samples_per_iteration` decisions).
+    /// The widest hidden layer of the policy and value networks (which decides where the
+    /// updates run, [`crate::learn::on_learner_threads`]).
+    pub fn widest_layer(&self) -> usize {
+        self.policy_hidden
+            .iter()
+            .chain(&self.value_hidden)
+            .copied()
+            .max()
+            .unwrap_or(0)
+    }
+
+    pub fn iterations(&self) -> usize {
+        let per_iteration =
+            self.samples_per_iteration.max(1) * self.decision_period.max(1) as usize;
+        (self.total_steps as usize).div_ceil(per_iteration)
+    }
+
+    /// Sanity of the numbers, as sentences: counts at least 1 and below limits that keep
+    /// a damaged or mistyped file from asking for terabytes, rates and scales finite and
+    /// in range.
+    pub fn validate(&self) -> Result<(), String> {
+        const MANY: usize = 1 << 24;
+        let counts = [
+            ("samples_per_iteration", self.samples_per_iteration, MANY),
+            ("envs", self.envs, 4096),
+            ("decision_period", self.decision_period as usize, 10_000),
+            ("value_minibatch", self.value_minibatch, MANY),
+            ("value_rounds", self.value_rounds, 1000),
+            ("checkpoint_every", self.checkpoint_every, MANY),
+            ("cma.minibatch", self.cma.minibatch, MANY),
+            ("cma.history", self.cma.history, 1000),
+            ("ppo.minibatch", self.ppo.minibatch, MANY),
+            ("gail.minibatch", self.gail.minibatch, MANY),
+            ("bc.minibatch", self.bc.minibatch, MANY),
+        ];
+        for (name, v, most) in counts {
+            if v == 0 || v > most {
+                return Err(format!("{name} must be between 1 and {most}, not {v}"));
+            }
+        }
+        let updates = [
+            (
+                "value_updates_per_iteration",
+                self.value_updates_per_iteration,
+            ),
+            ("bc_pretrain_updates", self.bc_pretrain_updates),
+            ("cma.updates_per_iteration", self.cma.updates_per_iteration),
+            ("ppo.updates_per_iteration", self.ppo.updates_per_iteration),
+            (
+                "gail.updates_per_iteration",
+                self.gail.updates_per_iteration,
+            ),
+            ("bc.updates", self.bc.updates),
+        ];
+        for (name, v) in updates {
+            if v > 100 * MANY {
+                return Err(format!("{name} must be at most {}, not {v}", 100 * MANY));
+            }
+        }
+        for (name, layers) in [
+            ("policy_hidden", &self.policy_hidden),
+            ("value_hidden", &self.value_hidden),
+            ("gail.hidden", &self.gail.hidden),
+        ] {
+            if layers.len() > 16 || layers.iter().any(|&n| n == 0 || n > 65_536) {
+                return Err(format!(
+                    "{name} must be at most 16 layers of 1 to 65,536 units, not {layers:?}"
+                ));
+            }
+        }
+        if self.total_steps > 1 << 50 {
+            return Err(format!(
+                "total_steps must be at most 2^50, not {}",
+                self.total_steps
+            ));
+        }
+        if !(0.0..1.0).contains(&self.gamma) {
+            return Err(format!("gamma must be in [0, 1), not {}", self.gamma));
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(format!(
+                "gae_lambda must be in [0, 1], not {}",
+                self.gae_lambda
+            ));
+        }
+        let rates = [
+            ("value_learning_rate", self.value_learning_rate),
+            ("cma.learning_rate", self.cma.learning_rate),
+            ("ppo.learning_rate", self.ppo.learning_rate),
+            ("gail.learning_rate", self.gail.learning_rate),
+            ("bc.learning_rate", self.bc.learning_rate),
+        ];
+        for (name, v) in rates {
+            if !(v > 0.0 && v <= 1.0) {
+                return Err(format!("{name} must be in (0, 1], not {v}"));
+            }
+        }
+        let positive = [
+            ("reward_scale", self.reward_scale),
+            ("initial_std", self.initial_std),
+            ("cma.min_std", self.cma.min_std),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a positive number, not {v}"));
+            }
+        }
+        let not_negative = [
+            ("gail.strength", self.gail.strength),
+            ("gail.gradient_penalty", self.gail.gradient_penalty),
+            ("bc.rollout_std", self.bc.rollout_std),
+            ("bc.auxiliary_strength", self.bc.auxiliary_strength),
+            ("ppo.entropy", self.ppo.entropy),
+            ("shaping.per_m", self.shaping.per_m),
+        ];
+        if !(0.0..=1.0).contains(&self.demo_starts.share) {
+            return Err(format!(
+                "demo_starts.share is a share of episodes, in [0, 1], not {}",
+                self.demo_starts.share
+            ));
+        }
+        if !self.demo_starts.is_off() && !self.model.needs_demos() {
+            return Err(format!(
+                "demo_starts needs demos, which model {} does not read",
+                self.model.name()
+            ));
+        }
+        for (name, v) in not_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be zero or positive, not {v}"));
+            }
+        }
+        if self.shaping.is_on() && self.model.env_reward_weight() == 0.0 {
+            return Err(format!(
+                "shaping adds to the environment's reward, which model {} does not train on",
+                self.model.name()
+            ));
+        }
+        if let Some(clip) = self.ppo.clip
+            && !(clip.is_finite() && clip > 0.0)
+        {
+            return Err(format!("ppo.clip must be a positive number, not {clip}"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shaping_and_demo_starts_are_checked_and_left_out_of_a_config_without_them() {
+        let plain = TrainConfig::for_model(Model::PpoCmaGail);
+        assert!(!plain.to_ron().contains("shaping") && !plain.to_ron().contains("demo_starts"));
+        let mut on = plain.clone();
+        on.shaping.per_m = 2.0;
+        on.demo_starts = DemoStartsConfig {
+            share: 0.5,
+            fade_steps: 1000,
+        };
+        on.validate().unwrap();
+        let back: TrainConfig = ron::from_str(&on.to_ron()).unwrap();
+        assert_eq!(back, on);
+        let gail = TrainConfig {
+            shaping: on.shaping,
+            ..TrainConfig::for_model(Model::Gail)
+        };
+        assert!(gail.validate().unwrap_err().contains("shaping"));
+        let no_demos = TrainConfig {
+            demo_starts: on.demo_starts,
+            ..TrainConfig::for_model(Model::PpoCma)
+        };
+        assert!(no_demos.validate().unwrap_err().contains("demo_starts"));
+        let too_many = TrainConfig {
+            demo_starts: DemoStartsConfig {
+                share: 1.5,
+                fade_steps: 0,
+            },
+            ..plain.clone()
+        };
+        assert!(
+            too_many
+                .validate()
+                .unwrap_err()
+                .contains("demo_starts.share")
+        );
+        let negative = TrainConfig {
+            shaping: ShapingConfig { per_m: -1.0 },
+            ..plain
+        };
+        assert!(negative.validate().unwrap_err().contains("shaping.per_m"));
+    }
+}
