@@ -12,33 +12,24 @@
 //!
 //! The [`Trainer`] holds every piece of state an iteration changes (networks, optimizers,
 //! PPO-CMA's history, normalisation, RNG), saves it all and loads it back, so a resumed run
-//! continues exactly where the saved one stopped.
+//! continues exactly where the saved one stopped. One iteration, stage by stage, is
+//! [`iterate`]: collect → imitation rewards → critic → advantages → policy update → BC.
 
 use super::checkpoint::{load_trained, save_trained};
 use super::config::{Model, TrainConfig};
-use super::envs::{Envs, ExpertData};
-use super::gae::{GaeStep, gae, scale_by_std};
-use super::gail::{Discriminator, Pairs, absorbing_bonus};
-use super::nets::{Mlp, regress};
+use super::envs::ExpertData;
+use super::gail::Discriminator;
+use super::nets::Mlp;
 use super::norm::{RunningNorm, TargetFeatures};
-use super::policy::{Batch, Policy, normal};
+use super::policy::Policy;
 use super::ppo::PpoPolicy;
 use super::ppo_cma::CmaPolicy;
-use super::report::{Diagnostics, IterationReport, RolloutDiagnostics, explained_variance_of};
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// The BC auxiliary's strength factor after `env_steps`: 1 fading linearly to 0 at
-/// `over` steps (ML-Agents' linear schedule); constant 1 when `over` is 0.
-pub fn auxiliary_fade(env_steps: u64, over: u64) -> f64 {
-    if over == 0 {
-        1.0
-    } else {
-        (1.0 - env_steps as f64 / over as f64).max(0.0)
-    }
-}
+mod iterate;
 
 /// What a checkpoint's `trainer.ron` holds besides the networks.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,19 +39,6 @@ pub struct TrainerState {
     pub episodes: u64,
     pub norm: RunningNorm,
     pub rng: Rng,
-}
-
-/// One iteration's rollout as GAE reads it: sample `t·envs + e` is env `e`'s step `t`;
-/// `ends` holds (terminated, truncated, index into `final_obs`) per sample.
-#[derive(Clone, Copy)]
-struct Samples<'a> {
-    obs: &'a [f32],
-    after_last: &'a [f32],
-    final_obs: &'a [f32],
-    rewards: &'a [f32],
-    ends: &'a [(bool, bool, Option<usize>)],
-    horizon: usize,
-    envs: usize,
 }
 
 /// A model being trained: everything an iteration reads and writes.
@@ -317,304 +295,6 @@ impl Trainer {
         self.value.infer(x, x.len() / self.input_dim)
     }
 
-    /// One iteration: roll the policy out for `samples_per_iteration` steps over `envs`,
-    /// then update the discriminator, the critic and the policy.
-    pub fn iterate(&mut self, envs: &mut dyn Envs) -> IterationReport {
-        let start = std::time::Instant::now();
-        let (d, k, m_envs) = (self.obs_dim, self.act_dim, envs.len());
-        // A network input is wider than an observation by the derived features, if any.
-        let input_width = self.input_dim;
-        let config = self.config.clone();
-        let horizon = config.samples_per_iteration.div_ceil(m_envs);
-        let n = horizon * m_envs;
-        // Sample i = t·M + e is env e's step t.
-        let mut raw_obs = Vec::with_capacity(n * d);
-        let mut actions = Vec::with_capacity(n * k);
-        let mut executed = Vec::with_capacity(n * k);
-        let mut env_rewards = Vec::with_capacity(n);
-        let mut ends: Vec<(bool, bool, Option<usize>)> = Vec::with_capacity(n);
-        let mut raw_final_obs: Vec<f32> = Vec::new();
-        let mut episodes = Vec::new();
-        let mut means = Vec::with_capacity(n * k);
-        let mut vars = Vec::with_capacity(n * k);
-        for _ in 0..horizon {
-            let raw = envs.observations().to_vec();
-            let o = self.state.norm.normalize_rows(&raw);
-            let (mean, var) = self.policy.mean_var(&o, m_envs);
-            let sampled: Vec<f32> = (0..m_envs * k)
-                .map(|i| mean[i] + var[i].sqrt() * normal(&mut self.state.rng))
-                .collect();
-            let clipped: Vec<f32> = sampled.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-            let outcomes = envs.step(&clipped);
-            for row in raw.chunks(d) {
-                self.state.norm.update(row);
-            }
-            for outcome in outcomes {
-                self.state.env_steps += u64::from(outcome.steps);
-                env_rewards.push(outcome.reward);
-                match &outcome.final_obs {
-                    Some(f) => {
-                        ends.push((
-                            outcome.terminated,
-                            outcome.truncated,
-                            Some(raw_final_obs.len() / d),
-                        ));
-                        raw_final_obs.extend_from_slice(f);
-                    }
-                    None => ends.push((false, false, None)),
-                }
-                if let Some(mut end) = outcome.ended {
-                    end.at_step = self.state.env_steps;
-                    end.index = self.state.episodes;
-                    self.state.episodes += 1;
-                    episodes.push(end);
-                }
-            }
-            raw_obs.extend_from_slice(&raw);
-            actions.extend_from_slice(&sampled);
-            executed.extend_from_slice(&clipped);
-            means.extend_from_slice(&mean);
-            vars.extend_from_slice(&var);
-        }
-        // The updates see every state through the normaliser as it is now, after the
-        // rollout (ppocma scales the iteration's states once, after updating its scaler).
-        let obs = self.state.norm.normalize_rows(&raw_obs);
-        let final_obs = self.state.norm.normalize_rows(&raw_final_obs);
-        let after_last = self.state.norm.normalize_rows(envs.observations());
-        let diagnostics_rollout = RolloutDiagnostics::of(&actions, &means);
-        let rollout_seconds = start.elapsed().as_secs_f64();
-        // The updates run where networks of this size train fastest (see learn::on_learner_threads).
-        let widest = config.widest_layer();
-        let report = super::on_learner_threads(widest, || {
-            let start = std::time::Instant::now();
-
-            let mut losses: Vec<(String, f32)> = Vec::new();
-            let (mut explained_variance, mut positive_advantages) = (None, None);
-            let mut discriminator_stats = None;
-            let mut imitation_means = None;
-            // The training reward of every sample.
-            let env_weight = config.model.env_reward_weight();
-            let mut rewards: Vec<f32> = env_rewards.iter().map(|r| env_weight * r).collect();
-            // The demos through today's normaliser: the discriminator, BC and the BC
-            // auxiliary all read them, and the normaliser does not move until the next rollout.
-            let expert_obs = if config.model.needs_demos() {
-                self.state.norm.normalize_rows(&self.expert.obs)
-            } else {
-                Vec::new()
-            };
-            if let Some(disc) = self.discriminator.as_mut() {
-                let rows = self.expert.demonstrated;
-                let expert = Pairs {
-                    obs: &expert_obs[..rows * input_width],
-                    actions: &self.expert.actions[..rows * k],
-                };
-                let policy_pairs = Pairs {
-                    obs: &obs,
-                    actions: &executed,
-                };
-                // The iteration's imitation reward comes from the discriminator as it was
-                // before this iteration's update (ML-Agents evaluates the reward signals when
-                // it processes the trajectory, then updates them).
-                let imitation = disc.imitation_reward(policy_pairs);
-                let expert_reward = disc.imitation_reward(expert);
-                let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len().max(1) as f32;
-                let (policy_mean, expert_mean) = (mean(&imitation), mean(&expert_reward));
-                imitation_means = Some((policy_mean, expert_mean));
-                let stats = disc.update(expert, policy_pairs, &mut self.state.rng);
-                losses.push(("discriminator".into(), stats.loss));
-                discriminator_stats = Some(stats);
-                let strength = config.gail.strength;
-                for (i, r) in rewards.iter_mut().enumerate() {
-                    *r += strength * imitation[i];
-                    if config.gail.absorbing_terminal && ends[i].0 {
-                        *r += absorbing_bonus(expert_mean, strength, config.gamma);
-                    }
-                }
-            }
-            for r in &mut rewards {
-                *r *= config.reward_scale;
-            }
-
-            let mut policy_std = vec![0.0; k];
-            for (t, v) in vars.iter().enumerate() {
-                policy_std[t % k] += v.sqrt() / n as f32;
-            }
-            if config.model == Model::Bc {
-                let Policy::Ppo(p) = &mut self.policy else {
-                    unreachable!("BC clones into a PPO-shaped policy")
-                };
-                let pairs = self.expert.actions.len() / k;
-                let optim = self.bc_optim.as_mut().expect("BC has its optimizer");
-                let (mean, loss) = regress(
-                    p.policy.mean.clone(),
-                    optim,
-                    &expert_obs,
-                    &self.expert.actions,
-                    pairs,
-                    config.bc.minibatch,
-                    config.bc.updates,
-                    config.bc.learning_rate,
-                    &mut self.state.rng,
-                );
-                p.policy.mean = mean;
-                losses.push(("bc".into(), loss));
-            } else {
-                // PPO-CMA's order (its Algorithm 1): fit the critic on this iteration's
-                // λ-returns first, in rounds on refreshed targets, then compute the advantages
-                // with it. A stale critic biases the advantages, and PPO-CMA, which learns from
-                // the positive ones, then sees almost none.
-                let samples = Samples {
-                    obs: &obs,
-                    after_last: &after_last,
-                    final_obs: &final_obs,
-                    rewards: &rewards,
-                    ends: &ends,
-                    horizon,
-                    envs: m_envs,
-                };
-                let rounds = config.value_rounds.max(1);
-                let mut value_loss = f32::NAN;
-                for _ in 0..rounds {
-                    let (_, returns) = self.advantages(&samples);
-                    (self.value, value_loss) = regress(
-                        self.value.clone(),
-                        &mut self.value_optim,
-                        &obs,
-                        &returns,
-                        n,
-                        config.value_minibatch,
-                        config.value_updates_per_iteration / rounds,
-                        config.value_learning_rate,
-                        &mut self.state.rng,
-                    );
-                }
-                losses.push(("value".into(), value_loss));
-                let (mut advantages, returns) = self.advantages(&samples);
-                explained_variance = Some(explained_variance_of(&advantages, &returns));
-                positive_advantages =
-                    Some(advantages.iter().filter(|a| **a > 0.0).count() as f32 / n.max(1) as f32);
-                scale_by_std(&mut advantages, 1e-8);
-                let batch = Batch {
-                    obs_dim: d,
-                    act_dim: k,
-                    obs: raw_obs,
-                    actions,
-                    executed,
-                    advantages,
-                    old_mean: means,
-                    old_var: vars,
-                };
-                let norm = &self.state.norm;
-                let normalize = |rows: &[f32]| norm.normalize_rows(rows);
-                for (name, loss) in self.policy.update(&batch, &normalize, &mut self.state.rng) {
-                    losses.push((name.into(), loss));
-                }
-                if let Some(loss) = self.behavioural_cloning_auxiliary(&expert_obs) {
-                    losses.push(("bc_auxiliary".into(), loss));
-                }
-            }
-            IterationReport {
-                iteration: self.state.iteration,
-                env_steps: self.state.env_steps,
-                samples: n,
-                episodes_total: self.state.episodes,
-                mean_episode_return: if episodes.is_empty() {
-                    f32::NAN
-                } else {
-                    (episodes.iter().map(|e| e.env_return).sum::<f64>() / episodes.len() as f64)
-                        as f32
-                },
-                episodes,
-                policy_std,
-                losses,
-                discriminator: discriminator_stats,
-                imitation_reward: imitation_means,
-                diagnostics: Diagnostics {
-                    positive_advantages,
-                    clipped_actions: diagnostics_rollout.clipped_actions,
-                    saturated_means: diagnostics_rollout.saturated_means,
-                    explained_variance,
-                },
-                rollout_seconds,
-                update_seconds: start.elapsed().as_secs_f64(),
-            }
-        });
-        self.state.iteration += 1;
-        report
-    }
-
-    /// ML-Agents' `behavioral_cloning` auxiliary, for models with demos and a positive
-    /// `bc.auxiliary_strength`: the policy mean regressed on the demos at the policy's
-    /// learning rate times a strength that fades linearly over `bc.auxiliary_steps` env
-    /// steps. Returns its loss.
-    fn behavioural_cloning_auxiliary(&mut self, expert_obs: &[f32]) -> Option<f32> {
-        let bc = &self.config.bc;
-        if !self.config.model.needs_demos() || bc.auxiliary_strength <= 0.0 {
-            return None;
-        }
-        let fade = auxiliary_fade(self.state.env_steps, bc.auxiliary_steps);
-        if fade <= 0.0 {
-            return None;
-        }
-        let policy_lr = match &self.policy {
-            Policy::Cma(p) => p.config.learning_rate,
-            Policy::Ppo(p) => p.config.learning_rate,
-        };
-        let lr = policy_lr * f64::from(bc.auxiliary_strength) * fade;
-        Some(self.policy.clone_behaviour(
-            expert_obs,
-            &self.expert.actions,
-            bc.minibatch,
-            bc.updates,
-            lr,
-            &mut self.state.rng,
-        ))
-    }
-
-    /// GAE advantages and λ-returns of one iteration's samples under the current critic.
-    fn advantages(&self, samples: &Samples) -> (Vec<f32>, Vec<f32>) {
-        let Samples {
-            obs,
-            after_last,
-            final_obs,
-            rewards,
-            ends,
-            horizon,
-            envs: m_envs,
-        } = *samples;
-        let n = horizon * m_envs;
-        let v = self.values_normalized(obs);
-        let v_last = self.values_normalized(after_last);
-        let v_final = self.values_normalized(final_obs);
-        let (mut advantages, mut returns) = (vec![0.0; n], vec![0.0; n]);
-        for e in 0..m_envs {
-            let steps: Vec<GaeStep> = (0..horizon)
-                .map(|t| {
-                    let i = t * m_envs + e;
-                    let (terminated, truncated, final_index) = ends[i];
-                    let next_value = match final_index {
-                        Some(f) => v_final[f],
-                        None if t + 1 < horizon => v[i + m_envs],
-                        None => v_last[e],
-                    };
-                    GaeStep {
-                        reward: rewards[i],
-                        value: v[i],
-                        next_value,
-                        terminated,
-                        truncated,
-                    }
-                })
-                .collect();
-            let (adv, ret) = gae(&steps, self.config.gamma, self.config.gae_lambda);
-            for t in 0..horizon {
-                advantages[t * m_envs + e] = adv[t];
-                returns[t * m_envs + e] = ret[t];
-            }
-        }
-        (advantages, returns)
-    }
-
     /// Writes every network, optimizer and piece of state into `dir` (`trainer.ron` last,
     /// so a folder with it is complete).
     pub fn save(&self, dir: &Path) -> Result<(), String> {
@@ -720,15 +400,6 @@ impl Trainer {
 mod tests {
     use super::*;
     use crate::learn::bc::BcConfig;
-
-    #[test]
-    fn the_bc_auxiliary_fades_linearly_and_stops() {
-        assert_eq!(auxiliary_fade(0, 1000), 1.0);
-        assert_eq!(auxiliary_fade(250, 1000), 0.75);
-        assert_eq!(auxiliary_fade(1000, 1000), 0.0);
-        assert_eq!(auxiliary_fade(5000, 1000), 0.0);
-        assert_eq!(auxiliary_fade(5000, 0), 1.0, "0 means constant");
-    }
 
     #[test]
     fn target_directions_widen_every_network_and_survive_a_checkpoint() {
