@@ -226,8 +226,8 @@ fn gym_runs(options: &StudyOptions, stop: &AtomicBool) -> Result<(), String> {
                 continue;
             }
             eprintln!("study: gym pendulum, {} seed {seed}", algo.name());
-            let task = crate::cli::GymRun {
-                env: crate::cli::GymTask::Pendulum,
+            let task = crate::learn::gym_train::GymRun {
+                env: crate::learn::gym_train::GymTask::Pendulum,
                 algo,
                 iterations: options.gym_iterations,
                 samples: 4000,
@@ -236,7 +236,7 @@ fn gym_runs(options: &StudyOptions, stop: &AtomicBool) -> Result<(), String> {
                 decision_period: 1,
                 seed,
             };
-            let reports = crate::cli::train_gym_task(&task, |_| {})?;
+            let reports = crate::learn::gym_train::train_gym_task(&task, |_| {})?;
             let curve = GymCurve {
                 algo: algo.name().into(),
                 seed,

@@ -140,3 +140,56 @@ pub fn train_gym(
     }
     Ok(reports)
 }
+
+/// The gym ports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GymTask {
+    Pendulum,
+    MountainCar,
+}
+
+/// One `agvuav gym` run's settings.
+pub struct GymRun {
+    pub env: GymTask,
+    pub algo: crate::learn::config::Model,
+    pub iterations: usize,
+    pub samples: usize,
+    pub lr: Option<f64>,
+    pub initial_std: f32,
+    pub decision_period: u32,
+    pub seed: u64,
+}
+
+/// Trains PPO-CMA or PPO on a gym port; every iteration's report.
+pub fn train_gym_task(
+    task: &GymRun,
+    on_iteration: impl FnMut(&crate::learn::report::IterationReport),
+) -> Result<Vec<crate::learn::report::IterationReport>, String> {
+    use crate::learn::config::Model;
+    use crate::learn::gym_train::{gym_config, train_gym};
+    if !matches!(task.algo, Model::Ppo | Model::PpoCma) {
+        return Err(format!(
+            "the gym tasks have no demonstrations: --algo ppo or ppo-cma, not {}",
+            task.algo.name()
+        ));
+    }
+    let mut config = gym_config(task.algo, task.iterations, task.samples, task.initial_std);
+    config.decision_period = task.decision_period.max(1);
+    config.total_steps *= u64::from(config.decision_period);
+    if let Some(lr) = task.lr {
+        config.cma.learning_rate = lr;
+        config.ppo.learning_rate = lr;
+    }
+    if task.env == GymTask::MountainCar {
+        config.reward_scale = 1.0;
+    }
+    let tasks: Vec<Box<dyn crate::gym::GymEnv>> = (0..config.envs)
+        .map(|_| -> Box<dyn crate::gym::GymEnv> {
+            match task.env {
+                GymTask::Pendulum => Box::new(crate::gym::Pendulum::default()),
+                GymTask::MountainCar => Box::new(crate::gym::MountainCarContinuous::default()),
+            }
+        })
+        .collect();
+    train_gym(tasks, &config, task.seed, on_iteration)
+}

@@ -1,0 +1,616 @@
+//! The learning commands: `train`, `experiment`, `eval`, `export`, `config` and `gym`,
+//! with the defaults they share (the scene's config and demo).
+
+use super::window::{View, train_in_window};
+use super::{DEFAULT_SCENE, load_policy, load_scene, resolve_scene_path, shipped_demo};
+use crate::learn::gym_train::{GymRun, GymTask, train_gym_task};
+use std::path::{Path, PathBuf};
+
+/// Copies what acting needs from a checkpoint (meta, normalisation, the policy's
+/// weights) to a small folder that `eval` and `watch` read, e.g. to ship a policy.
+#[derive(clap::Args, Debug)]
+pub struct ExportArgs {
+    /// A run folder or checkpoint folder.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// The folder to write (replaced if it exists).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+impl ExportArgs {
+    pub fn run(self) -> Result<(), String> {
+        let ExportArgs { checkpoint, out } = self;
+        (|| {
+            let dir = crate::train::checkpoint_folder(&resolve_scene_path(&checkpoint));
+            let meta = crate::learn::checkpoint::CheckpointMeta::load(&dir)?;
+            let policy = crate::train::LoadedPolicy::load(&dir, &meta.layout)?;
+            let bytes = policy.export(&dir, &out)?;
+            println!(
+                "wrote {} ({} model, {:.1} MB)",
+                out.display(),
+                meta.algo.name(),
+                bytes as f64 / 1e6
+            );
+            Ok(())
+        })()
+        .map_err(|e: String| {
+            if e.starts_with("error:") {
+                e
+            } else {
+                format!("error: {e}")
+            }
+        })
+    }
+}
+
+/// Trains one of the paper's models on a scene, headless (`--no-render`), with
+/// checkpoints, resume and Rerun curves.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    #[arg(long, value_enum)]
+    pub algo: crate::learn::config::Model,
+    #[arg(long, default_value = DEFAULT_SCENE)]
+    pub scene: PathBuf,
+    /// Demonstrations for bc, gail, iadrl and ppo-cma-gail (default: the scene's shipped
+    /// keyboard demo, demos/keyboard-<scene>.ron, else its planner demo,
+    /// demos/planner-<scene>.ron). Several files (repeat
+    /// the flag, or separate with commas) are pooled; DAgger demos (`expert --dagger`)
+    /// feed behaviour cloning but not the discriminator.
+    #[arg(long, value_delimiter = ',')]
+    pub demos: Vec<PathBuf>,
+    /// A RON config (see configs/); default: configs/<scene name>/<algo>.ron where it
+    /// exists, else the paper's setup for --algo.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Parallel env instances (overrides the config).
+    #[arg(long)]
+    pub envs: Option<usize>,
+    /// Env steps to train for in all (overrides the config's total_steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Train without a window. Without it, a window shows env 0 and the progress as
+    /// the run goes (closing it stops the run with a checkpoint).
+    #[arg(long)]
+    pub no_render: bool,
+    /// Write the Rerun log to this .rrd file.
+    #[arg(long, conflicts_with = "rerun")]
+    pub rrd: Option<PathBuf>,
+    /// Stream the Rerun log live: to URL, or to a local viewer (started if none runs).
+    #[arg(long, num_args = 0..=1, value_name = "URL")]
+    pub rerun: Option<Option<String>>,
+    /// Run folder: checkpoint/ and progress.jsonl (default: runs/<algo>-<scene>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue from <out>/checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// Start from this trained policy (a checkpoint or an exported policy): its
+    /// networks and normalisation, no behaviour-cloning pretraining.
+    #[arg(long, value_name = "DIR", conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
+    /// With --init-from: this many behaviour-cloning minibatch steps on the demos
+    /// (bc.minibatch, bc.learning_rate) before the first iteration, from that policy.
+    #[arg(long, value_name = "N", default_value_t = 0, requires = "init_from")]
+    pub finetune_updates: usize,
+    /// Use only the first N env steps of the demos (in the order given).
+    #[arg(long, value_name = "N")]
+    pub demo_steps: Option<usize>,
+    /// The Rerun recording id, so the .rrd files of a run's resumed segments open as
+    /// one recording (default: a new id per invocation).
+    #[arg(long, value_name = "ID")]
+    pub recording: Option<String>,
+    /// Log one of env 0's trajectories in 3D every this many of its episodes.
+    #[arg(long, default_value_t = 5)]
+    pub trajectory_every: u64,
+    /// Print the summary as JSON at the end (and no progress line).
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub view: View,
+}
+
+impl TrainArgs {
+    pub fn run(self) -> Result<(), String> {
+        let TrainArgs {
+            algo,
+            scene,
+            demos,
+            config,
+            envs,
+            steps,
+            seed,
+            no_render,
+            rrd,
+            rerun,
+            out,
+            resume,
+            init_from,
+            finetune_updates,
+            demo_steps,
+            recording,
+            trajectory_every,
+            json,
+            view,
+        } = self;
+        {
+            let scene_path = resolve_scene_path(&scene);
+            let scene = load_scene(&scene_path)?;
+            let mut config = match &config {
+                Some(path) => crate::learn::config::TrainConfig::load(&resolve_scene_path(path))
+                    .map_err(|e| format!("error: {e}"))?,
+                None => default_config(&scene, algo)?,
+            };
+            if let Some(envs) = envs {
+                config.envs = envs;
+            }
+            if let Some(steps) = steps {
+                config.total_steps = steps;
+            }
+            let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
+            let default = default_demo(&scene);
+            if demos.is_empty() && algo.needs_demos() && default.exists() {
+                demos.push(default);
+            }
+            let options = crate::train::TrainOptions {
+                model: algo,
+                scene: scene.clone(),
+                demos,
+                config,
+                seed,
+                rrd,
+                rerun,
+                out: out.unwrap_or_else(|| {
+                    PathBuf::from(format!("runs/{}-{}", algo.name(), scene.name))
+                }),
+                resume,
+                trajectory_every,
+                progress: !json,
+                live: None,
+                demo_steps,
+                recording,
+                steps_done: None,
+                init_from: init_from.map(|d| resolve_scene_path(&d)),
+                finetune_updates,
+            };
+            let stop = crate::train::stop_on_ctrl_c();
+            let summary = if no_render {
+                rayon::scope(|_| crate::train::train(&options, stop))
+            } else {
+                train_in_window(options, &scene_path, seed, view, stop)?
+            }
+            .map_err(|e| format!("error: {e}"))?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string(&summary).expect("summary serialises")
+                );
+            } else {
+                println!(
+                    "{}: {} iterations, {} env steps, {} episodes in {:.1} s ({:.0} steps/s); checkpoint {}{}",
+                    summary.model,
+                    summary.iterations,
+                    summary.env_steps,
+                    summary.episodes,
+                    summary.seconds,
+                    summary.steps_per_s,
+                    summary.checkpoint,
+                    if summary.interrupted {
+                        " (interrupted)"
+                    } else {
+                        ""
+                    }
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+/// The paper's experiment in one command: trains every (model, seed) run with the
+/// scene's shipped configs, evaluates each on unseen seeds, and writes `report.md`
+/// and the paper's figures (PNG). Resumable: run it again to go on.
+#[derive(clap::Args, Debug)]
+pub struct ExperimentArgs {
+    #[arg(long, default_value = "scenes/small.ron")]
+    pub scene: PathBuf,
+    /// Comma-separated models, or `all` (the paper's five: ppo, bc, gail, iadrl,
+    /// ppo-cma-gail).
+    #[arg(long, default_value = "all")]
+    pub models: String,
+    /// Training seeds 0..N per model.
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Env steps per run (default: each config's total_steps).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Study folder (default: runs/study-<scene>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Runs trained side by side (each already uses every core for its envs and
+    /// updates).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Demo sizes (env steps) for the proposed model's Fig. 7 runs, comma-separated,
+    /// or `none`. Sizes at or above the demo's length are the main runs.
+    #[arg(long, default_value = "1000,5000,10000")]
+    pub demo_sizes: String,
+    /// Folder of `<model>.ron` configs (default: configs/<scene name>).
+    #[arg(long)]
+    pub configs: Option<PathBuf>,
+    /// Demo files for the models that need them (default: demos/keyboard-<scene>.ron
+    /// where shipped, else demos/planner-<scene>.ron).
+    #[arg(long, value_delimiter = ',')]
+    pub demos: Vec<PathBuf>,
+    /// Evaluation episodes per run (and for the reference rows).
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// First evaluation seed (episode i runs from derive_seed(seed, i)).
+    #[arg(long, default_value_t = 1000)]
+    pub eval_seed: u64,
+    /// Pendulum iterations per seed for Figs. 2–3 (PPO-CMA vs PPO); 0 for none.
+    #[arg(long, default_value_t = 50)]
+    pub gym_iterations: usize,
+}
+
+impl ExperimentArgs {
+    pub fn run(self) -> Result<(), String> {
+        let ExperimentArgs {
+            scene,
+            models,
+            seeds,
+            steps,
+            out,
+            jobs,
+            demo_sizes,
+            configs,
+            demos,
+            episodes,
+            eval_seed,
+            gym_iterations,
+        } = self;
+        {
+            let scene_path = resolve_scene_path(&scene);
+            let scene = load_scene(&scene_path)?;
+            let models = parse_models(&models)?;
+            let demo_sizes = parse_sizes(&demo_sizes)?;
+            let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
+            if demos.is_empty() {
+                demos.push(default_demo(&scene));
+            }
+            if seeds == 0 {
+                return Err("error: --seeds must be at least 1".to_string());
+            }
+            let options = crate::experiment::StudyOptions {
+                scene_path: scene_path.clone(),
+                configs: configs.unwrap_or_else(|| {
+                    resolve_scene_path(Path::new(&format!("configs/{}", scene.name)))
+                }),
+                out: out.unwrap_or_else(|| PathBuf::from(format!("runs/study-{}", scene.name))),
+                scene,
+                models,
+                seeds,
+                steps,
+                jobs,
+                demo_sizes,
+                demos,
+                eval_episodes: episodes,
+                eval_seed,
+                gym_iterations,
+                command_line: std::env::args().collect::<Vec<_>>().join(" "),
+            };
+            let stop = crate::train::stop_on_ctrl_c();
+            let report =
+                crate::experiment::run_study(&options, stop).map_err(|e| format!("error: {e}"))?;
+            println!("wrote {}", report.display());
+            Ok(())
+        }
+    }
+}
+
+/// Prints a model's default config (the paper's setup) as RON, to copy and edit.
+#[derive(clap::Args, Debug)]
+pub struct ConfigArgs {
+    #[arg(long, value_enum)]
+    pub algo: crate::learn::config::Model,
+}
+
+impl ConfigArgs {
+    pub fn run(self) -> Result<(), String> {
+        let ConfigArgs { algo } = self;
+        {
+            println!(
+                "{}",
+                crate::learn::config::TrainConfig::for_model(algo).to_ron()
+            );
+            Ok(())
+        }
+    }
+}
+
+/// Evaluates a checkpoint (or a random policy) headless: completion, steps, collisions
+/// and return, mean ± std over N episodes.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    /// A checkpoint folder, or a run folder holding checkpoint/.
+    #[arg(long, required_unless_present_any = ["random", "planner"])]
+    pub checkpoint: Option<PathBuf>,
+    /// Evaluate uniform random actions instead (the baseline).
+    #[arg(long, conflicts_with_all = ["checkpoint", "planner"])]
+    pub random: bool,
+    /// Evaluate the A* planner expert instead (the reference cost).
+    #[arg(long, conflicts_with = "checkpoint")]
+    pub planner: bool,
+    /// With `--planner` on a `Free`-flight scene: what it weighs a flight leg by
+    /// (`return`, the task's objective; `steps`, time; `always`, fly whenever in range).
+    #[arg(long, value_enum, default_value_t = crate::expert::FlightObjective::Return, requires = "planner")]
+    pub flights: crate::expert::FlightObjective,
+    /// Env steps each action is held for. Default: the checkpoint's period; for
+    /// `--random` and `--planner` the trained models' default (5), so the baseline
+    /// acts at the same period as the models it is compared with.
+    #[arg(long)]
+    pub decision_period: Option<u32>,
+    /// Sample actions from the policy's Gaussian (as in training) instead of its mean.
+    #[arg(long)]
+    pub stochastic: bool,
+    /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    #[arg(long, default_value_t = 10)]
+    pub episodes: usize,
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl EvalArgs {
+    pub fn run(self) -> Result<(), String> {
+        let EvalArgs {
+            checkpoint,
+            random,
+            planner,
+            flights,
+            decision_period,
+            stochastic,
+            scene,
+            episodes,
+            seed,
+            json,
+        } = self;
+        {
+            use crate::train::Driver;
+            // `--random` is the other side of `--checkpoint` (clap requires one of them).
+            let _ = random;
+            let (scene, policy) = match checkpoint {
+                Some(dir) => {
+                    let (_, scene, policy) = load_policy(&dir, scene)?;
+                    (scene, Some(policy))
+                }
+                None => (
+                    load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?,
+                    None,
+                ),
+            };
+            let default_period = crate::learn::config::TrainConfig::default().decision_period;
+            let (driver, period) = match &policy {
+                Some(p) => (
+                    Driver::Policy {
+                        policy: p,
+                        stochastic,
+                    },
+                    p.trainer.config.decision_period,
+                ),
+                None if planner => (Driver::Planner(flights), default_period),
+                None => (Driver::Random, default_period),
+            };
+            let period = decision_period.unwrap_or(period);
+            if period == 0 {
+                return Err("error: --decision-period must be at least 1".to_string());
+            }
+            let report = crate::train::evaluate(scene, driver, period, episodes, seed);
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string(&report).expect("report serialises")
+                );
+            } else {
+                println!(
+                    "{}{} (decision period {}) on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
+                    report.policy,
+                    if report.stochastic { " (sampled)" } else { "" },
+                    report.decision_period,
+                    report.scene,
+                    report.episodes,
+                    report.completion_rate,
+                    report.completion_std,
+                    100.0 * report.completed_episodes,
+                    report.mean_steps,
+                    report.std_steps,
+                    report.mean_collisions,
+                    report.std_collisions,
+                    report.mean_return,
+                    report.std_return
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Trains PPO-CMA or PPO on a gym port (the paper's §4.1 check).
+#[derive(clap::Args, Debug)]
+pub struct GymArgs {
+    #[arg(long, value_enum, default_value = "pendulum")]
+    pub env: GymTask,
+    #[arg(long, value_enum, default_value = "ppo-cma")]
+    pub algo: crate::learn::config::Model,
+    #[arg(long, default_value_t = 50)]
+    pub iterations: usize,
+    #[arg(long, default_value_t = 4000)]
+    pub samples: usize,
+    /// Policy learning rate (default: the algorithm's).
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Initial exploration std of the policy.
+    #[arg(long, default_value_t = 1.0)]
+    pub initial_std: f32,
+    /// Env steps each action is held for (frame skip; 1 = the plain task).
+    #[arg(long, default_value_t = 1)]
+    pub decision_period: u32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON object (every iteration's report) at the end.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl GymArgs {
+    pub fn run(self) -> Result<(), String> {
+        let GymArgs {
+            env,
+            algo,
+            iterations,
+            samples,
+            lr,
+            initial_std,
+            decision_period,
+            seed,
+            json,
+        } = self;
+        {
+            run_gym(
+                env,
+                algo,
+                iterations,
+                samples,
+                lr,
+                initial_std,
+                decision_period,
+                seed,
+                json,
+            )
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_gym(
+    env: GymTask,
+    algo: crate::learn::config::Model,
+    iterations: usize,
+    samples: usize,
+    lr: Option<f64>,
+    initial_std: f32,
+    decision_period: u32,
+    seed: u64,
+    json: bool,
+) -> Result<(), String> {
+    let task = GymRun {
+        env,
+        algo,
+        iterations,
+        samples,
+        lr,
+        initial_std,
+        decision_period,
+        seed,
+    };
+    let reports = rayon::scope(|_| {
+        train_gym_task(&task, |r| {
+            if !json {
+                println!(
+                    "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  losses {:?}",
+                    r.iteration,
+                    r.env_steps,
+                    r.episodes.len(),
+                    r.mean_episode_return,
+                    r.policy_std,
+                    r.losses
+                );
+            }
+        })
+    })?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(&reports).expect("reports serialise")
+        );
+    }
+    Ok(())
+}
+
+/// `all` (the paper's five models) or a comma-separated list of model names.
+fn parse_models(text: &str) -> Result<Vec<crate::learn::config::Model>, String> {
+    use crate::learn::config::Model;
+    use clap::ValueEnum;
+    if text.trim() == "all" {
+        return Ok(vec![
+            Model::Ppo,
+            Model::Bc,
+            Model::Gail,
+            Model::Iadrl,
+            Model::PpoCmaGail,
+        ]);
+    }
+    text.split(',')
+        .map(|name| {
+            Model::from_str(name.trim(), true).map_err(|_| {
+                format!("error: --models: unknown model {name:?} (ppo, ppo-cma, bc, gail, iadrl, ppo-cma-gail or all)")
+            })
+        })
+        .collect()
+}
+
+/// `none` or a comma-separated list of env step counts.
+fn parse_sizes(text: &str) -> Result<Vec<usize>, String> {
+    if matches!(text.trim(), "" | "none") {
+        return Ok(Vec::new());
+    }
+    text.split(',')
+        .map(|n| {
+            n.trim()
+                .parse::<usize>()
+                .ok()
+                .filter(|n| *n > 0)
+                .ok_or_else(|| format!("error: --demo-sizes: {n:?} is not a positive step count"))
+        })
+        .collect()
+}
+
+/// The demo `train` and `experiment` learn from by default: the 10,000-step keyboard demo
+/// of `scene` where one is shipped (`demos/keyboard-<name>.ron`, what a person records),
+/// else its planner demo.
+fn default_demo(scene: &crate::scene::Scene) -> PathBuf {
+    let keyboard = resolve_scene_path(Path::new(&format!("demos/keyboard-{}.ron", scene.name)));
+    if keyboard.exists() {
+        keyboard
+    } else {
+        shipped_demo(scene)
+    }
+}
+
+/// The config `train --algo M` uses without `--config`: `configs/<scene>/<M>.ron` where it
+/// exists (what `experiment` runs), else the paper's setup for M.
+fn default_config(
+    scene: &crate::scene::Scene,
+    model: crate::learn::config::Model,
+) -> Result<crate::learn::config::TrainConfig, String> {
+    let shipped = resolve_scene_path(Path::new(&format!(
+        "configs/{}/{}.ron",
+        scene.name,
+        model.name()
+    )));
+    if shipped.exists() {
+        eprintln!(
+            "note: using {} (the scene's config for {}; --config picks another)",
+            shipped.display(),
+            model.name()
+        );
+        crate::learn::config::TrainConfig::load(&shipped).map_err(|e| format!("error: {e}"))
+    } else {
+        Ok(crate::learn::config::TrainConfig::for_model(model))
+    }
+}
