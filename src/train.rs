@@ -10,13 +10,13 @@
 //! renamed, so an interrupted write never leaves a half checkpoint behind.
 
 use crate::demo::Demo;
-use crate::expert::Expert;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
 use crate::learn::config::{Model, TrainConfig};
 use crate::learn::envs::{EnvOutcome, Envs, EpisodeEnd, ExpertData};
 use crate::learn::report::IterationReport;
 use crate::learn::store::{read_arrays, write_arrays};
 use crate::learn::trainer::Trainer;
+use crate::planner::Planner;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
 use crate::shaping::PathShaping;
@@ -429,7 +429,7 @@ fn load_expert_steps(
         .collect();
     // A DAgger demo's states are the policy's, not the expert's: BC learns from its
     // labels, the discriminator must not take its states for demonstrations.
-    let demonstrated = if demo.header.source == crate::expert::DAGGER_SOURCE {
+    let demonstrated = if demo.header.source == crate::planner::DAGGER_SOURCE {
         0
     } else {
         actions.len() / action_len
@@ -458,7 +458,7 @@ pub fn load_demo_starts(
         let mut demo = Demo::load(path).map_err(|e| e.to_string())?;
         demo.check_layout(layout)
             .map_err(|e| format!("{}: {e}", path.display()))?;
-        if demo.header.source == crate::expert::DAGGER_SOURCE {
+        if demo.header.source == crate::planner::DAGGER_SOURCE {
             continue;
         }
         if demo.header.decisions_only || demo.header.coalitions != 1 {
@@ -1041,7 +1041,7 @@ pub enum Driver<'a> {
     Random,
     /// The A* planner expert (privileged: it reads the true target positions), weighing
     /// flight legs by this objective in a `Free` scene.
-    Planner(crate::expert::FlightObjective),
+    Planner(crate::planner::FlightObjective),
 }
 
 impl Driver<'_> {
@@ -1076,11 +1076,11 @@ pub fn evaluate(
             let mut rng = Rng::new(episode_seed ^ 0x5eed);
             let mut planners = match driver {
                 Driver::Planner(objective) => {
-                    let mut team = Expert::team(scene.clone());
+                    let mut team = Planner::team(scene.clone());
                     for expert in &mut team {
                         expert.flight_objective = objective;
                     }
-                    Expert::begin_team(&mut team, &mut env);
+                    Planner::begin_team(&mut team, &mut env);
                     Some(team)
                 }
                 _ => None,
@@ -1090,7 +1090,7 @@ pub fn evaluate(
             for step in 0.. {
                 if step % period == 0 {
                     if let Some(team) = planners.as_mut() {
-                        actions = Expert::act_team(team, &mut env);
+                        actions = Planner::act_team(team, &mut env);
                     }
                     for (c, action) in actions.iter_mut().enumerate() {
                         let obs = env.observation_of(c);

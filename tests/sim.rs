@@ -609,7 +609,7 @@ fn cli_rollout_and_bench_print_the_documented_json() {
 // ---- demonstration files and the scripted expert ----
 
 use agvuav::demo::{Demo, DemoHeader, DemoStep, DemoWriter};
-use agvuav::expert::{Expert, ExpertRun, FlightObjective, run_expert};
+use agvuav::planner::{ExpertRun, FlightObjective, Planner, run_expert};
 use agvuav::sim::episode::StepInfo;
 
 fn temp(name: &str) -> std::path::PathBuf {
@@ -908,7 +908,7 @@ fn planner_runs_without_a_collision(
 ) -> (Vec<u32>, u64, bool) {
     let s = Arc::new(s);
     let mut env = Env::new(s.clone());
-    let mut expert = Expert::new(s.clone());
+    let mut expert = Planner::new(s.clone());
     expert.flight_objective = flights;
     let (mut lengths, mut flew) = (Vec::new(), false);
     for seed in 0..seeds {
@@ -1966,7 +1966,7 @@ fn the_shaping_of_a_finished_episode_adds_up_to_its_first_potential() {
         PathShaping::new(&s, &layout, ShapingConfig { per_m: 1.0 }, gamma, 1).unwrap();
     let mut env = Env::new(s.clone());
     env.reset_in_place(31);
-    let mut expert = Expert::new(s.clone());
+    let mut expert = Planner::new(s.clone());
     expert.begin_episode(&mut env);
     let first = env.observations().to_vec();
     let phi0 = shaping.potential(0, &first);

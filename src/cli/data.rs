@@ -96,8 +96,8 @@ pub struct ExpertArgs {
     pub decisions_only: bool,
     /// On a `Free`-flight scene: what the planner weighs a flight leg by (`return`,
     /// `steps` or `always`; see docs/environment.md).
-    #[arg(long, value_enum, default_value_t = crate::expert::FlightObjective::Return)]
-    pub flights: crate::expert::FlightObjective,
+    #[arg(long, value_enum, default_value_t = crate::planner::FlightObjective::Return)]
+    pub flights: crate::planner::FlightObjective,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// The demo file to write (omit to only print the statistics).
@@ -130,7 +130,7 @@ impl ExpertArgs {
             if keyboard && decision_period != 1 {
                 return Err("error: --keyboard decides every env step, as a person at the keys does; drop --decision-period".into());
             }
-            let run = crate::expert::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only, flights, keyboard };
+            let run = crate::planner::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only, flights, keyboard };
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let policy = dagger
                 .map(|dir| crate::train::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))
@@ -139,8 +139,8 @@ impl ExpertArgs {
             if !(0.0..=1.0).contains(&beta) {
                 return Err(format!("error: --beta is a share of decisions, in [0, 1]; got {beta}"));
             }
-            let dagger = policy.as_ref().map(|policy| crate::expert::Dagger { policy, beta });
-            let stats = crate::expert::run_expert(scene, run, seed, out.as_deref(), dagger)
+            let dagger = policy.as_ref().map(|policy| crate::planner::Dagger { policy, beta });
+            let stats = crate::planner::run_expert(scene, run, seed, out.as_deref(), dagger)
                 .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
             if json {
                 println!("{}", serde_json::to_string(&stats).expect("stats serialise"));

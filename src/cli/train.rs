@@ -345,8 +345,8 @@ pub struct EvalArgs {
     pub planner: bool,
     /// With `--planner` on a `Free`-flight scene: what it weighs a flight leg by
     /// (`return`, the task's objective; `steps`, time; `always`, fly whenever in range).
-    #[arg(long, value_enum, default_value_t = crate::expert::FlightObjective::Return, requires = "planner")]
-    pub flights: crate::expert::FlightObjective,
+    #[arg(long, value_enum, default_value_t = crate::planner::FlightObjective::Return, requires = "planner")]
+    pub flights: crate::planner::FlightObjective,
     /// Env steps each action is held for. Default: the checkpoint's period; for
     /// `--random` and `--planner` the trained models' default (5), so the baseline
     /// acts at the same period as the models it is compared with.

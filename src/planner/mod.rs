@@ -2,20 +2,22 @@
 //! cheapest order, then the UAV lifts to the target and comes back down while the AGV drives
 //! on. It makes demonstrations headlessly (`agvuav expert`) and gives the reference cost a
 //! learned policy is compared with. It reads the true target positions (privileged).
+//! [`run`] drives it over episodes and writes demos (with [`dagger`] and [`team_writer`]).
 
-use crate::demo::{DemoHeader, DemoStep, DemoWriter};
+pub mod dagger;
+pub mod run;
+mod team_writer;
+
+pub use dagger::{DAGGER_SOURCE, Dagger};
+pub use run::{ExpertRun, ExpertStats, KEYBOARD_PLANNER_SOURCE, run_expert};
+
 use crate::floor_grid::FloorGrid;
-use crate::keyboard_hands::KeyboardHands;
-use crate::learn::policy::normal;
-use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
+use crate::sim::Action;
 use crate::sim::coalition::RELEASE_ACTION;
 use crate::sim::env::{CoalitionState, Env, TargetView};
-use crate::sim::{Action, NO_ACTION};
-use crate::train::LoadedPolicy;
 use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
-use std::path::Path;
 use std::sync::Arc;
 
 /// Pure-pursuit look-ahead along the path, metres.
@@ -49,7 +51,7 @@ const LAND_ALIGN_M: f32 = 0.08;
 const LAND_ALIGN_MPS: f32 = 0.1;
 
 /// The expert's controller for one coalition of one env.
-pub struct Expert {
+pub struct Planner {
     scene: Arc<Scene>,
     grid: FloorGrid,
     /// The coalition it drives.
@@ -107,10 +109,10 @@ struct Mover {
     cruise_share: f32,
 }
 
-impl Expert {
+impl Planner {
     pub fn new(scene: Arc<Scene>) -> Self {
         let grid = FloorGrid::new(&scene);
-        Expert {
+        Planner {
             scene,
             grid,
             coalition: 0,
@@ -125,12 +127,12 @@ impl Expert {
         }
     }
 
-    /// One expert per coalition of `scene`, in coalition order (see [`Expert::begin_team`]).
-    pub fn team(scene: Arc<Scene>) -> Vec<Expert> {
+    /// One expert per coalition of `scene`, in coalition order (see [`Planner::begin_team`]).
+    pub fn team(scene: Arc<Scene>) -> Vec<Planner> {
         (0..scene.coalition_count())
-            .map(|i| Expert {
+            .map(|i| Planner {
                 coalition: i,
-                ..Expert::new(scene.clone())
+                ..Planner::new(scene.clone())
             })
             .collect()
     }
@@ -141,11 +143,11 @@ impl Expert {
         self.plan_order(env);
     }
 
-    /// [`Expert::begin_episode`] for a team from [`Expert::team`]: each target is first
+    /// [`Planner::begin_episode`] for a team from [`Planner::team`]: each target is first
     /// given to the coalition with the cheapest A* path to it (ties to the lower index),
     /// then each coalition plans its own order over its share. The planner treats the
     /// other coalitions as absent: it does not steer round them.
-    pub fn begin_team(team: &mut [Expert], env: &mut Env) {
+    pub fn begin_team(team: &mut [Planner], env: &mut Env) {
         if let [alone] = team {
             alone.begin_episode(env);
             return;
@@ -174,7 +176,7 @@ impl Expert {
     }
 
     /// Every coalition's action for `env`'s current state.
-    pub fn act_team(team: &mut [Expert], env: &mut Env) -> Vec<Action> {
+    pub fn act_team(team: &mut [Planner], env: &mut Env) -> Vec<Action> {
         team.iter_mut().map(|e| e.act(env)).collect()
     }
 
@@ -580,295 +582,6 @@ fn permutations(n: usize) -> Vec<Vec<usize>> {
         }
     }
     out
-}
-
-/// What an expert run did; `expert` prints it.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct ExpertStats {
-    pub scene: String,
-    pub seed: u64,
-    pub steps: u64,
-    pub episodes: u64,
-    pub finished_episodes: u64,
-    pub completed_episodes: u64,
-    /// Episodes stopped at `max_episode_steps` (DAgger), neither finished nor completed.
-    pub cut_episodes: u64,
-    pub collisions: u64,
-    /// Mean return and length of the finished episodes: the reference cost.
-    pub mean_episode_return: f64,
-    pub mean_episode_steps: f64,
-}
-
-/// How much the expert drives and how often it decides.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ExpertRun {
-    /// Stop after this many env steps (the last episode may be cut)…
-    pub steps: u64,
-    /// …or, when set, after this many whole episodes (`steps` is then ignored).
-    pub episodes: Option<u64>,
-    /// Env steps each action is held for: the expert decides at steps `0, P, 2P, …` of an
-    /// episode, as a policy with that decision period does.
-    pub decision_period: u32,
-    /// Standard deviation of Gaussian noise added to each decision before it is executed
-    /// (DART, Laskey et al. 2017): the planner then shows how to recover from the states a
-    /// cloned policy drifts into; the demo keeps its clean choice as each step's label.
-    /// 0: no noise.
-    pub noise: f32,
-    /// Write only the decision steps and each episode's last step (a fifth of the file
-    /// at period 5; `replay` refuses such a demo).
-    pub decisions_only: bool,
-    /// Stop an episode after this many env steps (a DAgger policy that is stuck would
-    /// otherwise fill the demo with one place); `None`: the scene's limit.
-    pub max_episode_steps: Option<u32>,
-    /// In a `Free` scene: what the planner weighs a flight leg by.
-    pub flights: FlightObjective,
-    /// Drive as a person at the keyboard does ([`KeyboardHands`]): the planner is asked
-    /// every env step, each entry is snapped to −1 / 0 / +1 and held for a person's
-    /// reaction time; the demo is written as `record` writes one (source `keyboard`-style,
-    /// decision period 1, no labels). `decision_period` and `noise` must be 1 and 0.
-    pub keyboard: bool,
-}
-
-/// DAgger (Ross et al. 2011): a trained policy drives and the planner labels every
-/// decision with what it would do there, so the demo covers the states the policy
-/// actually reaches. With probability `beta` a decision is the planner's own.
-#[derive(Clone, Copy)]
-pub struct Dagger<'a> {
-    pub policy: &'a LoadedPolicy,
-    pub beta: f32,
-}
-
-/// The demo header's `source` for a keyboard-style planner demo (`expert --keyboard`).
-pub const KEYBOARD_PLANNER_SOURCE: &str = "keyboard-planner";
-
-/// The demo header's `source` for a DAgger demo: its states are the policy's, so the
-/// discriminator does not take them for the expert's.
-pub const DAGGER_SOURCE: &str = "dagger";
-
-/// Runs the expert (episodes back to back, episode `e` seeded `derive_seed(seed, e)`),
-/// writing every step to `out` when given; with `dagger`, the policy drives and the
-/// expert labels.
-pub fn run_expert(
-    scene: Arc<Scene>,
-    run: ExpertRun,
-    seed: u64,
-    out: Option<&Path>,
-    dagger: Option<Dagger>,
-) -> std::io::Result<ExpertStats> {
-    let period = run.decision_period.max(1);
-    let mut env = Env::new(scene.clone());
-    let coalitions = env.coalitions();
-    let mut team = Expert::team(scene.clone());
-    for expert in &mut team {
-        expert.flight_objective = run.flights;
-    }
-    if run.keyboard && (period != 1 || run.noise > 0.0 || dagger.is_some() || coalitions != 1) {
-        return Err(std::io::Error::other(
-            "a keyboard demo drives one coalition and decides every env step, \
-             with no noise and no DAgger policy",
-        ));
-    }
-    let mut hands = run
-        .keyboard
-        .then(|| KeyboardHands::new(scene.physics.step_hz));
-    let mut writer = match out {
-        Some(path) => {
-            let source = if dagger.is_some() {
-                DAGGER_SOURCE
-            } else if run.keyboard {
-                KEYBOARD_PLANNER_SOURCE
-            } else {
-                "planner"
-            };
-            let mut header = DemoHeader::new(&scene, seed, source);
-            header.decision_period = period;
-            header.decisions_only = run.decisions_only;
-            Some(TeamWriter::new(
-                DemoWriter::create(path, &header)?,
-                coalitions,
-            ))
-        }
-        None => None,
-    };
-    let mut stats = ExpertStats {
-        scene: scene.name.clone(),
-        seed,
-        ..Default::default()
-    };
-    let (mut returns, mut lengths) = (0.0, 0.0);
-    let mut need_reset = true;
-    let mut obs: Vec<f32> = Vec::new();
-    let action_len = scene.action_len();
-    let mut actions = vec![NO_ACTION; coalitions];
-    let mut labels = vec![NO_ACTION; coalitions];
-    let mut noise_rng = Rng::new(derive_seed(seed, 0xda27));
-    let mut beta_rng = Rng::new(derive_seed(seed, 0xda66));
-    let done = |stats: &ExpertStats| match run.episodes {
-        Some(n) => stats.finished_episodes + stats.cut_episodes >= n,
-        None => stats.steps >= run.steps,
-    };
-    let obs_len = env.layout().len();
-    while !done(&stats) {
-        if need_reset {
-            let episode_seed = derive_seed(seed, stats.episodes);
-            env.reset_in_place(episode_seed);
-            Expert::begin_team(&mut team, &mut env);
-            if let Some(h) = hands.as_mut() {
-                h.release();
-            }
-            if let Some(w) = writer.as_mut() {
-                w.begin_episode(stats.episodes, episode_seed)?;
-            }
-            stats.episodes += 1;
-            need_reset = false;
-        }
-        obs.clear();
-        obs.extend_from_slice(env.observations());
-        let step_in_episode = env.episode().step;
-        if step_in_episode.is_multiple_of(period) {
-            labels = Expert::act_team(&mut team, &mut env);
-            for (c, action) in actions.iter_mut().enumerate() {
-                let own = &obs[c * obs_len..(c + 1) * obs_len];
-                *action = match dagger {
-                    Some(d) if beta_rng.range_f32(0.0, 1.0) >= d.beta => d.policy.action(own),
-                    _ => labels[c],
-                };
-                if run.noise > 0.0 {
-                    for a in action[..action_len].iter_mut() {
-                        *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
-                    }
-                }
-            }
-            if let (Some(h), [action]) = (hands.as_mut(), &mut actions[..]) {
-                *action = h.press(action);
-            }
-        }
-        let transitions = env.step_all_in_place(&actions).to_vec();
-        let t = transitions[0];
-        let cut = !(t.terminated || t.truncated)
-            && run
-                .max_episode_steps
-                .is_some_and(|cap| env.episode().step >= cap);
-        let kept = !run.decisions_only
-            || step_in_episode.is_multiple_of(period)
-            || t.terminated
-            || t.truncated
-            || cut;
-        if let Some(w) = writer.as_mut().filter(|_| kept) {
-            for (c, t) in transitions.iter().enumerate() {
-                w.step(
-                    c,
-                    DemoStep {
-                        episode: 0,
-                        step: step_in_episode,
-                        obs: obs[c * obs_len..(c + 1) * obs_len].to_vec(),
-                        action: actions[c],
-                        reward: t.reward,
-                        terms: t.info,
-                        terminated: t.terminated,
-                        truncated: t.truncated,
-                        label: (run.noise > 0.0 || dagger.is_some()).then_some(labels[c]),
-                    },
-                )?;
-            }
-        }
-        stats.steps += 1;
-        stats.collisions += transitions
-            .iter()
-            .map(|t| u64::from(t.info.new_collisions))
-            .sum::<u64>();
-        if t.terminated || t.truncated {
-            stats.finished_episodes += 1;
-            stats.completed_episodes += u64::from(t.terminated);
-            // With several coalitions, the team's return (as `eval` reports it).
-            returns += transitions
-                .iter()
-                .map(|t| t.episode.episode_return)
-                .sum::<f64>();
-            lengths += f64::from(t.episode.step);
-            need_reset = true;
-        } else if cut {
-            stats.cut_episodes += 1;
-            need_reset = true;
-        }
-        if need_reset && let Some(w) = writer.as_mut() {
-            w.end_episode()?;
-        }
-    }
-    if let Some(w) = writer {
-        w.finish()?;
-    }
-    if stats.finished_episodes > 0 {
-        stats.mean_episode_return = returns / stats.finished_episodes as f64;
-        stats.mean_episode_steps = lengths / stats.finished_episodes as f64;
-    }
-    Ok(stats)
-}
-
-/// Writes the steps of every coalition into one demo: with one coalition each step as it
-/// comes (a killed run keeps every step written); with several, each episode's steps
-/// gathered per coalition and written at its end as episodes `e·N + c`, one after another.
-struct TeamWriter {
-    writer: DemoWriter,
-    coalitions: usize,
-    /// The run's episode under way and its seed.
-    episode: (u64, u64),
-    /// Several coalitions: each one's steps of the episode under way.
-    pending: Vec<Vec<DemoStep>>,
-}
-
-impl TeamWriter {
-    fn new(writer: DemoWriter, coalitions: usize) -> Self {
-        TeamWriter {
-            writer,
-            coalitions,
-            episode: (0, 0),
-            pending: vec![Vec::new(); coalitions],
-        }
-    }
-
-    fn begin_episode(&mut self, index: u64, seed: u64) -> std::io::Result<()> {
-        self.episode = (index, seed);
-        if self.coalitions == 1 {
-            self.writer.begin_episode(index, seed)?;
-        }
-        Ok(())
-    }
-
-    fn step(&mut self, coalition: usize, mut step: DemoStep) -> std::io::Result<()> {
-        let n = self.coalitions as u64;
-        step.episode = self.episode.0 * n + coalition as u64;
-        if self.coalitions == 1 {
-            return self.writer.step(&step);
-        }
-        self.pending[coalition].push(step);
-        Ok(())
-    }
-
-    /// Several coalitions: writes the episode's gathered steps.
-    fn end_episode(&mut self) -> std::io::Result<()> {
-        if self.coalitions == 1 {
-            return Ok(());
-        }
-        let n = self.coalitions as u64;
-        let (index, seed) = self.episode;
-        for (c, steps) in self.pending.iter_mut().enumerate() {
-            if steps.is_empty() {
-                continue;
-            }
-            self.writer.begin_episode(index * n + c as u64, seed)?;
-            for step in steps.drain(..) {
-                self.writer.step(&step)?;
-            }
-        }
-        Ok(())
-    }
-
-    /// Writes what is pending (a run that stopped inside an episode) and flushes.
-    fn finish(mut self) -> std::io::Result<()> {
-        self.end_episode()?;
-        self.writer.flush()
-    }
 }
 
 #[cfg(test)]
