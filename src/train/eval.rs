@@ -1,0 +1,250 @@
+//! `agvuav eval`: a checkpoint, the planner or random actions over N episodes on seeds of
+//! their own, headless; completion, steps, collisions and return, mean ± std.
+
+use super::policy::LoadedPolicy;
+use crate::planner::Planner;
+use crate::rng::{Rng, derive_seed};
+use crate::scene::Scene;
+use crate::sim::env::Env;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// `agvuav eval`'s answer.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct EvalReport {
+    pub policy: String,
+    /// Actions sampled from the policy rather than its mean.
+    pub stochastic: bool,
+    /// Env steps each action was held for.
+    pub decision_period: u32,
+    pub scene: String,
+    pub episodes: usize,
+    pub completion_rate: f64,
+    pub completion_std: f64,
+    /// Share of episodes that collected every target.
+    pub completed_episodes: f64,
+    pub mean_steps: f64,
+    pub std_steps: f64,
+    pub mean_collisions: f64,
+    pub std_collisions: f64,
+    pub mean_return: f64,
+    pub std_return: f64,
+    /// In a `Free` scene only: how much the UAV flew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free_flight: Option<FreeFlightFigures>,
+    /// The episodes that did not collect every target, to look at (`watch` them, or
+    /// `play --seed`): what they missed and where they ended.
+    pub unfinished: Vec<UnfinishedEpisode>,
+}
+
+/// What an evaluation on a `Free` scene adds: coalition 0's airborne and free-flying steps
+/// per episode, and the flight legs the planner flew per episode (0 for other drivers).
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct FreeFlightFigures {
+    pub mean_airborne_steps: f64,
+    /// Steps its UAV flew free of (was not carried by) its AGV, per episode.
+    pub mean_free_steps: f64,
+    pub flights_per_episode: f64,
+}
+
+/// One evaluation episode that did not collect every target.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct UnfinishedEpisode {
+    /// Its index in the evaluation and the seed it ran from.
+    pub index: usize,
+    pub seed: u64,
+    /// The targets it did not collect, by name.
+    pub missed: Vec<String>,
+    pub steps: u32,
+    pub collisions: u32,
+    /// Where the coalition was at the end: AGV (x, z) and the UAV's lift, metres.
+    pub agv_xz: [f32; 2],
+    pub uav_lift_m: f32,
+}
+
+/// One evaluation episode's figures.
+struct EpisodeFigures {
+    completion: f64,
+    steps: f64,
+    collisions: f64,
+    episode_return: f64,
+    /// Steps coalition 0's UAV was airborne, and flying free of its AGV.
+    airborne_steps: f64,
+    free_steps: f64,
+    /// Flight legs the planner flew (all coalitions).
+    flights: f64,
+    unfinished: Option<UnfinishedEpisode>,
+}
+
+/// Who drives in an evaluation.
+#[derive(Clone, Copy)]
+pub enum Driver<'a> {
+    /// A trained policy: its mean action, or `stochastic`, actions sampled from it.
+    Policy {
+        policy: &'a LoadedPolicy,
+        stochastic: bool,
+    },
+    /// Uniform random actions in [−1, 1]³, the baseline.
+    Random,
+    /// The A* planner expert (privileged: it reads the true target positions), weighing
+    /// flight legs by this objective in a `Free` scene.
+    Planner(crate::planner::FlightObjective),
+}
+
+impl Driver<'_> {
+    pub fn name(&self) -> String {
+        match self {
+            Driver::Policy { policy, .. } => policy.meta.algo.name().into(),
+            Driver::Random => "random".into(),
+            Driver::Planner(_) => "planner".into(),
+        }
+    }
+}
+
+/// Runs `episodes` episodes of `scene` (episode i from seed `derive_seed(seed, i)`) with
+/// `driver` deciding every `decision_period` env steps and the action held in between.
+pub fn evaluate(
+    scene: Arc<Scene>,
+    driver: Driver,
+    decision_period: u32,
+    episodes: usize,
+    seed: u64,
+) -> EvalReport {
+    let targets = scene.targets.len().max(1) as f64;
+    let period = decision_period.max(1);
+    let free_flight = !scene.uav.mode.is_tethered();
+    let results: Vec<EpisodeFigures> = (0..episodes)
+        .into_par_iter()
+        .map(|i| {
+            let mut env = Env::new(scene.clone());
+            let episode_seed = derive_seed(seed, i as u64);
+            env.reset_in_place(episode_seed);
+            let coalitions = env.coalitions();
+            let mut rng = Rng::new(episode_seed ^ 0x5eed);
+            let mut planners = match driver {
+                Driver::Planner(objective) => {
+                    let mut team = Planner::team(scene.clone());
+                    for expert in &mut team {
+                        expert.flight_objective = objective;
+                    }
+                    Planner::begin_team(&mut team, &mut env);
+                    Some(team)
+                }
+                _ => None,
+            };
+            let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
+            let mut actions = vec![crate::sim::NO_ACTION; coalitions];
+            for step in 0.. {
+                if step % period == 0 {
+                    if let Some(team) = planners.as_mut() {
+                        actions = Planner::act_team(team, &mut env);
+                    }
+                    for (c, action) in actions.iter_mut().enumerate() {
+                        let obs = env.observation_of(c);
+                        *action = match driver {
+                            Driver::Policy {
+                                policy,
+                                stochastic: true,
+                            } => policy.sampled_action(obs, &mut rng),
+                            Driver::Policy { policy, .. } => policy.action(obs),
+                            Driver::Random => {
+                                let mut a = crate::sim::NO_ACTION;
+                                for v in &mut a[..scene.action_len()] {
+                                    *v = rng.range_f32(-1.0, 1.0);
+                                }
+                                a
+                            }
+                            Driver::Planner(_) => *action,
+                        };
+                    }
+                }
+                let t = env.step_all_in_place(&actions)[0];
+                airborne_steps += u32::from(t.info.airborne);
+                if free_flight {
+                    free_steps += u32::from(!env.state().uav_carried);
+                }
+                if t.terminated || t.truncated {
+                    // With several coalitions the figures are the team's: targets, contacts
+                    // and returns summed over the coalitions.
+                    let team = env.episodes();
+                    let collected: u32 = team.iter().map(|e| e.targets_collected).sum();
+                    let collisions: u32 = team.iter().map(|e| e.collisions).sum();
+                    let episode_return: f64 = team.iter().map(|e| e.episode_return).sum();
+                    let steps = t.episode.step;
+                    let unfinished = (!t.terminated).then(|| {
+                        let state = env.state();
+                        UnfinishedEpisode {
+                            index: i,
+                            seed: episode_seed,
+                            missed: env
+                                .targets()
+                                .iter()
+                                .zip(&scene.targets)
+                                .filter(|(t, _)| !t.collected)
+                                .map(|(_, spec)| spec.name.clone())
+                                .collect(),
+                            steps,
+                            collisions,
+                            agv_xz: [state.agv_position.x, state.agv_position.z],
+                            uav_lift_m: state.uav_lift_m,
+                        }
+                    });
+                    let flights = planners
+                        .as_ref()
+                        .map_or(0, |team| team.iter().map(|e| e.flights).sum::<u64>());
+                    return EpisodeFigures {
+                        completion: f64::from(collected) / targets,
+                        steps: f64::from(steps),
+                        collisions: f64::from(collisions),
+                        episode_return,
+                        airborne_steps: f64::from(airborne_steps),
+                        free_steps: f64::from(free_steps),
+                        flights: flights as f64,
+                        unfinished,
+                    };
+                }
+            }
+            unreachable!("an episode ends at its step limit")
+        })
+        .collect();
+    let stats = |f: &dyn Fn(&EpisodeFigures) -> f64| {
+        let n = results.len().max(1) as f64;
+        let mean = results.iter().map(f).sum::<f64>() / n;
+        let var = results.iter().map(|r| (f(r) - mean).powi(2)).sum::<f64>() / n;
+        (mean, var.sqrt())
+    };
+    let (completion_rate, completion_std) = stats(&|r| r.completion);
+    let (mean_steps, std_steps) = stats(&|r| r.steps);
+    let (mean_collisions, std_collisions) = stats(&|r| r.collisions);
+    let (mean_return, std_return) = stats(&|r| r.episode_return);
+    let free_flight = free_flight.then(|| FreeFlightFigures {
+        mean_airborne_steps: stats(&|r| r.airborne_steps).0,
+        mean_free_steps: stats(&|r| r.free_steps).0,
+        flights_per_episode: stats(&|r| r.flights).0,
+    });
+    EvalReport {
+        policy: driver.name(),
+        stochastic: matches!(
+            driver,
+            Driver::Policy {
+                stochastic: true,
+                ..
+            }
+        ),
+        decision_period: period,
+        scene: scene.name.clone(),
+        episodes,
+        completion_rate,
+        completion_std,
+        completed_episodes: stats(&|r| if r.completion >= 1.0 { 1.0 } else { 0.0 }).0,
+        mean_steps,
+        std_steps,
+        mean_collisions,
+        std_collisions,
+        mean_return,
+        std_return,
+        free_flight,
+        unfinished: results.into_iter().filter_map(|r| r.unfinished).collect(),
+    }
+}
