@@ -191,110 +191,10 @@ fn trim_progress(path: &Path, iteration: u64) -> Result<(), String> {
 /// Runs (or resumes) a training run; returns its summary.
 pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, String> {
     let config = &options.config;
-    if config.model != options.model {
-        return Err(format!(
-            "the config is for model {}, but --algo asks for {}",
-            config.model.name(),
-            options.model.name()
-        ));
-    }
     let layout = ObsLayout::for_scene(&options.scene);
-    let expert = load_experts_limited(&options.demos, &layout, options.demo_steps)?;
-    std::fs::create_dir_all(&options.out)
-        .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
-    let env_seed = derive_seed(options.seed, 0xe4);
-    let names = layout.names();
-    let mut trainer =
-        // A resumed run loads its cloned networks from the checkpoint: no second clone.
-        Trainer::for_layout(config.clone(), &names, options.scene.action_len(), expert, options.seed, !options.resume && options.init_from.is_none())?;
-    trainer.hide_from_discriminator(&names)?;
-    if let Some(from) = options.init_from.as_ref().filter(|_| !options.resume) {
-        let dir = checkpoint_folder(from);
-        let meta = CheckpointMeta::load(&dir)?;
-        meta.check_fits(&layout, &config.policy_hidden)
-            .map_err(|e| format!("--init-from {}: {e}", dir.join("meta.ron").display()))?;
-        if meta.algo.uses_cma() != config.model.uses_cma() {
-            return Err(format!(
-                "--init-from {}: a {} policy cannot start a {} run (PPO-CMA and PPO policies differ)",
-                dir.display(),
-                meta.algo.name(),
-                config.model.name()
-            ));
-        }
-        trainer = trainer
-            .start_from_policy(&dir)
-            .map_err(|e| format!("--init-from {}: {e}", dir.display()))?;
-        if options.finetune_updates > 0 {
-            trainer.clone_demos(options.finetune_updates)?;
-        }
-    } else if options.finetune_updates > 0 && !options.resume {
-        return Err("--finetune-updates fine-tunes the policy of --init-from; give one".into());
-    }
-    let (mut trainer, mut envs) = if options.resume {
-        let (checkpoint, meta) = resumable_checkpoint(&options.out)?;
-        let meta_file = checkpoint.join("meta.ron");
-        if meta.algo != options.model {
-            return Err(format!(
-                "{}: the checkpoint is of model {}, not {}",
-                meta_file.display(),
-                meta.algo.name(),
-                options.model.name()
-            ));
-        }
-        meta.check_fits(&layout, &config.policy_hidden)
-            .map_err(|e| format!("{}: {e}", meta_file.display()))?;
-        let saved: TrainConfig = ron::from_str(&meta.config)
-            .map_err(|e| format!("{}: its config does not parse: {e}", meta_file.display()))?;
-        // Only the length of the run may change on resume.
-        let mut same = saved.clone();
-        same.total_steps = config.total_steps;
-        if &same != config {
-            return Err(format!(
-                "{}: the checkpoint was trained with another config; resume with the same one (only total_steps may change)",
-                checkpoint.display()
-            ));
-        }
-        let trainer = trainer
-            .load(&checkpoint)
-            .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-        let snapshot =
-            WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"), options.scene.action_len())?;
-        let envs = WarehouseEnvs::restore(
-            options.scene.clone(),
-            env_seed,
-            config.decision_period,
-            &snapshot,
-        )?;
-        (trainer, envs)
-    } else {
-        (
-            trainer,
-            WarehouseEnvs::new(
-                options.scene.clone(),
-                config.envs,
-                env_seed,
-                config.decision_period,
-            ),
-        )
-    };
-    envs.live = options.live.clone();
-    if !config.demo_starts.is_off() {
-        let starts = load_demo_starts(&options.demos, &layout, options.demo_steps)?;
-        envs.start_from_demos(
-            Arc::new(starts),
-            config.demo_starts,
-            trainer.state.env_steps,
-        );
-    }
-    if config.shaping.is_on() {
-        envs.shaping = Some(PathShaping::new(
-            &options.scene,
-            envs.layout(),
-            config.shaping,
-            config.gamma,
-            envs.len(),
-        )?);
-    }
+    let trainer = fresh_trainer(options, &layout)?;
+    let (mut trainer, mut envs) = resume_or_start(options, trainer, &layout)?;
+    set_up_envs(options, &layout, &mut envs, trainer.state.env_steps)?;
     if options.resume {
         trim_progress(
             &options.out.join("progress.jsonl"),
@@ -370,6 +270,137 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         checkpoint: checkpoint.display().to_string(),
         interrupted,
     })
+}
+
+/// The trainer a run starts from: fresh networks for the config (cloned from the demos
+/// where the config asks), or the policy of `--init-from`, fine-tuned on the demos.
+fn fresh_trainer(options: &TrainOptions, layout: &ObsLayout) -> Result<Trainer, String> {
+    let config = &options.config;
+    if config.model != options.model {
+        return Err(format!(
+            "the config is for model {}, but --algo asks for {}",
+            config.model.name(),
+            options.model.name()
+        ));
+    }
+    let expert = load_experts_limited(&options.demos, layout, options.demo_steps)?;
+    std::fs::create_dir_all(&options.out)
+        .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
+    let names = layout.names();
+    // A resumed run loads its cloned networks from the checkpoint: no second clone.
+    let clone_now = !options.resume && options.init_from.is_none();
+    let mut trainer = Trainer::for_layout(
+        config.clone(),
+        &names,
+        options.scene.action_len(),
+        expert,
+        options.seed,
+        clone_now,
+    )?;
+    trainer.hide_from_discriminator(&names)?;
+    if let Some(from) = options.init_from.as_ref().filter(|_| !options.resume) {
+        let dir = checkpoint_folder(from);
+        let meta = CheckpointMeta::load(&dir)?;
+        meta.check_fits(layout, &config.policy_hidden)
+            .map_err(|e| format!("--init-from {}: {e}", dir.join("meta.ron").display()))?;
+        if meta.algo.uses_cma() != config.model.uses_cma() {
+            return Err(format!(
+                "--init-from {}: a {} policy cannot start a {} run (PPO-CMA and PPO policies differ)",
+                dir.display(),
+                meta.algo.name(),
+                config.model.name()
+            ));
+        }
+        trainer = trainer
+            .start_from_policy(&dir)
+            .map_err(|e| format!("--init-from {}: {e}", dir.display()))?;
+        if options.finetune_updates > 0 {
+            trainer.clone_demos(options.finetune_updates)?;
+        }
+    } else if options.finetune_updates > 0 && !options.resume {
+        return Err("--finetune-updates fine-tunes the policy of --init-from; give one".into());
+    }
+    Ok(trainer)
+}
+
+/// With `--resume`, the trainer and the envs as the last checkpoint left them (the same
+/// config, only `total_steps` may change); else `trainer` and fresh envs.
+fn resume_or_start(
+    options: &TrainOptions,
+    trainer: Trainer,
+    layout: &ObsLayout,
+) -> Result<(Trainer, WarehouseEnvs), String> {
+    let config = &options.config;
+    let env_seed = derive_seed(options.seed, 0xe4);
+    if !options.resume {
+        let envs = WarehouseEnvs::new(
+            options.scene.clone(),
+            config.envs,
+            env_seed,
+            config.decision_period,
+        );
+        return Ok((trainer, envs));
+    }
+    let (checkpoint, meta) = resumable_checkpoint(&options.out)?;
+    let meta_file = checkpoint.join("meta.ron");
+    if meta.algo != options.model {
+        return Err(format!(
+            "{}: the checkpoint is of model {}, not {}",
+            meta_file.display(),
+            meta.algo.name(),
+            options.model.name()
+        ));
+    }
+    meta.check_fits(layout, &config.policy_hidden)
+        .map_err(|e| format!("{}: {e}", meta_file.display()))?;
+    let saved: TrainConfig = ron::from_str(&meta.config)
+        .map_err(|e| format!("{}: its config does not parse: {e}", meta_file.display()))?;
+    // Only the length of the run may change on resume.
+    let mut same = saved.clone();
+    same.total_steps = config.total_steps;
+    if &same != config {
+        return Err(format!(
+            "{}: the checkpoint was trained with another config; resume with the same one (only total_steps may change)",
+            checkpoint.display()
+        ));
+    }
+    let trainer = trainer
+        .load(&checkpoint)
+        .map_err(|e| format!("{}: {e}", checkpoint.display()))?;
+    let snapshot =
+        WarehouseEnvs::load_snapshot(&checkpoint.join("envs.bin"), options.scene.action_len())?;
+    let envs = WarehouseEnvs::restore(
+        options.scene.clone(),
+        env_seed,
+        config.decision_period,
+        &snapshot,
+    )?;
+    Ok((trainer, envs))
+}
+
+/// The envs' options: the window's live view, demo starts and shaping.
+fn set_up_envs(
+    options: &TrainOptions,
+    layout: &ObsLayout,
+    envs: &mut WarehouseEnvs,
+    env_steps: u64,
+) -> Result<(), String> {
+    let config = &options.config;
+    envs.live = options.live.clone();
+    if !config.demo_starts.is_off() {
+        let starts = load_demo_starts(&options.demos, layout, options.demo_steps)?;
+        envs.start_from_demos(Arc::new(starts), config.demo_starts, env_steps);
+    }
+    if config.shaping.is_on() {
+        envs.shaping = Some(PathShaping::new(
+            &options.scene,
+            envs.layout(),
+            config.shaping,
+            config.gamma,
+            envs.len(),
+        )?);
+    }
+    Ok(())
 }
 
 /// One JSON line per iteration (without the trajectories): what resume tests compare.
