@@ -5,7 +5,8 @@ use super::policy::LoadedPolicy;
 use crate::planner::Planner;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
-use crate::sim::env::Env;
+use crate::sim::Action;
+use crate::sim::env::{Env, Transition};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::Arc;
@@ -93,6 +94,26 @@ pub enum Driver<'a> {
 }
 
 impl Driver<'_> {
+    /// The action this driver takes on `obs` at a decision; `planned` is the planner's
+    /// (which a planner driver keeps).
+    fn decide(&self, obs: &[f32], planned: Action, action_len: usize, rng: &mut Rng) -> Action {
+        match *self {
+            Driver::Policy {
+                policy,
+                stochastic: true,
+            } => policy.sampled_action(obs, rng),
+            Driver::Policy { policy, .. } => policy.action(obs),
+            Driver::Random => {
+                let mut a = crate::sim::NO_ACTION;
+                for v in &mut a[..action_len] {
+                    *v = rng.range_f32(-1.0, 1.0);
+                }
+                a
+            }
+            Driver::Planner(_) => planned,
+        }
+    }
+
     pub fn name(&self) -> String {
         match self {
             Driver::Policy { policy, .. } => policy.meta.algo.name().into(),
@@ -111,102 +132,11 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> EvalReport {
-    let targets = scene.targets.len().max(1) as f64;
     let period = decision_period.max(1);
     let free_flight = !scene.uav.mode.is_tethered();
     let results: Vec<EpisodeFigures> = (0..episodes)
         .into_par_iter()
-        .map(|i| {
-            let mut env = Env::new(scene.clone());
-            let episode_seed = derive_seed(seed, i as u64);
-            env.reset_in_place(episode_seed);
-            let coalitions = env.coalitions();
-            let mut rng = Rng::new(episode_seed ^ 0x5eed);
-            let mut planners = match driver {
-                Driver::Planner(objective) => {
-                    let mut team = Planner::team(scene.clone());
-                    for expert in &mut team {
-                        expert.flight_objective = objective;
-                    }
-                    Planner::begin_team(&mut team, &mut env);
-                    Some(team)
-                }
-                _ => None,
-            };
-            let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
-            let mut actions = vec![crate::sim::NO_ACTION; coalitions];
-            for step in 0.. {
-                if step % period == 0 {
-                    if let Some(team) = planners.as_mut() {
-                        actions = Planner::act_team(team, &mut env);
-                    }
-                    for (c, action) in actions.iter_mut().enumerate() {
-                        let obs = env.observation_of(c);
-                        *action = match driver {
-                            Driver::Policy {
-                                policy,
-                                stochastic: true,
-                            } => policy.sampled_action(obs, &mut rng),
-                            Driver::Policy { policy, .. } => policy.action(obs),
-                            Driver::Random => {
-                                let mut a = crate::sim::NO_ACTION;
-                                for v in &mut a[..scene.action_len()] {
-                                    *v = rng.range_f32(-1.0, 1.0);
-                                }
-                                a
-                            }
-                            Driver::Planner(_) => *action,
-                        };
-                    }
-                }
-                let t = env.step_all_in_place(&actions)[0];
-                airborne_steps += u32::from(t.info.airborne);
-                if free_flight {
-                    free_steps += u32::from(!env.state().uav_carried);
-                }
-                if t.terminated || t.truncated {
-                    // With several coalitions the figures are the team's: targets, contacts
-                    // and returns summed over the coalitions.
-                    let team = env.episodes();
-                    let collected: u32 = team.iter().map(|e| e.targets_collected).sum();
-                    let collisions: u32 = team.iter().map(|e| e.collisions).sum();
-                    let episode_return: f64 = team.iter().map(|e| e.episode_return).sum();
-                    let steps = t.episode.step;
-                    let unfinished = (!t.terminated).then(|| {
-                        let state = env.state();
-                        UnfinishedEpisode {
-                            index: i,
-                            seed: episode_seed,
-                            missed: env
-                                .targets()
-                                .iter()
-                                .zip(&scene.targets)
-                                .filter(|(t, _)| !t.collected)
-                                .map(|(_, spec)| spec.name.clone())
-                                .collect(),
-                            steps,
-                            collisions,
-                            agv_xz: [state.agv_position.x, state.agv_position.z],
-                            uav_lift_m: state.uav_lift_m,
-                        }
-                    });
-                    let flights = planners
-                        .as_ref()
-                        .map_or(0, |team| team.iter().map(|e| e.flights).sum::<u64>());
-                    return EpisodeFigures {
-                        completion: f64::from(collected) / targets,
-                        steps: f64::from(steps),
-                        collisions: f64::from(collisions),
-                        episode_return,
-                        airborne_steps: f64::from(airborne_steps),
-                        free_steps: f64::from(free_steps),
-                        flights: flights as f64,
-                        unfinished,
-                    };
-                }
-            }
-            unreachable!("an episode ends at its step limit")
-        })
+        .map(|i| eval_episode(&scene, driver, period, i, derive_seed(seed, i as u64)))
         .collect();
     let stats = |f: &dyn Fn(&EpisodeFigures) -> f64| {
         let n = results.len().max(1) as f64;
@@ -246,5 +176,103 @@ pub fn evaluate(
         std_return,
         free_flight,
         unfinished: results.into_iter().filter_map(|r| r.unfinished).collect(),
+    }
+}
+
+/// Episode `index` of an evaluation, from `episode_seed`, driven to its end.
+fn eval_episode(
+    scene: &Arc<Scene>,
+    driver: Driver,
+    period: u32,
+    index: usize,
+    episode_seed: u64,
+) -> EpisodeFigures {
+    let mut env = Env::new(scene.clone());
+    env.reset_in_place(episode_seed);
+    let mut rng = Rng::new(episode_seed ^ 0x5eed);
+    let mut planners = match driver {
+        Driver::Planner(objective) => {
+            let mut team = Planner::team(scene.clone());
+            for expert in &mut team {
+                expert.flight_objective = objective;
+            }
+            Planner::begin_team(&mut team, &mut env);
+            Some(team)
+        }
+        _ => None,
+    };
+    let free_flight = !scene.uav.mode.is_tethered();
+    let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
+    let mut actions = vec![crate::sim::NO_ACTION; env.coalitions()];
+    for step in 0.. {
+        if step % period == 0 {
+            if let Some(team) = planners.as_mut() {
+                actions = Planner::act_team(team, &mut env);
+            }
+            for (c, action) in actions.iter_mut().enumerate() {
+                *action =
+                    driver.decide(env.observation_of(c), *action, scene.action_len(), &mut rng);
+            }
+        }
+        let t = env.step_all_in_place(&actions)[0];
+        airborne_steps += u32::from(t.info.airborne);
+        if free_flight {
+            free_steps += u32::from(!env.state().uav_carried);
+        }
+        if t.terminated || t.truncated {
+            let flights = planners
+                .as_ref()
+                .map_or(0, |team| team.iter().map(|e| e.flights).sum::<u64>());
+            let mut figures = ended_episode(&mut env, scene, t, index, episode_seed);
+            figures.airborne_steps = f64::from(airborne_steps);
+            figures.free_steps = f64::from(free_steps);
+            figures.flights = flights as f64;
+            return figures;
+        }
+    }
+    unreachable!("an episode ends at its step limit")
+}
+
+/// The figures of the episode `env` just ended. With several coalitions they are the
+/// team's: targets, contacts and returns summed over the coalitions.
+fn ended_episode(
+    env: &mut Env,
+    scene: &Scene,
+    last: Transition,
+    index: usize,
+    seed: u64,
+) -> EpisodeFigures {
+    let team = env.episodes();
+    let collected: u32 = team.iter().map(|e| e.targets_collected).sum();
+    let collisions: u32 = team.iter().map(|e| e.collisions).sum();
+    let episode_return: f64 = team.iter().map(|e| e.episode_return).sum();
+    let steps = last.episode.step;
+    let unfinished = (!last.terminated).then(|| {
+        let state = env.state();
+        UnfinishedEpisode {
+            index,
+            seed,
+            missed: env
+                .targets()
+                .iter()
+                .zip(&scene.targets)
+                .filter(|(t, _)| !t.collected)
+                .map(|(_, spec)| spec.name.clone())
+                .collect(),
+            steps,
+            collisions,
+            agv_xz: [state.agv_position.x, state.agv_position.z],
+            uav_lift_m: state.uav_lift_m,
+        }
+    });
+    EpisodeFigures {
+        completion: f64::from(collected) / scene.targets.len().max(1) as f64,
+        steps: f64::from(steps),
+        collisions: f64::from(collisions),
+        episode_return,
+        airborne_steps: 0.0,
+        free_steps: 0.0,
+        flights: 0.0,
+        unfinished,
     }
 }
