@@ -167,8 +167,8 @@ fn learn_iteration(
     obs_dim: usize,
     activation: crate::learn::nets::Activation,
 ) -> LearnBench {
+    use crate::learn::batch::Batch;
     use crate::learn::nets::{Mlp, regress};
-    use crate::learn::policy::Batch;
     use crate::learn::ppo_cma::{CmaConfig, CmaPolicy};
     use crate::rng::Rng;
 

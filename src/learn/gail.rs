@@ -3,9 +3,9 @@
 //! imitation reward `−log(1 − D)` (expert = 1, as the `imitation` library and ML-Agents).
 //! The augmented reward is `r_env + λ_gail · r_gail` ([`augmented_reward`]).
 
-use super::checkpoint::{load_trained, save_trained};
 use super::nets::{Mlp, tensor2, values};
 use super::shards::sharded_gradients_with;
+use super::weights::{load_trained, save_trained};
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
@@ -256,7 +256,7 @@ pub fn augmented_reward(env_reward: f32, imitation: f32, strength: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learn::policy::normal;
+    use crate::learn::batch::normal;
 
     fn gaussian_pairs(center: f32, n: usize, rng: &mut Rng) -> (Vec<f32>, Vec<f32>) {
         let obs = (0..2 * n).map(|_| center + 0.5 * normal(rng)).collect();

@@ -3,6 +3,7 @@
 //! (the paper's Fig. 1 task in [`toy`]).
 
 pub mod adam;
+pub mod batch;
 pub mod bc;
 pub mod checkpoint;
 pub mod config;
@@ -21,6 +22,7 @@ pub mod shards;
 pub mod store;
 pub mod toy;
 pub mod trainer;
+pub mod weights;
 
 use burn::prelude::Device;
 

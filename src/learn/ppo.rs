@@ -2,10 +2,10 @@
 //! deviation, and the same surrogate unclipped (plain policy gradient run for many
 //! minibatches: the drift of the paper's Fig. 1).
 
-use super::checkpoint::{load_trained, save_trained};
+use super::batch::{Batch, gaussian_log_prob};
 use super::nets::{Mlp, tensor2, values};
-use super::policy::{Batch, gaussian_log_prob};
 use super::shards::{rows_of, sharded_gradients};
+use super::weights::{load_trained, save_trained};
 use crate::rng::Rng;
 use burn::module::Param;
 use burn::optim::ModuleOptimizer;

@@ -2,10 +2,10 @@
 //! formulas as plain numbers (soft clip, mirror kernel, the mean and variance losses), and
 //! [`CmaPolicy`], the separate mean and variance networks with the variance history.
 
-use super::checkpoint::{load_trained, save_trained};
+use super::batch::Batch;
 use super::nets::{Mlp, tensor2, values};
-use super::policy::Batch;
 use super::shards::{rows_of, sharded_gradients};
+use super::weights::{load_trained, save_trained};
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
 use burn::prelude::*;

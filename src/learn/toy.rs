@@ -3,9 +3,10 @@
 //! minibatches drifts (negative-advantage actions push the mean away), PPO's clipped
 //! surrogate stalls short of the optimum as its variance shrinks, PPO-CMA gets there.
 
+use super::batch::{Batch, normal};
 use super::gae::scale_by_std;
 use super::nets::Mlp;
-use super::policy::{Batch, Policy, normal};
+use super::policy::Policy;
 use super::ppo::{PpoConfig, PpoPolicy};
 use super::ppo_cma::{CmaConfig, CmaPolicy};
 use crate::rng::Rng;

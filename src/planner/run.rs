@@ -7,7 +7,7 @@ use super::dagger::{DAGGER_SOURCE, Dagger};
 use super::team_writer::TeamWriter;
 use crate::demo::{DemoHeader, DemoStep, DemoWriter};
 use crate::keyboard_hands::KeyboardHands;
-use crate::learn::policy::normal;
+use crate::learn::batch::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
 use crate::sim::NO_ACTION;

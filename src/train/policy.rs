@@ -97,7 +97,7 @@ impl LoadedPolicy {
         let drawn: Vec<f32> = mean
             .iter()
             .zip(&var)
-            .map(|(m, v)| (m + v.sqrt() * crate::learn::policy::normal(rng)).clamp(-1.0, 1.0))
+            .map(|(m, v)| (m + v.sqrt() * crate::learn::batch::normal(rng)).clamp(-1.0, 1.0))
             .collect();
         action_from(&drawn)
     }

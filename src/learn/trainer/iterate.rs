@@ -4,12 +4,13 @@
 //! trainer's RNG in this order, so a resumed run repeats a straight one bit for bit.
 
 use super::Trainer;
+use crate::learn::batch::{Batch, normal};
 use crate::learn::config::Model;
 use crate::learn::envs::{Envs, EpisodeEnd};
 use crate::learn::gae::{GaeStep, gae, scale_by_std};
 use crate::learn::gail::{DiscriminatorStats, Pairs, absorbing_bonus};
 use crate::learn::nets::regress;
-use crate::learn::policy::{Batch, Policy, normal};
+use crate::learn::policy::Policy;
 use crate::learn::report::{
     Diagnostics, IterationReport, RolloutDiagnostics, explained_variance_of,
 };

@@ -15,7 +15,6 @@
 //! continues exactly where the saved one stopped. One iteration, stage by stage, is
 //! [`iterate`]: collect → imitation rewards → critic → advantages → policy update → BC.
 
-use super::checkpoint::{load_trained, save_trained};
 use super::config::{Model, TrainConfig};
 use super::envs::ExpertData;
 use super::gail::Discriminator;
@@ -24,6 +23,7 @@ use super::norm::{RunningNorm, TargetFeatures};
 use super::policy::Policy;
 use super::ppo::PpoPolicy;
 use super::ppo_cma::CmaPolicy;
+use super::weights::{load_trained, save_trained};
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
 use serde::{Deserialize, Serialize};
