@@ -11,6 +11,7 @@ pub mod floor_grid;
 pub mod gym;
 pub mod keyboard_hands;
 pub mod learn;
+pub mod loaded_policy;
 pub mod planner;
 pub mod rng;
 pub mod rollout;

@@ -123,17 +123,28 @@ fn connect_watched(
     Ok((rec, sink))
 }
 
+/// Where a training run's log goes and what it holds, as `train` was asked (`--rrd`,
+/// `--rerun [URL]`, `--recording`, `--trajectory-every`).
+pub struct LogRequest<'a> {
+    pub scene: &'a crate::scene::Scene,
+    pub rrd: Option<&'a Path>,
+    /// `Some(None)`: spawn a viewer; `Some(Some(url))`: stream to one.
+    pub rerun: Option<Option<&'a str>>,
+    pub recording: Option<&'a str>,
+    pub trajectory_every: u64,
+}
+
 impl TrainLog {
-    pub fn open(options: &crate::train::TrainOptions) -> Result<TrainLog, String> {
+    pub fn open(options: &LogRequest) -> Result<TrainLog, String> {
         let builder = || {
             let builder = RecordingStreamBuilder::new("agvuav-train");
-            match &options.recording {
-                Some(id) => builder.recording_id(id.clone()).recording_name(id.clone()),
+            match options.recording {
+                Some(id) => builder.recording_id(id).recording_name(id),
                 None => builder,
             }
         };
         let mut live = None;
-        let rec = match (&options.rrd, &options.rerun) {
+        let rec = match (options.rrd, options.rerun) {
             (Some(path), _) => Some(
                 builder()
                     .save(path)
@@ -141,7 +152,7 @@ impl TrainLog {
             ),
             (None, Some(Some(url))) => {
                 let (rec, sink) = connect_watched(builder(), url)?;
-                live = Some((url.clone(), sink));
+                live = Some((url.to_string(), sink));
                 Some(rec)
             }
             (None, Some(None)) => Some(builder().spawn().map_err(|e| {
@@ -150,7 +161,7 @@ impl TrainLog {
             (None, None) => None,
         };
         if let Some(rec) = &rec {
-            log_scene(rec, &options.scene).map_err(|e| e.to_string())?;
+            log_scene(rec, options.scene).map_err(|e| e.to_string())?;
             paper_blueprint()
                 .send(rec, rerun::blueprint::BlueprintActivation::default())
                 .map_err(|e| e.to_string())?;

@@ -1473,7 +1473,8 @@ fn every_file_the_cli_reads_survives_seeded_damage_without_a_panic() {
     use agvuav::scene::Scene;
     use agvuav::sim::env::Env;
     use agvuav::sim::obs::ObsLayout;
-    use agvuav::train::{LoadedPolicy, TrainOptions, load_experts};
+    use agvuav::loaded_policy::LoadedPolicy;
+    use agvuav::train::{TrainOptions, load_experts};
     use std::sync::Arc;
 
     let dir = temp("damage");

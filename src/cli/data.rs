@@ -133,7 +133,7 @@ impl ExpertArgs {
             let run = crate::planner::ExpertRun { steps, episodes, decision_period, noise, max_episode_steps, decisions_only, flights, keyboard };
             let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
             let policy = dagger
-                .map(|dir| crate::train::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))
+                .map(|dir| crate::loaded_policy::LoadedPolicy::load(&resolve_scene_path(&dir), &layout))
                 .transpose()
                 .map_err(|e| format!("error: {e}"))?;
             if !(0.0..=1.0).contains(&beta) {

@@ -121,8 +121,8 @@ pub fn load_scene(path: &Path) -> Result<Arc<Scene>, String> {
 pub(crate) fn load_policy(
     checkpoint: &Path,
     scene: Option<PathBuf>,
-) -> Result<(PathBuf, Arc<Scene>, crate::train::LoadedPolicy), String> {
-    let dir = crate::train::checkpoint_folder(&resolve_scene_path(checkpoint));
+) -> Result<(PathBuf, Arc<Scene>, crate::loaded_policy::LoadedPolicy), String> {
+    let dir = crate::loaded_policy::checkpoint_folder(&resolve_scene_path(checkpoint));
     let meta =
         crate::learn::checkpoint::CheckpointMeta::load(&dir).map_err(|e| format!("error: {e}"))?;
     let scene_path =
@@ -130,7 +130,7 @@ pub(crate) fn load_policy(
     let scene = load_scene(&scene_path)?;
     let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
     let policy =
-        crate::train::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+        crate::loaded_policy::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
     Ok((scene_path, scene, policy))
 }
 

@@ -22,9 +22,9 @@ impl ExportArgs {
     pub fn run(self) -> Result<(), String> {
         let ExportArgs { checkpoint, out } = self;
         (|| {
-            let dir = crate::train::checkpoint_folder(&resolve_scene_path(&checkpoint));
+            let dir = crate::loaded_policy::checkpoint_folder(&resolve_scene_path(&checkpoint));
             let meta = crate::learn::checkpoint::CheckpointMeta::load(&dir)?;
-            let policy = crate::train::LoadedPolicy::load(&dir, &meta.layout)?;
+            let policy = crate::loaded_policy::LoadedPolicy::load(&dir, &meta.layout)?;
             let bytes = policy.export(&dir, &out)?;
             println!(
                 "wrote {} ({} model, {:.1} MB)",

@@ -184,7 +184,7 @@ pub struct WindowArgs {
     pub view: View,
     pub record: Option<(PathBuf, u64)>,
     pub replay: Option<(crate::demo::Demo, usize, usize)>,
-    pub watch: Option<crate::train::LoadedPolicy>,
+    pub watch: Option<crate::loaded_policy::LoadedPolicy>,
     pub live: Option<(
         crate::train::SharedLiveView,
         &'static std::sync::atomic::AtomicBool,

@@ -16,7 +16,8 @@ pub mod report;
 
 use crate::learn::config::{Model, TrainConfig};
 use crate::scene::Scene;
-use crate::train::{Driver, EvalReport, LoadedPolicy, TrainOptions};
+use crate::loaded_policy::LoadedPolicy;
+use crate::train::{Driver, EvalReport, TrainOptions};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};

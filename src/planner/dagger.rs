@@ -3,7 +3,7 @@
 
 use crate::rng::Rng;
 use crate::sim::Action;
-use crate::train::LoadedPolicy;
+use crate::loaded_policy::LoadedPolicy;
 
 /// DAgger (Ross et al. 2011): a trained policy drives and the planner labels every
 /// decision with what it would do there, so the demo covers the states the policy

@@ -1,7 +1,7 @@
 //! `agvuav eval`: a checkpoint, the planner or random actions over N episodes on seeds of
 //! their own, headless; completion, steps, collisions and return, mean ± std.
 
-use super::policy::LoadedPolicy;
+use crate::loaded_policy::LoadedPolicy;
 use crate::planner::Planner;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;

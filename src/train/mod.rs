@@ -12,11 +12,9 @@
 mod demos;
 mod envs;
 mod eval;
-mod policy;
 mod run;
 
 pub use demos::{load_demo_starts, load_expert, load_experts, load_experts_limited};
 pub use envs::*;
 pub use eval::*;
-pub use policy::*;
 pub use run::*;

@@ -3,7 +3,7 @@
 
 use super::demos::{load_demo_starts, load_experts_limited};
 use super::envs::{SharedLiveView, WarehouseEnvs};
-use super::policy::checkpoint_folder;
+use crate::loaded_policy::checkpoint_folder;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
 use crate::learn::config::{Model, TrainConfig};
 use crate::learn::envs::Envs;
@@ -13,6 +13,7 @@ use crate::rng::derive_seed;
 use crate::scene::Scene;
 use crate::shaping::PathShaping;
 use crate::sim::obs::ObsLayout;
+use crate::telemetry::{LogRequest, TrainLog};
 use serde::Serialize;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -201,7 +202,13 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
             trainer.state.iteration as u64,
         )?;
     }
-    let mut log = crate::telemetry::TrainLog::open(options)?;
+    let mut log = TrainLog::open(&LogRequest {
+        scene: &options.scene,
+        rrd: options.rrd.as_deref(),
+        rerun: options.rerun.as_ref().map(|url| url.as_deref()),
+        recording: options.recording.as_deref(),
+        trajectory_every: options.trajectory_every,
+    })?;
     let mut progress_file = std::fs::OpenOptions::new()
         .create(true)
         .append(options.resume)

@@ -2,7 +2,7 @@
 //! takes over by touching a key or a stick; letting go hands control back. The HUD shows
 //! the policy's action and its value estimate.
 
-use crate::train::LoadedPolicy;
+use crate::loaded_policy::LoadedPolicy;
 use bevy::prelude::*;
 use std::sync::Mutex;
 

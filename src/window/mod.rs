@@ -58,7 +58,7 @@ pub enum ModeOptions {
         from_step: usize,
     },
     Watch {
-        policy: Box<crate::train::LoadedPolicy>,
+        policy: Box<crate::loaded_policy::LoadedPolicy>,
     },
     /// Show a run training on another thread (its env 0 and progress).
     Train {
