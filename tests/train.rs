@@ -1470,10 +1470,10 @@ fn survive_damage(
 #[test]
 fn every_file_the_cli_reads_survives_seeded_damage_without_a_panic() {
     use agvuav::learn::config::TrainConfig;
+    use agvuav::loaded_policy::LoadedPolicy;
     use agvuav::scene::Scene;
     use agvuav::sim::env::Env;
     use agvuav::sim::obs::ObsLayout;
-    use agvuav::loaded_policy::LoadedPolicy;
     use agvuav::train::{TrainOptions, load_experts};
     use std::sync::Arc;
 

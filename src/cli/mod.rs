@@ -129,8 +129,8 @@ pub(crate) fn load_policy(
         scene.unwrap_or_else(|| PathBuf::from(format!("scenes/{}.ron", meta.layout.scene)));
     let scene = load_scene(&scene_path)?;
     let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
-    let policy =
-        crate::loaded_policy::LoadedPolicy::load(&dir, &layout).map_err(|e| format!("error: {e}"))?;
+    let policy = crate::loaded_policy::LoadedPolicy::load(&dir, &layout)
+        .map_err(|e| format!("error: {e}"))?;
     Ok((scene_path, scene, policy))
 }
 

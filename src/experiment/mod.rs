@@ -15,8 +15,8 @@ pub mod figures;
 pub mod report;
 
 use crate::learn::config::{Model, TrainConfig};
-use crate::scene::Scene;
 use crate::loaded_policy::LoadedPolicy;
+use crate::scene::Scene;
 use crate::train::{Driver, EvalReport, TrainOptions};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;

@@ -1,9 +1,9 @@
 //! DAgger (Ross et al. 2011) for `agvuav expert --dagger`: a trained policy drives and the
 //! planner labels each decision, so the demo covers the states the policy reaches.
 
+use crate::loaded_policy::LoadedPolicy;
 use crate::rng::Rng;
 use crate::sim::Action;
-use crate::loaded_policy::LoadedPolicy;
 
 /// DAgger (Ross et al. 2011): a trained policy drives and the planner labels every
 /// decision with what it would do there, so the demo covers the states the policy

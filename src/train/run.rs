@@ -3,12 +3,12 @@
 
 use super::demos::{load_demo_starts, load_experts_limited};
 use super::envs::{SharedLiveView, WarehouseEnvs};
-use crate::loaded_policy::checkpoint_folder;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
 use crate::learn::config::{Model, TrainConfig};
 use crate::learn::envs::Envs;
 use crate::learn::report::IterationReport;
 use crate::learn::trainer::Trainer;
+use crate::loaded_policy::checkpoint_folder;
 use crate::rng::derive_seed;
 use crate::scene::Scene;
 use crate::shaping::PathShaping;

@@ -3,11 +3,11 @@
 
 use super::autopilot::Autopilot;
 use super::camera::CameraMode;
-use super::driver::Session;
 use super::input::PilotInput;
 use super::live::LiveTraining;
 use super::recorder::Recorder;
 use super::replay::Replayer;
+use super::session::Session;
 use crate::sim::SimScene;
 use crate::sim::coalition::{CoalitionId, Uav};
 use crate::sim::episode::{Episodes, StepInfos};

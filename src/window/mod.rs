@@ -13,6 +13,7 @@ pub mod recorder;
 pub mod render;
 pub mod replay;
 mod screenshot;
+pub mod session;
 
 use crate::demo::{Demo, DemoHeader, DemoWriter};
 use crate::scene::Scene;
@@ -22,7 +23,7 @@ use bevy::window::WindowResolution;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-pub use driver::{Mode, Session};
+pub use session::{Mode, Session};
 
 /// What the window is opened for.
 #[derive(Debug)]

@@ -3,8 +3,8 @@
 //! unplugging a gamepad pauses the recording (nothing recorded is lost); the app exits
 //! when the target is reached.
 
-use super::driver::Session;
 use super::input::PilotInput;
+use super::session::Session;
 use crate::demo::{DemoStep, DemoWriter};
 use crate::sim::episode::{EpisodeState, StepInfo};
 use bevy::prelude::*;
