@@ -3,9 +3,9 @@
 
 use agvuav::rng::Rng;
 use agvuav::rollout::{Policy, rollout};
+use agvuav::scene::geometry::{box_distance_sq, rack_box};
 use agvuav::scene::{Placement, Scene, UavMode};
 use agvuav::sim::env::Env;
-use agvuav::sim::geometry::{box_distance_sq, rack_box};
 use agvuav::sim::obs::{OBS_LAYOUT_VERSION, OBS_LAYOUT_VERSION_FREE, ObsLayout};
 use agvuav::sim::vec_env::VecEnv;
 use agvuav::sim::{Action, NO_ACTION, tethered};
@@ -270,7 +270,7 @@ fn spawns_are_seeded_and_clear_of_racks() {
         "another seed, another start"
     );
     for seed in 0..200 {
-        let layout = agvuav::sim::spawn::sample_layout(&s, &mut Rng::new(seed)).unwrap();
+        let layout = agvuav::scene::spawn::sample_layout(&s, &mut Rng::new(seed)).unwrap();
         let agv_half = s.agv.half_extents_m;
         let agv_center = [layout.agvs_xz[0][0], agv_half[1], layout.agvs_xz[0][1]];
         for (rc, rh) in s.racks.iter().map(rack_box) {

@@ -346,8 +346,8 @@ fn a_free_uav_is_drawn_where_it_flies_away_from_its_agv() {
 fn recording_app(scene_file: &str, name: &str) -> (App, PathBuf) {
     use agvuav::demo::{DemoHeader, DemoWriter};
     use agvuav::sim::SimPlugin;
-    use agvuav::window::session::{Mode, Session};
     use agvuav::window::recorder::Recorder;
+    use agvuav::window::session::{Mode, Session};
     use bevy::time::TimeUpdateStrategy;
     use std::sync::Arc;
     use std::time::Duration;
@@ -416,8 +416,8 @@ fn recording_a_free_flight_keeps_the_uavs_keys_and_its_flight() {
 #[test]
 fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
     use agvuav::demo::Demo;
-    use agvuav::window::session::Session;
     use agvuav::window::recorder::Recorder;
+    use agvuav::window::session::Session;
 
     let (mut app, out) = recording_app("scenes/small.ron", "unplug");
     let pad = connect_pad(&mut app);

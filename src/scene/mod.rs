@@ -5,6 +5,9 @@
 //! Coordinates are Bevy's: X and Z span the floor (origin at its centre), Y is up. The
 //! paper's action `(a_x, a_y, a_z)` maps to Bevy's `(X, Z, Y)`.
 
+pub mod action;
+pub mod geometry;
+pub mod spawn;
 mod validate;
 
 use serde::{Deserialize, Serialize};
@@ -248,18 +251,18 @@ impl Scene {
     }
 
     /// Entries of the action: 3 when the UAV is tethered (AGV X, AGV Z, UAV up), 5 when it
-    /// flies free (then UAV X, UAV Z), see [`crate::sim::ACTION_NAMES`].
+    /// flies free (then UAV X, UAV Z), see [`action::ACTION_NAMES`].
     pub fn action_len(&self) -> usize {
         if self.uav.mode.is_tethered() {
             3
         } else {
-            crate::sim::ACTION_MAX
+            action::ACTION_MAX
         }
     }
 
     /// The names of this scene's action entries, in order.
     pub fn action_names(&self) -> &'static [&'static str] {
-        &crate::sim::ACTION_NAMES[..self.action_len()]
+        &action::ACTION_NAMES[..self.action_len()]
     }
 
     /// Seconds per environment step.

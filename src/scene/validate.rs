@@ -1,9 +1,9 @@
 //! Consistency checks on a parsed scene: sizes, reachability, placements. Each problem is
 //! reported with the line of the offending field, found by walking the source text.
 
+use super::geometry::{footprint_hits_rack, sphere_hits_rack};
+use super::spawn::sample_layout;
 use super::{Placement, Scene};
-use crate::sim::geometry::{footprint_hits_rack, sphere_hits_rack};
-use crate::sim::spawn::sample_layout;
 
 /// The most coalitions a scene may hold.
 pub const MAX_COALITIONS: u32 = 16;

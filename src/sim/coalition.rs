@@ -6,8 +6,7 @@
 //! entities carry its [`CoalitionId`] and follow its own entry of [`Control`].
 
 use super::arena::{RayTag, Solid};
-use super::episode::EpisodeLayout;
-use super::{Control, SimScene, SimSet, SimStep};
+use super::{Control, EpisodeLayout, SimScene, SimSet, SimStep};
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
 

@@ -6,10 +6,10 @@
 
 use super::coalition::{Coalitions, Uav};
 use super::contacts::Contacts;
-use super::spawn::{Layout, sample_layout};
 use super::targets::Pickups;
-use super::{SimCommand, SimScene, SimSet, SimStep};
+use super::{EpisodeLayout, SimCommand, SimScene, SimSet, SimStep};
 use crate::rng::Rng;
+use crate::scene::spawn::{Layout, sample_layout};
 use bevy::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -29,10 +29,6 @@ pub(super) fn plugin(app: &mut App) {
         ),
     );
 }
-
-/// Where the bodies start this episode.
-#[derive(Resource, Clone, Debug)]
-pub struct EpisodeLayout(pub Layout);
 
 /// The running episode of every coalition, in index order.
 #[derive(Resource, Clone, Debug, PartialEq, Deref)]

@@ -7,13 +7,15 @@ pub mod coalition;
 pub mod contacts;
 pub mod env;
 pub mod episode;
-pub mod geometry;
 pub mod obs;
 pub mod sensors;
-pub mod spawn;
 pub mod starts;
 pub mod targets;
 pub mod vec_env;
+
+pub use crate::scene::action::{
+    ACTION_MAX, ACTION_NAMES, Action, NO_ACTION, action_from, tethered,
+};
 
 use crate::scene::Scene;
 use bevy::ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
@@ -92,36 +94,6 @@ impl Control {
         }
         self.actions[i] = action;
     }
-}
-
-/// Entries of the widest action (a `Free` scene's); a scene uses the first
-/// [`crate::scene::Scene::action_len`] of them.
-pub const ACTION_MAX: usize = 5;
-/// One coalition's action. A tethered scene's has zeros in its last two entries.
-pub type Action = [f32; ACTION_MAX];
-/// The action that does nothing.
-pub const NO_ACTION: Action = [0.0; ACTION_MAX];
-/// Names of the action entries, in order (the paper's axes: x, y over the floor, z up).
-pub const ACTION_NAMES: [&str; ACTION_MAX] = [
-    "agv_accel_x",
-    "agv_accel_y",
-    "uav_accel_z",
-    "uav_accel_x",
-    "uav_accel_y",
-];
-
-/// A tethered scene's three entries as an [`Action`].
-pub fn tethered(a: [f32; 3]) -> Action {
-    [a[0], a[1], a[2], 0.0, 0.0]
-}
-
-/// The first `values.len()` (at most [`ACTION_MAX`]) entries of an action, the rest 0.
-pub fn action_from(values: &[f32]) -> Action {
-    let mut action = NO_ACTION;
-    for (slot, v) in action.iter_mut().zip(values) {
-        *slot = *v;
-    }
-    action
 }
 
 /// The simulation, for a given scene.
@@ -211,3 +183,7 @@ fn sensing(skip: Res<SkipSensing>) -> bool {
 fn stepping(command: Res<SimCommand>) -> bool {
     matches!(*command, SimCommand::Step)
 }
+
+/// Where the bodies start this episode (drawn by [`crate::scene::spawn`] at each reset).
+#[derive(Resource, Clone, Debug)]
+pub struct EpisodeLayout(pub crate::scene::spawn::Layout);

@@ -5,9 +5,8 @@
 
 use super::arena::RayTag;
 use super::coalition::{Agv, Coalitions, Uav, uav_center};
-use super::episode::EpisodeLayout;
-use super::geometry::box_distance_sq;
-use super::{SimScene, SimSet, SimStep};
+use super::{EpisodeLayout, SimScene, SimSet, SimStep};
+use crate::scene::geometry::box_distance_sq;
 use bevy::prelude::*;
 use bevy_rapier3d::prelude::*;
 

@@ -3,8 +3,8 @@
 //! target stands where the AGV can drive below it. Pure functions, no Bevy.
 
 use super::geometry::{footprint_hits_rack, sphere_hits_rack};
+use super::{Placement, Scene};
 use crate::rng::Rng;
-use crate::scene::{Placement, Scene};
 use std::fmt;
 
 /// Floor positions (X, Z) of every coalition's AGV and of each target, in order.

@@ -1,7 +1,7 @@
 //! Axis-aligned geometry shared by validation, spawning and pick-up: footprints against
 //! racks, spheres against boxes. Pure functions, no Bevy.
 
-use crate::scene::Rack;
+use super::Rack;
 
 /// Whether a footprint centred at `xz` with half sizes `half_xz`, grown by `clearance`,
 /// overlaps the rack's footprint.
