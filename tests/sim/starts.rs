@@ -1,0 +1,118 @@
+use super::*;
+
+/// A keyboard demo of the small scene, its episodes as demo starts take them.
+fn keyboard_episodes(steps: u64) -> (Demo, Vec<(u64, Vec<Action>)>) {
+    let path = temp(&format!("keyboard-starts-{steps}.ron"));
+    run_expert(
+        Arc::new(scene("small.ron")),
+        keyboard_run(steps),
+        9,
+        Some(&path),
+        None,
+    )
+    .unwrap();
+    let demo = Demo::load(&path).unwrap();
+    let episodes = demo
+        .episodes
+        .iter()
+        .map(|&(index, seed)| {
+            let actions = demo
+                .steps
+                .iter()
+                .filter(|s| s.episode == index)
+                .map(|s| s.action);
+            (seed, actions.collect())
+        })
+        .collect();
+    (demo, episodes)
+}
+
+#[test]
+fn an_episode_started_from_a_demo_state_is_that_state_and_survives_a_snapshot() {
+    use agvuav::sim::starts::DemoStarts;
+    let (demo, episodes) = keyboard_episodes(1500);
+    let starts = Arc::new(DemoStarts::new(episodes).unwrap());
+    let s = Arc::new(scene("small.ron"));
+    let mut vec_env = VecEnv::new(s.clone(), 6, 4);
+    vec_env.set_demo_starts(Some(starts.clone()), 1.0);
+    let obs = vec_env.reset().to_vec();
+    let len = vec_env.obs_len();
+    // Every env starts at some recorded state of the demo (its obs, to the file's 4 decimals).
+    for i in 0..6 {
+        let own = &obs[i * len..(i + 1) * len];
+        let matched = demo
+            .steps
+            .iter()
+            .any(|step| step.obs.iter().zip(own).all(|(a, b)| (a - b).abs() < 1e-3));
+        assert!(matched, "env {i} does not start in a demo state");
+    }
+    // Step on, snapshot mid-episode, restore: the same observations, and the same future.
+    let actions = vec![[0.4, -0.3, 0.2, 0.0, 0.0]; 6];
+    for _ in 0..40 {
+        vec_env.step_repeated(&actions, 5);
+    }
+    let snapshot = vec_env.snapshot();
+    assert_eq!(snapshot.demo_seeds.len(), 6);
+    let mut restored = VecEnv::restore(s, 4, &snapshot).unwrap();
+    restored.set_demo_starts(Some(starts), 1.0);
+    assert_eq!(restored.observations(), vec_env.observations());
+    for _ in 0..200 {
+        let a: Vec<f32> = vec_env
+            .step_repeated(&actions, 5)
+            .iter()
+            .map(|t| t.0.reward)
+            .collect();
+        let b: Vec<f32> = restored
+            .step_repeated(&actions, 5)
+            .iter()
+            .map(|t| t.0.reward)
+            .collect();
+        assert_eq!(a, b);
+        assert_eq!(restored.observations(), vec_env.observations());
+    }
+}
+
+#[test]
+fn the_shaping_of_a_finished_episode_adds_up_to_its_first_potential() {
+    use agvuav::shaping::{PathShaping, ShapingConfig};
+    let s = Arc::new(scene("small.ron"));
+    let layout = ObsLayout::for_scene(&s);
+    let gamma = 0.99f32;
+    let mut shaping =
+        PathShaping::new(&s, &layout, ShapingConfig { per_m: 1.0 }, gamma, 1).unwrap();
+    let mut env = Env::new(s.clone());
+    env.reset_in_place(31);
+    let mut expert = Planner::new(s.clone());
+    expert.begin_episode(&mut env);
+    let first = env.observations().to_vec();
+    let phi0 = shaping.potential(0, &first);
+    // The planner's path is at least the straight line, and its potential falls as it goes.
+    let (mut discounted, mut discount, mut decisions) = (0.0f64, 1.0f64, 0);
+    let mut closer = 0;
+    loop {
+        let before = env.observations().to_vec();
+        let action = expert.act(&mut env);
+        env.step_held_all(&[action], 5);
+        let t = env.transitions()[0];
+        let after = (!t.terminated).then(|| env.observations().to_vec());
+        let f = shaping.reward(0, &before, after.as_deref());
+        closer += usize::from(f > 0.0);
+        discounted += discount * f64::from(f);
+        discount *= f64::from(gamma);
+        decisions += 1;
+        if t.terminated || t.truncated {
+            assert!(t.terminated, "the planner finishes the layout");
+            break;
+        }
+    }
+    // Σ γ^t F_t telescopes to γ^T Φ(s_T) − Φ(s_0) = −Φ(s_0): the shaping pays back exactly
+    // the potential it started from, whatever the path.
+    assert!(
+        (discounted + f64::from(phi0)).abs() < 1e-2,
+        "{discounted} vs {phi0}"
+    );
+    assert!(
+        closer * 2 > decisions,
+        "{closer} of {decisions} decisions gained"
+    );
+}
