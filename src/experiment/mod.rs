@@ -13,6 +13,7 @@
 
 pub mod figures;
 pub mod report;
+pub mod study_figures;
 
 use crate::learn::config::{Model, TrainConfig};
 use crate::loaded_policy::LoadedPolicy;
