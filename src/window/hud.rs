@@ -10,7 +10,7 @@ use super::replay::Replayer;
 use super::session::Session;
 use crate::sim::SimScene;
 use crate::sim::coalition::{CoalitionId, Uav};
-use crate::sim::episode::{Episodes, StepInfos};
+use crate::sim::episode::{Episodes, StepInfo, StepInfos};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPrimaryContextPass, egui};
 
@@ -74,126 +74,185 @@ fn draw_hud(
 ) -> Result {
     let ctx = contexts.ctx_mut()?;
     let first_uav = uavs.iter().find(|(_, id)| id.0 == 0).map(|(u, _)| *u);
-    let (episode, info) = (episodes[0], infos[0]);
-    let team_collected: u32 = episodes.iter().map(|e| e.targets_collected).sum();
     egui::Window::new("agvuav")
         .default_pos([8.0, 8.0])
         .resizable(false)
         .show(ctx, |ui| {
-            let paused = if session.paused { " (paused)" } else { "" };
-            ui.label(format!(
-                "mode: {}{paused}   camera: {}",
-                session.mode.label(),
-                camera.label()
-            ));
-            if let Some(notice) = &session.notice {
-                ui.colored_label(egui::Color32::YELLOW, notice);
-            }
-            if let Some(r) = &recorder {
-                ui.label(format!("recorded {} / {}", r.recorded(), r.target_steps));
-                ui.add(egui::ProgressBar::new(
-                    r.recorded() as f32 / r.target_steps.max(1) as f32,
-                ));
-                ui.label(format!("to {}", r.path().display()));
-            }
-            if let Some(r) = &replay {
-                ui.label(format!(
-                    "replay step {} / {}   speed ×{}",
-                    r.cursor,
-                    r.demo.steps.len(),
-                    r.speed
-                ));
-                ui.label(format!(
-                    "largest difference from the recording {:.1e}",
-                    r.max_divergence
-                ));
-            }
-            if let Some(l) = &live {
-                ui.label(
-                    "training: the window shows env 0; closing it stops the run with a checkpoint",
-                );
-                ui.label(&l.progress);
-                if let Some(done) = &l.finished {
-                    ui.colored_label(egui::Color32::YELLOW, done);
-                }
-            }
-            if let Some(a) = &autopilot {
-                ui.label(format!("policy {}", a.label));
-                if a.pilot_in_control {
-                    ui.colored_label(
-                        egui::Color32::YELLOW,
-                        "you have control: let go to hand back",
-                    );
-                } else {
-                    ui.label("the policy drives: press a key or move a stick to take over");
-                }
-                ui.label(format!(
-                    "policy action {}   value {:+.1}",
-                    action_text(&a.action, &scene),
-                    a.value
-                ));
-            }
-            ui.label(format!(
-                "episode {}   step {} / {}",
-                session.episodes, episode.step, scene.episode.max_steps
-            ));
-            ui.label(format!("return {:.2}", episode.episode_return));
-            if let (Some(range), Some(uav)) = (scene.uav.mode.range_m(), first_uav) {
-                ui.label(if uav.carried {
-                    format!("UAV on the AGV (lift {:.2} m)", uav.lift_m)
-                } else {
-                    format!(
-                        "UAV flying {:.1} of {range:.0} m out, lift {:.2} m: the AGV waits",
-                        uav.offset_m.length(),
-                        uav.lift_m
-                    )
-                });
-            }
-            ui.label(format!(
-                "collisions {}   targets left {} / {}",
-                episode.collisions,
-                (scene.targets.len() as u32).saturating_sub(team_collected),
-                scene.targets.len()
-            ));
-            if episodes.len() > 1 {
-                coalition_table(ui, &episodes, &infos);
-            }
-            egui::CollapsingHeader::new("last step")
-                .default_open(true)
-                .show(ui, |ui| {
-                    egui::Grid::new("terms").show(ui, |ui| {
-                        for (name, value) in [
-                            ("AGV step", info.agv_step),
-                            ("UAV airborne", info.uav_airborne),
-                            ("collision", info.collision),
-                            ("target", info.target),
-                            ("all targets", info.all_targets),
-                            ("reward", info.reward),
-                        ] {
-                            ui.label(name);
-                            ui.label(format!("{value:+.2}"));
-                            ui.end_row();
-                        }
-                    });
-                    ui.label(format!(
-                        "action {}  ({:?})",
-                        action_text(&session.last_action, &scene),
-                        pilot.source
-                    ));
-                });
-            egui::CollapsingHeader::new("controls")
-                .default_open(false)
-                .show(ui, |ui| {
-                    egui::Grid::new("controls").show(ui, |ui| {
-                        for (key, what) in CONTROLS {
-                            ui.label(*key);
-                            ui.label(*what);
-                            ui.end_row();
-                        }
-                    });
-                });
+            let mode = ModeViews {
+                recorder: recorder.as_deref(),
+                replay: replay.as_deref(),
+                live: live.as_deref(),
+                autopilot: autopilot.as_deref(),
+            };
+            mode_section(ui, &scene, &session, &camera, &mode);
+            episode_section(ui, &scene, &session, &episodes, &infos, first_uav);
+            last_step_section(ui, &scene, &session, &infos[0], &pilot);
+            controls_section(ui);
         });
     Ok(())
+}
+
+/// The resources of the window's mode, those it has.
+struct ModeViews<'a> {
+    recorder: Option<&'a Recorder>,
+    replay: Option<&'a Replayer>,
+    live: Option<&'a LiveTraining>,
+    autopilot: Option<&'a Autopilot>,
+}
+
+/// The mode, the camera, a notice, and what the mode shows (recording, replay, training
+/// beside the window, the policy driving).
+fn mode_section(
+    ui: &mut egui::Ui,
+    scene: &SimScene,
+    session: &Session,
+    camera: &CameraMode,
+    mode: &ModeViews,
+) {
+    let ModeViews {
+        recorder,
+        replay,
+        live,
+        autopilot,
+    } = mode;
+    let paused = if session.paused { " (paused)" } else { "" };
+    ui.label(format!(
+        "mode: {}{paused}   camera: {}",
+        session.mode.label(),
+        camera.label()
+    ));
+    if let Some(notice) = &session.notice {
+        ui.colored_label(egui::Color32::YELLOW, notice);
+    }
+    if let Some(r) = &recorder {
+        ui.label(format!("recorded {} / {}", r.recorded(), r.target_steps));
+        ui.add(egui::ProgressBar::new(
+            r.recorded() as f32 / r.target_steps.max(1) as f32,
+        ));
+        ui.label(format!("to {}", r.path().display()));
+    }
+    if let Some(r) = &replay {
+        ui.label(format!(
+            "replay step {} / {}   speed ×{}",
+            r.cursor,
+            r.demo.steps.len(),
+            r.speed
+        ));
+        ui.label(format!(
+            "largest difference from the recording {:.1e}",
+            r.max_divergence
+        ));
+    }
+    if let Some(l) = &live {
+        ui.label("training: the window shows env 0; closing it stops the run with a checkpoint");
+        ui.label(&l.progress);
+        if let Some(done) = &l.finished {
+            ui.colored_label(egui::Color32::YELLOW, done);
+        }
+    }
+    if let Some(a) = &autopilot {
+        ui.label(format!("policy {}", a.label));
+        if a.pilot_in_control {
+            ui.colored_label(
+                egui::Color32::YELLOW,
+                "you have control: let go to hand back",
+            );
+        } else {
+            ui.label("the policy drives: press a key or move a stick to take over");
+        }
+        ui.label(format!(
+            "policy action {}   value {:+.1}",
+            action_text(&a.action, &scene),
+            a.value
+        ));
+    }
+}
+
+/// Coalition 0's episode: step, return, the UAV, collisions and targets; a table per
+/// coalition in scenes with several.
+fn episode_section(
+    ui: &mut egui::Ui,
+    scene: &SimScene,
+    session: &Session,
+    episodes: &Episodes,
+    infos: &StepInfos,
+    first_uav: Option<Uav>,
+) {
+    let episode = episodes[0];
+    let team_collected: u32 = episodes.iter().map(|e| e.targets_collected).sum();
+    ui.label(format!(
+        "episode {}   step {} / {}",
+        session.episodes, episode.step, scene.episode.max_steps
+    ));
+    ui.label(format!("return {:.2}", episode.episode_return));
+    if let (Some(range), Some(uav)) = (scene.uav.mode.range_m(), first_uav) {
+        ui.label(if uav.carried {
+            format!("UAV on the AGV (lift {:.2} m)", uav.lift_m)
+        } else {
+            format!(
+                "UAV flying {:.1} of {range:.0} m out, lift {:.2} m: the AGV waits",
+                uav.offset_m.length(),
+                uav.lift_m
+            )
+        });
+    }
+    ui.label(format!(
+        "collisions {}   targets left {} / {}",
+        episode.collisions,
+        (scene.targets.len() as u32).saturating_sub(team_collected),
+        scene.targets.len()
+    ));
+    if episodes.len() > 1 {
+        coalition_table(ui, episodes, infos);
+    }
+}
+
+/// The last step's reward terms and the action applied.
+fn last_step_section(
+    ui: &mut egui::Ui,
+    scene: &SimScene,
+    session: &Session,
+    info: &StepInfo,
+    pilot: &PilotInput,
+) {
+    egui::CollapsingHeader::new("last step")
+        .default_open(true)
+        .show(ui, |ui| {
+            egui::Grid::new("terms").show(ui, |ui| {
+                for (name, value) in [
+                    ("AGV step", info.agv_step),
+                    ("UAV airborne", info.uav_airborne),
+                    ("collision", info.collision),
+                    ("target", info.target),
+                    ("all targets", info.all_targets),
+                    ("reward", info.reward),
+                ] {
+                    ui.label(name);
+                    ui.label(format!("{value:+.2}"));
+                    ui.end_row();
+                }
+            });
+            ui.label(format!(
+                "action {}  ({:?})",
+                action_text(&session.last_action, &scene),
+                pilot.source
+            ));
+        });
+}
+
+/// The key map, folded.
+fn controls_section(ui: &mut egui::Ui) {
+    egui::CollapsingHeader::new("controls")
+        .default_open(false)
+        .show(ui, |ui| {
+            egui::Grid::new("controls").show(ui, |ui| {
+                for (key, what) in CONTROLS {
+                    ui.label(*key);
+                    ui.label(*what);
+                    ui.end_row();
+                }
+            });
+        });
 }
 
 /// One row per coalition (scenes with several): its return, contacts, pick-ups and last
