@@ -162,7 +162,7 @@ fn mode_section(
         }
         ui.label(format!(
             "policy action {}   value {:+.1}",
-            action_text(&a.action, &scene),
+            action_text(&a.action, scene),
             a.value
         ));
     }
@@ -234,7 +234,7 @@ fn last_step_section(
             });
             ui.label(format!(
                 "action {}  ({:?})",
-                action_text(&session.last_action, &scene),
+                action_text(&session.last_action, scene),
                 pilot.source
             ));
         });
