@@ -1,7 +1,7 @@
 //! The measuring commands: `bench learn|train|env`, `soak` (resident memory over long
 //! runs) and `toy` (the paper's Fig. 1 task).
 
-use super::{DEFAULT_SCENE, load_scene, resolve_scene_path, shipped_demo};
+use super::{DEFAULT_SCENE, load_scene, print_report, resolve_scene_path, shipped_demo};
 use crate::bench::bench_env;
 use std::path::PathBuf;
 
@@ -215,10 +215,8 @@ impl BenchLearnArgs {
         } = self;
         {
             let b = crate::bench::bench_learn(&hidden, samples, 220, activation.into());
-            if json {
-                println!("{}", serde_json::to_string(&b).expect("bench serialises"));
-            } else {
-                println!(
+            print_report(json, &b, || {
+                format!(
                     "PPO-CMA iteration, {} samples, nets {:?}, minibatch {}, K = {}: {:.0} samples/s \
                      (policy update {:.2} s, value update {:.2} s, inference {:.2} s)",
                     b.samples,
@@ -229,8 +227,8 @@ impl BenchLearnArgs {
                     b.policy_update_s,
                     b.value_update_s,
                     b.inference_s
-                );
-            }
+                )
+            });
             Ok(())
         }
     }
@@ -288,10 +286,8 @@ impl BenchTrainArgs {
                 expert,
             )
             .map_err(|e| format!("error: {e}"))?;
-            if json {
-                println!("{}", serde_json::to_string(&b).expect("bench serialises"));
-            } else {
-                println!(
+            print_report(json, &b, || {
+                format!(
                     "{} on {}, nets {:?}, {} envs, {} iterations of {} decisions (period {}): {:.0} env steps/s \
                      (rollouts {:.0} %, updates {:.0} %); {} steps would take {:.1} h",
                     b.model,
@@ -306,8 +302,8 @@ impl BenchTrainArgs {
                     100.0 * b.update_share,
                     b.total_steps,
                     b.hours_for
-                );
-            }
+                )
+            });
             Ok(())
         }
     }
@@ -347,17 +343,15 @@ impl BenchEnvArgs {
                 let envs = envs.unwrap_or(defaults.envs);
                 let period = period.unwrap_or(defaults.decision_period).max(1);
                 let b = bench_env(scene, envs.max(1), period, seconds);
-                if json {
-                    println!("{}", serde_json::to_string(&b).expect("bench serialises"));
-                } else {
-                    println!(
+                print_report(json, &b, || {
+                    format!(
                         "scene {} (obs {}): single env {:.0} steps/s; {} envs on {} threads, period {}: {:.0} steps/s \
                          ({:.2}x the same envs on one thread, {:.0}); one env per thread, unsynchronised: {:.0} steps/s",
                         b.scene, b.obs_len, b.single_env_steps_per_s, b.envs, b.threads, b.period,
                         b.vectorized_steps_per_s, b.parallel_scaling, b.one_thread_same_envs_steps_per_s,
                         b.independent_threads_steps_per_s
-                    );
-                }
+                    )
+                });
             })
         }
     }

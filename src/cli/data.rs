@@ -1,7 +1,7 @@
 //! The data commands: `rollout` (a fixed policy's statistics), `expert` (the planner's
 //! demos, keyboard demos, DAgger) and `demo info`.
 
-use super::{DEFAULT_SCENE, load_scene, resolve_scene_path};
+use super::{DEFAULT_SCENE, load_scene, print_report, resolve_scene_path};
 use crate::rollout::{Policy, rollout};
 use std::path::PathBuf;
 
@@ -33,10 +33,8 @@ impl RolloutArgs {
         {
             load_scene(&scene).map(|scene| {
                 let stats = rollout(scene, policy, steps, seed);
-                if json {
-                    println!("{}", serde_json::to_string(&stats).expect("stats serialise"));
-                } else {
-                    println!(
+                print_report(json, &stats, || {
+                    format!(
                         "scene {}: {} steps, {} episodes ({} finished, {} completed), return {:.2} \
                          (mean per finished episode {:.2}), {} collisions, {} targets collected, hash {}",
                         stats.scene,
@@ -49,8 +47,8 @@ impl RolloutArgs {
                         stats.collisions,
                         stats.targets_collected,
                         stats.trajectory_hash
-                    );
-                }
+                    )
+                });
             })
         }
     }
@@ -142,10 +140,8 @@ impl ExpertArgs {
             let dagger = policy.as_ref().map(|policy| crate::planner::Dagger { policy, beta });
             let stats = crate::planner::run_expert(scene, run, seed, out.as_deref(), dagger)
                 .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
-            if json {
-                println!("{}", serde_json::to_string(&stats).expect("stats serialise"));
-            } else {
-                println!(
+            print_report(json, &stats, || {
+                format!(
                     "{} on {}: {} steps, {} episodes ({} finished, {} completed, {} cut), {} collisions, \
                      mean finished-episode return {:.2} over {:.0} steps{}",
                     if policy.is_some() { "policy labelled by the planner (DAgger)" } else if keyboard { "planner at the keyboard" } else { "planner" },
@@ -159,8 +155,8 @@ impl ExpertArgs {
                     stats.mean_episode_return,
                     stats.mean_episode_steps,
                     out.map(|p| format!("; wrote {}", p.display())).unwrap_or_default()
-                );
-            }
+                )
+            });
             Ok(())
         })
     }
@@ -180,10 +176,8 @@ impl DemoInfoArgs {
         {
             crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).map(|demo| {
                 let info = demo.info(&file);
-                if json {
-                    println!("{}", serde_json::to_string(&info).expect("info serialises"));
-                } else {
-                    println!(
+                print_report(json, &info, || {
+                    format!(
                         "{}: scene {} (hash {}), layout v{} ({} entries), seed {}, recorded {} by {}\n\
                          {} steps, {} episodes ({} finished, {} completed), mean return {:.2}, \
                          mean finished-episode length {:.0} steps{}",
@@ -202,8 +196,8 @@ impl DemoInfoArgs {
                         info.mean_return,
                         info.mean_steps_per_finished_episode,
                         if info.truncated { "; the file is cut after its last complete step" } else { "" }
-                    );
-                }
+                    )
+                });
             })
         }
     }

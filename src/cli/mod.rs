@@ -176,6 +176,22 @@ pub(crate) fn shipped_demo(scene: &crate::scene::Scene) -> PathBuf {
     resolve_scene_path(Path::new(&format!("demos/planner-{}.ron", scene.name)))
 }
 
+/// A command's result on stdout: one JSON object with `--json`, else the line `text` makes.
+pub(crate) fn print_report(
+    json: bool,
+    report: &impl serde::Serialize,
+    text: impl FnOnce() -> String,
+) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string(report).expect("reports serialise")
+        );
+    } else {
+        println!("{}", text());
+    }
+}
+
 fn finish(result: Result<(), String>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,

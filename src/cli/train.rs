@@ -2,7 +2,9 @@
 //! with the defaults they share (the scene's config and demo).
 
 use super::window::{View, train_in_window};
-use super::{DEFAULT_SCENE, load_policy, load_scene, resolve_scene_path, shipped_demo};
+use super::{
+    DEFAULT_SCENE, load_policy, load_scene, print_report, resolve_scene_path, shipped_demo,
+};
 use crate::learn::gym_train::{GymRun, GymTask, train_gym_task};
 use std::path::{Path, PathBuf};
 
@@ -182,13 +184,8 @@ impl TrainArgs {
                 train_in_window(options, &scene_path, seed, view, stop)?
             }
             .map_err(|e| format!("error: {e}"))?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string(&summary).expect("summary serialises")
-                );
-            } else {
-                println!(
+            print_report(json, &summary, || {
+                format!(
                     "{}: {} iterations, {} env steps, {} episodes in {:.1} s ({:.0} steps/s); checkpoint {}{}",
                     summary.model,
                     summary.iterations,
@@ -202,8 +199,8 @@ impl TrainArgs {
                     } else {
                         ""
                     }
-                );
-            }
+                )
+            });
             Ok(())
         }
     }
@@ -411,13 +408,8 @@ impl EvalArgs {
                 return Err("error: --decision-period must be at least 1".to_string());
             }
             let report = crate::train::evaluate(scene, driver, period, episodes, seed);
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string(&report).expect("report serialises")
-                );
-            } else {
-                println!(
+            print_report(json, &report, || {
+                format!(
                     "{}{} (decision period {}) on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
                     report.policy,
                     if report.stochastic { " (sampled)" } else { "" },
@@ -433,8 +425,8 @@ impl EvalArgs {
                     report.std_collisions,
                     report.mean_return,
                     report.std_return
-                );
-            }
+                )
+            });
             Ok(())
         }
     }

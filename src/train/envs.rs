@@ -48,21 +48,9 @@ pub struct WarehouseEnvs {
 
 impl WarehouseEnvs {
     pub fn new(scene: Arc<Scene>, n: usize, seed: u64, decision_period: u32) -> Self {
-        let targets = scene.targets.len();
-        let action_len = scene.action_len();
-        let mut vec_env = VecEnv::new(scene, n, seed);
+        let mut vec_env = VecEnv::new(scene.clone(), n, seed);
         vec_env.reset();
-        WarehouseEnvs {
-            vec_env,
-            targets,
-            path: Vec::new(),
-            decision_period,
-            action_len,
-            live: None,
-            shaping: None,
-            start_schedule: None,
-            env_steps: 0,
-        }
+        Self::around(vec_env, &scene, decision_period)
     }
 
     /// The instances as `snapshot` left them (see [`VecEnv::restore`]).
@@ -72,19 +60,23 @@ impl WarehouseEnvs {
         decision_period: u32,
         snapshot: &VecEnvSnapshot,
     ) -> Result<Self, String> {
-        let targets = scene.targets.len();
-        let action_len = scene.action_len();
-        Ok(WarehouseEnvs {
-            vec_env: VecEnv::restore(scene, seed, snapshot)?,
-            targets,
+        let vec_env = VecEnv::restore(scene.clone(), seed, snapshot)?;
+        Ok(Self::around(vec_env, &scene, decision_period))
+    }
+
+    /// `vec_env` as the trainer's envs, with no options set.
+    fn around(vec_env: VecEnv, scene: &Scene, decision_period: u32) -> Self {
+        WarehouseEnvs {
+            vec_env,
+            targets: scene.targets.len(),
             path: Vec::new(),
             decision_period,
-            action_len,
+            action_len: scene.action_len(),
             live: None,
             shaping: None,
             start_schedule: None,
             env_steps: 0,
-        })
+        }
     }
 
     pub fn layout(&self) -> &ObsLayout {
