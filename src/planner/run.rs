@@ -10,8 +10,8 @@ use crate::keyboard_hands::KeyboardHands;
 use crate::learn::batch::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
-use crate::sim::NO_ACTION;
 use crate::sim::env::Env;
+use crate::sim::{Action, NO_ACTION};
 use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -89,9 +89,15 @@ pub fn run_expert(
              with no noise and no DAgger policy",
         ));
     }
-    let mut hands = run
-        .keyboard
-        .then(|| KeyboardHands::new(scene.physics.step_hz));
+    let mut hands = Hands {
+        dagger,
+        noise: run.noise,
+        noise_rng: Rng::new(derive_seed(seed, 0xda27)),
+        beta_rng: Rng::new(derive_seed(seed, 0xda66)),
+        keys: run
+            .keyboard
+            .then(|| KeyboardHands::new(scene.physics.step_hz)),
+    };
     let mut writer = match out {
         Some(path) => Some(open_demo(
             &scene,
@@ -114,8 +120,6 @@ pub fn run_expert(
     let action_len = scene.action_len();
     let mut actions = vec![NO_ACTION; coalitions];
     let mut labels = vec![NO_ACTION; coalitions];
-    let mut noise_rng = Rng::new(derive_seed(seed, 0xda27));
-    let mut beta_rng = Rng::new(derive_seed(seed, 0xda66));
     let done = |stats: &ExpertStats| match run.episodes {
         Some(n) => stats.finished_episodes + stats.cut_episodes >= n,
         None => stats.steps >= run.steps,
@@ -126,8 +130,8 @@ pub fn run_expert(
             let episode_seed = derive_seed(seed, stats.episodes);
             env.reset_in_place(episode_seed);
             Planner::begin_team(&mut team, &mut env);
-            if let Some(h) = hands.as_mut() {
-                h.release();
+            if let Some(keys) = hands.keys.as_mut() {
+                keys.release();
             }
             if let Some(w) = writer.as_mut() {
                 w.begin_episode(stats.episodes, episode_seed)?;
@@ -140,21 +144,7 @@ pub fn run_expert(
         let step_in_episode = env.episode().step;
         if step_in_episode.is_multiple_of(period) {
             labels = Planner::act_team(&mut team, &mut env);
-            for (c, action) in actions.iter_mut().enumerate() {
-                let own = &obs[c * obs_len..(c + 1) * obs_len];
-                *action = match dagger {
-                    Some(d) => d.executed(own, labels[c], &mut beta_rng),
-                    None => labels[c],
-                };
-                if run.noise > 0.0 {
-                    for a in action[..action_len].iter_mut() {
-                        *a = (*a + run.noise * normal(&mut noise_rng)).clamp(-1.0, 1.0);
-                    }
-                }
-            }
-            if let (Some(h), [action]) = (hands.as_mut(), &mut actions[..]) {
-                *action = h.press(action);
-            }
+            hands.execute(&labels, &obs, obs_len, action_len, &mut actions);
         }
         let transitions = env.step_all_in_place(&actions).to_vec();
         let t = transitions[0];
@@ -240,4 +230,43 @@ fn open_demo(
         DemoWriter::create(path, &header)?,
         coalitions,
     ))
+}
+
+/// What turns the planner's choices into the executed actions: DAgger's policy, DART's
+/// noise, a person's keys.
+struct Hands<'a> {
+    dagger: Option<Dagger<'a>>,
+    noise: f32,
+    noise_rng: Rng,
+    beta_rng: Rng,
+    keys: Option<KeyboardHands>,
+}
+
+impl Hands<'_> {
+    /// Each coalition's executed action from its label (the planner's choice) and its
+    /// observation (a row of `obs`).
+    fn execute(
+        &mut self,
+        labels: &[Action],
+        obs: &[f32],
+        obs_len: usize,
+        action_len: usize,
+        actions: &mut [Action],
+    ) {
+        for (c, action) in actions.iter_mut().enumerate() {
+            let own = &obs[c * obs_len..(c + 1) * obs_len];
+            *action = match self.dagger {
+                Some(d) => d.executed(own, labels[c], &mut self.beta_rng),
+                None => labels[c],
+            };
+            if self.noise > 0.0 {
+                for a in action[..action_len].iter_mut() {
+                    *a = (*a + self.noise * normal(&mut self.noise_rng)).clamp(-1.0, 1.0);
+                }
+            }
+        }
+        if let (Some(keys), [action]) = (self.keys.as_mut(), actions) {
+            *action = keys.press(action);
+        }
+    }
 }
