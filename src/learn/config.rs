@@ -216,7 +216,8 @@ impl TrainConfig {
 
     /// Sanity of the numbers, as sentences: counts at least 1 and below limits that keep
     /// a damaged or mistyped file from asking for terabytes, rates and scales finite and
-    /// in range.
+    /// in range. One flat list of checks, each a condition and its sentence, kept in one
+    /// piece so every rule a config must meet reads in one place.
     pub fn validate(&self) -> Result<(), String> {
         const MANY: usize = 1 << 24;
         let counts = [

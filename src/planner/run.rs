@@ -10,7 +10,7 @@ use crate::keyboard_hands::KeyboardHands;
 use crate::learn::batch::normal;
 use crate::rng::{Rng, derive_seed};
 use crate::scene::Scene;
-use crate::sim::env::Env;
+use crate::sim::env::{Env, Transition};
 use crate::sim::{Action, NO_ACTION};
 use serde::Serialize;
 use std::path::Path;
@@ -159,20 +159,8 @@ pub fn run_expert(
             || cut;
         if let Some(w) = writer.as_mut().filter(|_| kept) {
             let labelled = run.noise > 0.0 || dagger.is_some();
-            for (c, t) in transitions.iter().enumerate() {
-                let step = DemoStep {
-                    episode: 0,
-                    step: step_in_episode,
-                    obs: obs[c * obs_len..(c + 1) * obs_len].to_vec(),
-                    action: actions[c],
-                    reward: t.reward,
-                    terms: t.info,
-                    terminated: t.terminated,
-                    truncated: t.truncated,
-                    label: labelled.then_some(labels[c]),
-                };
-                w.step(c, step)?;
-            }
+            let labels = labelled.then_some(&labels[..]);
+            write_step(w, step_in_episode, &obs, &actions, labels, &transitions)?;
         }
         stats.steps += 1;
         stats.collisions += transitions
@@ -269,4 +257,32 @@ impl Hands<'_> {
             *action = keys.press(action);
         }
     }
+}
+
+/// Every coalition's step (`obs` one row each) into the demo, with the planner's labels
+/// where the executed actions differ from them by design (noise, DAgger).
+fn write_step(
+    writer: &mut TeamWriter,
+    step: u32,
+    obs: &[f32],
+    actions: &[Action],
+    labels: Option<&[Action]>,
+    transitions: &[Transition],
+) -> std::io::Result<()> {
+    let obs_len = obs.len() / actions.len().max(1);
+    for (c, t) in transitions.iter().enumerate() {
+        let demo_step = DemoStep {
+            episode: 0,
+            step,
+            obs: obs[c * obs_len..(c + 1) * obs_len].to_vec(),
+            action: actions[c],
+            reward: t.reward,
+            terms: t.info,
+            terminated: t.terminated,
+            truncated: t.truncated,
+            label: labels.map(|l| l[c]),
+        };
+        writer.step(c, demo_step)?;
+    }
+    Ok(())
 }

@@ -9,6 +9,8 @@ use super::{Placement, Scene};
 pub const MAX_COALITIONS: u32 = 16;
 
 /// Checks `scene` (parsed from `source`); on failure returns the 1-based line and a reason.
+/// One flat list of checks in the file's order, each a condition and its sentence: kept in
+/// one piece so a reader sees every rule a scene must meet in one place.
 pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
     let at = |path: &[&str]| locate(source, path);
     let fail = |path: &[&str], msg: String| Err((at(path), msg));
