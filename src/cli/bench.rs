@@ -20,55 +20,53 @@ pub struct ToyArgs {
 impl ToyArgs {
     pub fn run(self) -> Result<(), String> {
         let ToyArgs { seed, rrd, json } = self;
-        {
-            use crate::learn::toy::{ToyConfig, ToyMethod, mean_norm, run_toy};
-            let config = ToyConfig::default();
-            let run = |m| run_toy(m, &config, seed);
-            let (cma, cma_last) = run(ToyMethod::PpoCma);
-            let (ppo, ppo_last) = run(ToyMethod::Ppo);
-            let (pg, pg_last) = run(ToyMethod::PolicyGradient);
-            let summary = serde_json::json!({
-                "iterations": config.iterations,
-                "initial_mean_norm": mean_norm(&cma[0]),
-                "ppo_cma_final_mean_norm": mean_norm(&cma_last),
-                "ppo_cma_final_std": cma_last.std,
-                "ppo_final_mean_norm": mean_norm(&ppo_last),
-                "ppo_final_std": ppo_last.std,
-                "pg_final_mean_norm": mean_norm(&pg_last),
-                "pg_final_std": pg_last.std,
-                "ppo_cma_mean_norm": cma.iter().map(mean_norm).collect::<Vec<_>>(),
-                "ppo_mean_norm": ppo.iter().map(mean_norm).collect::<Vec<_>>(),
-                "pg_mean_norm": pg.iter().map(mean_norm).collect::<Vec<_>>(),
-            });
-            let logged = rrd.as_ref().map_or(Ok(()), |path| -> Result<(), String> {
-                let rec = crate::telemetry::to_file("agvuav-toy", path)?;
-                for (method, history) in [("ppo_cma", &cma), ("ppo", &ppo), ("pg", &pg)] {
-                    crate::telemetry::log_toy_panel(&rec, method, history)?;
-                }
-                rec.flush_blocking()
-                    .map_err(|e| format!("cannot write {}: {e}", path.display()))
-            });
-            if let Err(e) = logged {
-                return Err(format!("error: {e}"));
+        use crate::learn::toy::{ToyConfig, ToyMethod, mean_norm, run_toy};
+        let config = ToyConfig::default();
+        let run = |m| run_toy(m, &config, seed);
+        let (cma, cma_last) = run(ToyMethod::PpoCma);
+        let (ppo, ppo_last) = run(ToyMethod::Ppo);
+        let (pg, pg_last) = run(ToyMethod::PolicyGradient);
+        let summary = serde_json::json!({
+            "iterations": config.iterations,
+            "initial_mean_norm": mean_norm(&cma[0]),
+            "ppo_cma_final_mean_norm": mean_norm(&cma_last),
+            "ppo_cma_final_std": cma_last.std,
+            "ppo_final_mean_norm": mean_norm(&ppo_last),
+            "ppo_final_std": ppo_last.std,
+            "pg_final_mean_norm": mean_norm(&pg_last),
+            "pg_final_std": pg_last.std,
+            "ppo_cma_mean_norm": cma.iter().map(mean_norm).collect::<Vec<_>>(),
+            "ppo_mean_norm": ppo.iter().map(mean_norm).collect::<Vec<_>>(),
+            "pg_mean_norm": pg.iter().map(mean_norm).collect::<Vec<_>>(),
+        });
+        let logged = rrd.as_ref().map_or(Ok(()), |path| -> Result<(), String> {
+            let rec = crate::telemetry::to_file("agvuav-toy", path)?;
+            for (method, history) in [("ppo_cma", &cma), ("ppo", &ppo), ("pg", &pg)] {
+                crate::telemetry::log_toy_panel(&rec, method, history)?;
             }
-            if json {
-                println!("{summary}");
-            } else {
-                println!(
-                    "Fig. 1 task, {} iterations from ‖μ‖ = {:.3}: PPO-CMA ends at ‖μ‖ = {:.4} (σ {:.4}), \
-                     PPO {:.4} (σ {:.4}), unclipped surrogate {:.4} (σ {:.4})",
-                    config.iterations,
-                    mean_norm(&cma[0]),
-                    mean_norm(&cma_last),
-                    cma_last.std[0],
-                    mean_norm(&ppo_last),
-                    ppo_last.std[0],
-                    mean_norm(&pg_last),
-                    pg_last.std[0]
-                );
-            }
-            Ok(())
+            rec.flush_blocking()
+                .map_err(|e| format!("cannot write {}: {e}", path.display()))
+        });
+        if let Err(e) = logged {
+            return Err(format!("error: {e}"));
         }
+        if json {
+            println!("{summary}");
+        } else {
+            println!(
+                "Fig. 1 task, {} iterations from ‖μ‖ = {:.3}: PPO-CMA ends at ‖μ‖ = {:.4} (σ {:.4}), \
+                     PPO {:.4} (σ {:.4}), unclipped surrogate {:.4} (σ {:.4})",
+                config.iterations,
+                mean_norm(&cma[0]),
+                mean_norm(&cma_last),
+                cma_last.std[0],
+                mean_norm(&ppo_last),
+                ppo_last.std[0],
+                mean_norm(&pg_last),
+                pg_last.std[0]
+            );
+        }
+        Ok(())
     }
 }
 
@@ -110,82 +108,80 @@ impl SoakArgs {
             max_growth_pct,
             json,
         } = self;
-        {
-            let scene = load_scene(&resolve_scene_path(&scene))?;
-            let train_scene = load_scene(&resolve_scene_path(&train_scene))?;
-            let mut config =
-                crate::learn::config::TrainConfig::load(&resolve_scene_path(&train_config))
-                    .map_err(|e| format!("error: {e}"))?;
-            config.total_steps = train_steps;
-            let defaults = crate::learn::config::TrainConfig::default();
-            let envs = envs.unwrap_or(defaults.envs).max(1);
-            eprintln!(
-                "soak: {env_steps} env steps on {} ({envs} envs, period {})…",
-                scene.name, defaults.decision_period
+        let scene = load_scene(&resolve_scene_path(&scene))?;
+        let train_scene = load_scene(&resolve_scene_path(&train_scene))?;
+        let mut config =
+            crate::learn::config::TrainConfig::load(&resolve_scene_path(&train_config))
+                .map_err(|e| format!("error: {e}"))?;
+        config.total_steps = train_steps;
+        let defaults = crate::learn::config::TrainConfig::default();
+        let envs = envs.unwrap_or(defaults.envs).max(1);
+        eprintln!(
+            "soak: {env_steps} env steps on {} ({envs} envs, period {})…",
+            scene.name, defaults.decision_period
+        );
+        let (env_memory, env_seconds, env_episodes) =
+            crate::soak::soak_envs(scene.clone(), envs, defaults.decision_period, env_steps);
+        let out = std::env::temp_dir().join(format!("agvuav-soak-{}", std::process::id()));
+        let demos = vec![shipped_demo(&train_scene)];
+        let model = config.model;
+        let options = crate::train::TrainOptions {
+            demos: if model.needs_demos() {
+                demos
+            } else {
+                Vec::new()
+            },
+            ..crate::train::TrainOptions::new(train_scene.clone(), config, out.clone())
+        };
+        eprintln!(
+            "soak: a {} run of {train_steps} env steps on {}…",
+            model.name(),
+            train_scene.name
+        );
+        let trained = crate::soak::soak_training(options);
+        let _ = std::fs::remove_dir_all(&out);
+        let (train_memory, train_seconds) = trained.map_err(|e| format!("error: {e}"))?;
+        let flat =
+            env_memory.growth_pct <= max_growth_pct && train_memory.growth_pct <= max_growth_pct;
+        let report = crate::soak::SoakReport {
+            env_scene: scene.name.clone(),
+            envs,
+            decision_period: defaults.decision_period,
+            env_steps,
+            env_seconds,
+            env_episodes,
+            env_memory,
+            train_scene: train_scene.name.clone(),
+            train_model: model.name().to_string(),
+            train_steps,
+            train_seconds,
+            train_memory,
+            max_growth_pct,
+            flat,
+        };
+        if json {
+            println!(
+                "{}",
+                serde_json::to_string(&report).expect("the report serialises")
             );
-            let (env_memory, env_seconds, env_episodes) =
-                crate::soak::soak_envs(scene.clone(), envs, defaults.decision_period, env_steps);
-            let out = std::env::temp_dir().join(format!("agvuav-soak-{}", std::process::id()));
-            let demos = vec![shipped_demo(&train_scene)];
-            let model = config.model;
-            let options = crate::train::TrainOptions {
-                demos: if model.needs_demos() {
-                    demos
-                } else {
-                    Vec::new()
-                },
-                ..crate::train::TrainOptions::new(train_scene.clone(), config, out.clone())
-            };
-            eprintln!(
-                "soak: a {} run of {train_steps} env steps on {}…",
-                model.name(),
-                train_scene.name
-            );
-            let trained = crate::soak::soak_training(options);
-            let _ = std::fs::remove_dir_all(&out);
-            let (train_memory, train_seconds) = trained.map_err(|e| format!("error: {e}"))?;
-            let flat = env_memory.growth_pct <= max_growth_pct
-                && train_memory.growth_pct <= max_growth_pct;
-            let report = crate::soak::SoakReport {
-                env_scene: scene.name.clone(),
-                envs,
-                decision_period: defaults.decision_period,
-                env_steps,
-                env_seconds,
-                env_episodes,
-                env_memory,
-                train_scene: train_scene.name.clone(),
-                train_model: model.name().to_string(),
-                train_steps,
-                train_seconds,
-                train_memory,
-                max_growth_pct,
-                flat,
-            };
-            if json {
+        } else {
+            for (what, m, steps, secs) in [
+                ("envs", &report.env_memory, env_steps, env_seconds),
+                ("training", &report.train_memory, train_steps, train_seconds),
+            ] {
                 println!(
-                    "{}",
-                    serde_json::to_string(&report).expect("the report serialises")
-                );
-            } else {
-                for (what, m, steps, secs) in [
-                    ("envs", &report.env_memory, env_steps, env_seconds),
-                    ("training", &report.train_memory, train_steps, train_seconds),
-                ] {
-                    println!(
-                        "{what}: {steps} env steps in {secs:.0} s; resident {:.1} MiB at step {} (warm), {:.1} MiB at the end, \
+                    "{what}: {steps} env steps in {secs:.0} s; resident {:.1} MiB at step {} (warm), {:.1} MiB at the end, \
                          peak {:.1} MiB: {:+.2} %",
-                        m.warm_mib, m.warm_at_steps, m.end_mib, m.peak_mib, m.growth_pct
-                    );
-                }
+                    m.warm_mib, m.warm_at_steps, m.end_mib, m.peak_mib, m.growth_pct
+                );
             }
-            if flat {
-                Ok(())
-            } else {
-                Err(format!(
-                    "error: resident memory grew more than {max_growth_pct} % after warm-up"
-                ))
-            }
+        }
+        if flat {
+            Ok(())
+        } else {
+            Err(format!(
+                "error: resident memory grew more than {max_growth_pct} % after warm-up"
+            ))
         }
     }
 }
@@ -213,24 +209,22 @@ impl BenchLearnArgs {
             activation,
             json,
         } = self;
-        {
-            let b = crate::bench::bench_learn(&hidden, samples, 220, activation.into());
-            print_report(json, &b, || {
-                format!(
-                    "PPO-CMA iteration, {} samples, nets {:?}, minibatch {}, K = {}: {:.0} samples/s \
+        let b = crate::bench::bench_learn(&hidden, samples, 220, activation.into());
+        print_report(json, &b, || {
+            format!(
+                "PPO-CMA iteration, {} samples, nets {:?}, minibatch {}, K = {}: {:.0} samples/s \
                      (policy update {:.2} s, value update {:.2} s, inference {:.2} s)",
-                    b.samples,
-                    b.hidden,
-                    b.minibatch,
-                    b.updates_per_network,
-                    b.samples_per_s,
-                    b.policy_update_s,
-                    b.value_update_s,
-                    b.inference_s
-                )
-            });
-            Ok(())
-        }
+                b.samples,
+                b.hidden,
+                b.minibatch,
+                b.updates_per_network,
+                b.samples_per_s,
+                b.policy_update_s,
+                b.value_update_s,
+                b.inference_s
+            )
+        });
+        Ok(())
     }
 }
 
@@ -267,45 +261,43 @@ impl BenchTrainArgs {
             activation,
             json,
         } = self;
-        {
-            let scene = load_scene(&scene)?;
-            let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
-            let demos = shipped_demo(&scene);
-            let expert = if algo.needs_demos() {
-                crate::train::load_expert(&demos, &layout).map_err(|e| format!("error: {e}"))?
-            } else {
-                crate::learn::envs::ExpertData::default()
-            };
-            let b = crate::bench::bench_train(
-                scene,
-                algo,
-                &hidden,
-                iterations,
-                decision_period,
-                activation.into(),
-                expert,
-            )
-            .map_err(|e| format!("error: {e}"))?;
-            print_report(json, &b, || {
-                format!(
-                    "{} on {}, nets {:?}, {} envs, {} iterations of {} decisions (period {}): {:.0} env steps/s \
+        let scene = load_scene(&scene)?;
+        let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+        let demos = shipped_demo(&scene);
+        let expert = if algo.needs_demos() {
+            crate::train::load_expert(&demos, &layout).map_err(|e| format!("error: {e}"))?
+        } else {
+            crate::learn::envs::ExpertData::default()
+        };
+        let b = crate::bench::bench_train(
+            scene,
+            algo,
+            &hidden,
+            iterations,
+            decision_period,
+            activation.into(),
+            expert,
+        )
+        .map_err(|e| format!("error: {e}"))?;
+        print_report(json, &b, || {
+            format!(
+                "{} on {}, nets {:?}, {} envs, {} iterations of {} decisions (period {}): {:.0} env steps/s \
                      (rollouts {:.0} %, updates {:.0} %); {} steps would take {:.1} h",
-                    b.model,
-                    b.scene,
-                    b.hidden,
-                    b.envs,
-                    b.iterations,
-                    b.samples_per_iteration,
-                    b.decision_period,
-                    b.steps_per_s,
-                    100.0 * b.rollout_share,
-                    100.0 * b.update_share,
-                    b.total_steps,
-                    b.hours_for
-                )
-            });
-            Ok(())
-        }
+                b.model,
+                b.scene,
+                b.hidden,
+                b.envs,
+                b.iterations,
+                b.samples_per_iteration,
+                b.decision_period,
+                b.steps_per_s,
+                100.0 * b.rollout_share,
+                100.0 * b.update_share,
+                b.total_steps,
+                b.hours_for
+            )
+        });
+        Ok(())
     }
 }
 
@@ -337,8 +329,7 @@ impl BenchEnvArgs {
             seconds,
             json,
         } = self;
-        {
-            load_scene(&scene).map(|scene| {
+        load_scene(&scene).map(|scene| {
                 let defaults = crate::learn::config::TrainConfig::default();
                 let envs = envs.unwrap_or(defaults.envs);
                 let period = period.unwrap_or(defaults.decision_period).max(1);
@@ -353,7 +344,6 @@ impl BenchEnvArgs {
                     )
                 });
             })
-        }
     }
 }
 

@@ -30,8 +30,7 @@ impl RolloutArgs {
             seed,
             json,
         } = self;
-        {
-            load_scene(&scene).map(|scene| {
+        load_scene(&scene).map(|scene| {
                 let stats = rollout(scene, policy, steps, seed);
                 print_report(json, &stats, || {
                     format!(
@@ -50,7 +49,6 @@ impl RolloutArgs {
                     )
                 });
             })
-        }
     }
 }
 
@@ -173,8 +171,7 @@ pub struct DemoInfoArgs {
 impl DemoInfoArgs {
     pub fn run(self) -> Result<(), String> {
         let DemoInfoArgs { file, json } = self;
-        {
-            crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).map(|demo| {
+        crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).map(|demo| {
                 let info = demo.info(&file);
                 print_report(json, &info, || {
                     format!(
@@ -199,6 +196,5 @@ impl DemoInfoArgs {
                     )
                 });
             })
-        }
     }
 }

@@ -137,72 +137,69 @@ impl TrainArgs {
             json,
             view,
         } = self;
-        {
-            let scene_path = resolve_scene_path(&scene);
-            let scene = load_scene(&scene_path)?;
-            let mut config = match &config {
-                Some(path) => crate::learn::config::TrainConfig::load(&resolve_scene_path(path))
-                    .map_err(|e| format!("error: {e}"))?,
-                None => default_config(&scene, algo)?,
-            };
-            if let Some(envs) = envs {
-                config.envs = envs;
-            }
-            if let Some(steps) = steps {
-                config.total_steps = steps;
-            }
-            let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
-            let default = default_demo(&scene);
-            if demos.is_empty() && algo.needs_demos() && default.exists() {
-                demos.push(default);
-            }
-            let options = crate::train::TrainOptions {
-                model: algo,
-                scene: scene.clone(),
-                demos,
-                config,
-                seed,
-                rrd,
-                rerun,
-                out: out.unwrap_or_else(|| {
-                    PathBuf::from(format!("runs/{}-{}", algo.name(), scene.name))
-                }),
-                resume,
-                trajectory_every,
-                progress: !json,
-                live: None,
-                demo_steps,
-                recording,
-                steps_done: None,
-                init_from: init_from.map(|d| resolve_scene_path(&d)),
-                finetune_updates,
-            };
-            let stop = crate::train::stop_on_ctrl_c();
-            let summary = if no_render {
-                rayon::scope(|_| crate::train::train(&options, stop))
-            } else {
-                train_in_window(options, &scene_path, seed, view, stop)?
-            }
-            .map_err(|e| format!("error: {e}"))?;
-            print_report(json, &summary, || {
-                format!(
-                    "{}: {} iterations, {} env steps, {} episodes in {:.1} s ({:.0} steps/s); checkpoint {}{}",
-                    summary.model,
-                    summary.iterations,
-                    summary.env_steps,
-                    summary.episodes,
-                    summary.seconds,
-                    summary.steps_per_s,
-                    summary.checkpoint,
-                    if summary.interrupted {
-                        " (interrupted)"
-                    } else {
-                        ""
-                    }
-                )
-            });
-            Ok(())
+        let scene_path = resolve_scene_path(&scene);
+        let scene = load_scene(&scene_path)?;
+        let mut config = match &config {
+            Some(path) => crate::learn::config::TrainConfig::load(&resolve_scene_path(path))
+                .map_err(|e| format!("error: {e}"))?,
+            None => default_config(&scene, algo)?,
+        };
+        if let Some(envs) = envs {
+            config.envs = envs;
         }
+        if let Some(steps) = steps {
+            config.total_steps = steps;
+        }
+        let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
+        let default = default_demo(&scene);
+        if demos.is_empty() && algo.needs_demos() && default.exists() {
+            demos.push(default);
+        }
+        let options = crate::train::TrainOptions {
+            model: algo,
+            scene: scene.clone(),
+            demos,
+            config,
+            seed,
+            rrd,
+            rerun,
+            out: out
+                .unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}", algo.name(), scene.name))),
+            resume,
+            trajectory_every,
+            progress: !json,
+            live: None,
+            demo_steps,
+            recording,
+            steps_done: None,
+            init_from: init_from.map(|d| resolve_scene_path(&d)),
+            finetune_updates,
+        };
+        let stop = crate::train::stop_on_ctrl_c();
+        let summary = if no_render {
+            rayon::scope(|_| crate::train::train(&options, stop))
+        } else {
+            train_in_window(options, &scene_path, seed, view, stop)?
+        }
+        .map_err(|e| format!("error: {e}"))?;
+        print_report(json, &summary, || {
+            format!(
+                "{}: {} iterations, {} env steps, {} episodes in {:.1} s ({:.0} steps/s); checkpoint {}{}",
+                summary.model,
+                summary.iterations,
+                summary.env_steps,
+                summary.episodes,
+                summary.seconds,
+                summary.steps_per_s,
+                summary.checkpoint,
+                if summary.interrupted {
+                    " (interrupted)"
+                } else {
+                    ""
+                }
+            )
+        });
+        Ok(())
     }
 }
 
@@ -268,42 +265,40 @@ impl ExperimentArgs {
             eval_seed,
             gym_iterations,
         } = self;
-        {
-            let scene_path = resolve_scene_path(&scene);
-            let scene = load_scene(&scene_path)?;
-            let models = parse_models(&models)?;
-            let demo_sizes = parse_sizes(&demo_sizes)?;
-            let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
-            if demos.is_empty() {
-                demos.push(default_demo(&scene));
-            }
-            if seeds == 0 {
-                return Err("error: --seeds must be at least 1".to_string());
-            }
-            let options = crate::experiment::StudyOptions {
-                scene_path: scene_path.clone(),
-                configs: configs.unwrap_or_else(|| {
-                    resolve_scene_path(Path::new(&format!("configs/{}", scene.name)))
-                }),
-                out: out.unwrap_or_else(|| PathBuf::from(format!("runs/study-{}", scene.name))),
-                scene,
-                models,
-                seeds,
-                steps,
-                jobs,
-                demo_sizes,
-                demos,
-                eval_episodes: episodes,
-                eval_seed,
-                gym_iterations,
-                command_line: std::env::args().collect::<Vec<_>>().join(" "),
-            };
-            let stop = crate::train::stop_on_ctrl_c();
-            let report =
-                crate::experiment::run_study(&options, stop).map_err(|e| format!("error: {e}"))?;
-            println!("wrote {}", report.display());
-            Ok(())
+        let scene_path = resolve_scene_path(&scene);
+        let scene = load_scene(&scene_path)?;
+        let models = parse_models(&models)?;
+        let demo_sizes = parse_sizes(&demo_sizes)?;
+        let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
+        if demos.is_empty() {
+            demos.push(default_demo(&scene));
         }
+        if seeds == 0 {
+            return Err("error: --seeds must be at least 1".to_string());
+        }
+        let options = crate::experiment::StudyOptions {
+            scene_path: scene_path.clone(),
+            configs: configs.unwrap_or_else(|| {
+                resolve_scene_path(Path::new(&format!("configs/{}", scene.name)))
+            }),
+            out: out.unwrap_or_else(|| PathBuf::from(format!("runs/study-{}", scene.name))),
+            scene,
+            models,
+            seeds,
+            steps,
+            jobs,
+            demo_sizes,
+            demos,
+            eval_episodes: episodes,
+            eval_seed,
+            gym_iterations,
+            command_line: std::env::args().collect::<Vec<_>>().join(" "),
+        };
+        let stop = crate::train::stop_on_ctrl_c();
+        let report =
+            crate::experiment::run_study(&options, stop).map_err(|e| format!("error: {e}"))?;
+        println!("wrote {}", report.display());
+        Ok(())
     }
 }
 
@@ -317,13 +312,11 @@ pub struct ConfigArgs {
 impl ConfigArgs {
     pub fn run(self) -> Result<(), String> {
         let ConfigArgs { algo } = self;
-        {
-            println!(
-                "{}",
-                crate::learn::config::TrainConfig::for_model(algo).to_ron()
-            );
-            Ok(())
-        }
+        println!(
+            "{}",
+            crate::learn::config::TrainConfig::for_model(algo).to_ron()
+        );
+        Ok(())
     }
 }
 
@@ -377,58 +370,56 @@ impl EvalArgs {
             seed,
             json,
         } = self;
-        {
-            use crate::train::Driver;
-            // `--random` is the other side of `--checkpoint` (clap requires one of them).
-            let _ = random;
-            let (scene, policy) = match checkpoint {
-                Some(dir) => {
-                    let (_, scene, policy) = load_policy(&dir, scene)?;
-                    (scene, Some(policy))
-                }
-                None => (
-                    load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?,
-                    None,
-                ),
-            };
-            let default_period = crate::learn::config::TrainConfig::default().decision_period;
-            let (driver, period) = match &policy {
-                Some(p) => (
-                    Driver::Policy {
-                        policy: p,
-                        stochastic,
-                    },
-                    p.trainer.config.decision_period,
-                ),
-                None if planner => (Driver::Planner(flights), default_period),
-                None => (Driver::Random, default_period),
-            };
-            let period = decision_period.unwrap_or(period);
-            if period == 0 {
-                return Err("error: --decision-period must be at least 1".to_string());
+        use crate::train::Driver;
+        // `--random` is the other side of `--checkpoint` (clap requires one of them).
+        let _ = random;
+        let (scene, policy) = match checkpoint {
+            Some(dir) => {
+                let (_, scene, policy) = load_policy(&dir, scene)?;
+                (scene, Some(policy))
             }
-            let report = crate::train::evaluate(scene, driver, period, episodes, seed);
-            print_report(json, &report, || {
-                format!(
-                    "{}{} (decision period {}) on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
-                    report.policy,
-                    if report.stochastic { " (sampled)" } else { "" },
-                    report.decision_period,
-                    report.scene,
-                    report.episodes,
-                    report.completion_rate,
-                    report.completion_std,
-                    100.0 * report.completed_episodes,
-                    report.mean_steps,
-                    report.std_steps,
-                    report.mean_collisions,
-                    report.std_collisions,
-                    report.mean_return,
-                    report.std_return
-                )
-            });
-            Ok(())
+            None => (
+                load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?,
+                None,
+            ),
+        };
+        let default_period = crate::learn::config::TrainConfig::default().decision_period;
+        let (driver, period) = match &policy {
+            Some(p) => (
+                Driver::Policy {
+                    policy: p,
+                    stochastic,
+                },
+                p.trainer.config.decision_period,
+            ),
+            None if planner => (Driver::Planner(flights), default_period),
+            None => (Driver::Random, default_period),
+        };
+        let period = decision_period.unwrap_or(period);
+        if period == 0 {
+            return Err("error: --decision-period must be at least 1".to_string());
         }
+        let report = crate::train::evaluate(scene, driver, period, episodes, seed);
+        print_report(json, &report, || {
+            format!(
+                "{}{} (decision period {}) on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",
+                report.policy,
+                if report.stochastic { " (sampled)" } else { "" },
+                report.decision_period,
+                report.scene,
+                report.episodes,
+                report.completion_rate,
+                report.completion_std,
+                100.0 * report.completed_episodes,
+                report.mean_steps,
+                report.std_steps,
+                report.mean_collisions,
+                report.std_collisions,
+                report.mean_return,
+                report.std_return
+            )
+        });
+        Ok(())
     }
 }
 
@@ -461,77 +452,40 @@ pub struct GymArgs {
 
 impl GymArgs {
     pub fn run(self) -> Result<(), String> {
-        let GymArgs {
-            env,
-            algo,
-            iterations,
-            samples,
-            lr,
-            initial_std,
-            decision_period,
-            seed,
-            json,
-        } = self;
-        {
-            run_gym(
-                env,
-                algo,
-                iterations,
-                samples,
-                lr,
-                initial_std,
-                decision_period,
-                seed,
-                json,
-            )
+        let task = GymRun {
+            env: self.env,
+            algo: self.algo,
+            iterations: self.iterations,
+            samples: self.samples,
+            lr: self.lr,
+            initial_std: self.initial_std,
+            decision_period: self.decision_period,
+            seed: self.seed,
+        };
+        let json = self.json;
+        let reports = rayon::scope(|_| {
+            train_gym_task(&task, |r| {
+                if !json {
+                    println!(
+                        "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  losses {:?}",
+                        r.iteration,
+                        r.env_steps,
+                        r.episodes.len(),
+                        r.mean_episode_return,
+                        r.policy_std,
+                        r.losses
+                    );
+                }
+            })
+        })?;
+        if json {
+            println!(
+                "{}",
+                serde_json::to_string(&reports).expect("reports serialise")
+            );
         }
+        Ok(())
     }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run_gym(
-    env: GymTask,
-    algo: crate::learn::config::Model,
-    iterations: usize,
-    samples: usize,
-    lr: Option<f64>,
-    initial_std: f32,
-    decision_period: u32,
-    seed: u64,
-    json: bool,
-) -> Result<(), String> {
-    let task = GymRun {
-        env,
-        algo,
-        iterations,
-        samples,
-        lr,
-        initial_std,
-        decision_period,
-        seed,
-    };
-    let reports = rayon::scope(|_| {
-        train_gym_task(&task, |r| {
-            if !json {
-                println!(
-                    "iteration {:3}  steps {:7}  episodes {:3}  mean return {:9.2}  std {:?}  losses {:?}",
-                    r.iteration,
-                    r.env_steps,
-                    r.episodes.len(),
-                    r.mean_episode_return,
-                    r.policy_std,
-                    r.losses
-                );
-            }
-        })
-    })?;
-    if json {
-        println!(
-            "{}",
-            serde_json::to_string(&reports).expect("reports serialise")
-        );
-    }
-    Ok(())
 }
 
 /// `all` (the paper's five models) or a comma-separated list of model names.

@@ -49,17 +49,14 @@ impl RecordArgs {
             seed,
             view,
         } = self;
-        {
-            let name = scene
-                .file_stem()
-                .map_or("scene".into(), |s| s.to_string_lossy().to_string());
-            let stamp = crate::demo::utc_now_iso8601().replace([':', '-'], "");
-            let out =
-                out.unwrap_or_else(|| PathBuf::from(format!("demos/human-{name}-{stamp}.ron")));
-            let mut args = WindowArgs::drive(&scene, seed, view);
-            args.record = Some((out, steps));
-            open_window(args)
-        }
+        let name = scene
+            .file_stem()
+            .map_or("scene".into(), |s| s.to_string_lossy().to_string());
+        let stamp = crate::demo::utc_now_iso8601().replace([':', '-'], "");
+        let out = out.unwrap_or_else(|| PathBuf::from(format!("demos/human-{name}-{stamp}.ron")));
+        let mut args = WindowArgs::drive(&scene, seed, view);
+        args.record = Some((out, steps));
+        open_window(args)
     }
 }
 
@@ -90,8 +87,7 @@ impl ReplayArgs {
             from_step,
             view,
         } = self;
-        {
-            crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).and_then(|demo| {
+        crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).and_then(|demo| {
                 if demo.header.decisions_only {
                     return Err(format!(
                         "error: {} holds only the decision steps (expert --decisions-only): it trains, \
@@ -104,7 +100,6 @@ impl ReplayArgs {
                 args.replay = Some((demo, speed, from_step));
                 open_window(args)
             })
-        }
     }
 }
 
@@ -131,12 +126,10 @@ impl WatchArgs {
             seed,
             view,
         } = self;
-        {
-            let (scene, _, policy) = load_policy(&checkpoint, scene)?;
-            let mut args = WindowArgs::drive(&scene, seed, view);
-            args.watch = Some(policy);
-            open_window(args)
-        }
+        let (scene, _, policy) = load_policy(&checkpoint, scene)?;
+        let mut args = WindowArgs::drive(&scene, seed, view);
+        args.watch = Some(policy);
+        open_window(args)
     }
 }
 
