@@ -4,6 +4,7 @@
 //! [`FLUSH_EVERY_STEPS`] steps, so a killed recorder loses at most the last second, and the
 //! reader loads every complete line of a cut file and says it was cut.
 
+use crate::guard::PartialFile;
 use crate::scene::Scene;
 use crate::sim::episode::StepInfo;
 use crate::sim::obs::{OBS_LAYOUT_VERSION, OBS_LAYOUT_VERSION_FREE, ObsLayout};
@@ -292,6 +293,9 @@ pub struct DemoInfo {
     pub mean_return: f64,
     pub mean_steps_per_finished_episode: f64,
     pub truncated: bool,
+    /// Set when the steps come from the demo's partial file: it is being recorded now,
+    /// or its recording was cut ([`locate`]).
+    pub partial: Option<String>,
 }
 
 impl Demo {
@@ -303,8 +307,20 @@ impl Demo {
             line,
             message,
         };
-        let file =
-            File::open(path).map_err(|e| err(0, format!("cannot open the demo file: {e}")))?;
+        let file = File::open(path).map_err(|e| {
+            let partial = crate::guard::partial_path(path);
+            let hint = if partial.exists() {
+                format!(
+                    " ({} holds its steps: it is being recorded or its recording was cut; \
+                     `agvuav demo info {}` says which)",
+                    partial.display(),
+                    path.display()
+                )
+            } else {
+                String::new()
+            };
+            err(0, format!("cannot open the demo file: {e}{hint}"))
+        })?;
         // Lines are parsed as they are read (a demo of millions of steps is gigabytes of
         // text); only a last line without its newline can be incomplete.
         let mut reader = BufReader::new(file);
@@ -459,14 +475,35 @@ impl Demo {
                 finished.iter().map(|r| f64::from(r.2)).collect(),
             ),
             truncated: self.truncated,
+            partial: None,
         }
     }
 }
 
+/// Where a demo's steps are now, and what state they are in: `path` itself when it is a
+/// complete demo; else its partial file ([`crate::guard::partial_path`]), with a note saying
+/// whether a process writes it now or the write was cut.
+pub fn locate(path: &Path) -> (PathBuf, Option<String>) {
+    let is_partial = path.extension().is_some_and(|e| e == "partial");
+    let partial = if is_partial {
+        path.to_path_buf()
+    } else {
+        crate::guard::partial_path(path)
+    };
+    if !is_partial && (path.exists() || !partial.exists()) {
+        return (path.to_path_buf(), None);
+    }
+    let note = if crate::guard::is_locked(&partial) {
+        "in progress: another process is writing it; these are the steps flushed so far"
+    } else {
+        "cut: its write stopped before it ended; these are the steps it flushed"
+    };
+    (partial, Some(note.into()))
+}
+
 /// Appends a demo file line by line, flushing at least every [`FLUSH_EVERY_STEPS`] steps.
 pub struct DemoWriter {
-    out: BufWriter<File>,
-    path: PathBuf,
+    out: BufWriter<PartialFile>,
     steps_since_flush: u64,
     /// Steps written and not discarded.
     kept_steps: u64,
@@ -475,19 +512,18 @@ pub struct DemoWriter {
 }
 
 impl DemoWriter {
-    /// Creates (or replaces) `path` and writes the header.
-    pub fn create(path: &Path, header: &DemoHeader) -> std::io::Result<DemoWriter> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)?;
-        }
-        let mut out = BufWriter::new(File::create(path)?);
+    /// Writes the header to `<path>.partial` ([`PartialFile`]), which [`DemoWriter::finish`]
+    /// renames to `path`. Refused when `path` exists and `replace` is false, or another
+    /// process writes it. Dropped unfinished (a crash, an error), the partial file keeps
+    /// every flushed line.
+    pub fn create(path: &Path, header: &DemoHeader, replace: bool) -> std::io::Result<DemoWriter> {
+        let mut out = BufWriter::new(PartialFile::create(path, replace)?);
         let header = ron::to_string(header).map_err(std::io::Error::other)?;
         writeln!(out, "{DEMO_MAGIC}")?;
         writeln!(out, "{header}")?;
         out.flush()?;
         Ok(DemoWriter {
             out,
-            path: path.to_path_buf(),
             steps_since_flush: 0,
             kept_steps: 0,
             current_episode: None,
@@ -495,8 +531,20 @@ impl DemoWriter {
         })
     }
 
+    /// The demo's final name.
     pub fn path(&self) -> &Path {
-        &self.path
+        self.out.get_ref().target()
+    }
+
+    /// The file being written until [`DemoWriter::finish`]: `<path>.partial`.
+    pub fn partial_path(&self) -> &Path {
+        self.out.get_ref().partial()
+    }
+
+    /// Flushes and renames the demo into place (once; later calls do nothing).
+    pub fn finish(&mut self) -> std::io::Result<()> {
+        self.out.flush()?;
+        self.out.get_mut().commit()
     }
 
     /// Steps kept so far (discarded episodes excluded).

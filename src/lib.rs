@@ -8,6 +8,7 @@ pub mod cli;
 pub mod demo;
 pub mod experiment;
 pub mod floor_grid;
+pub mod guard;
 pub mod gym;
 pub mod keyboard_hands;
 pub mod learn;

@@ -10,13 +10,34 @@ use crate::sim::{Action, action_from};
 use std::path::{Path, PathBuf};
 
 /// `dir` itself when it is a checkpoint folder (holds `meta.ron`), else `dir/checkpoint`
-/// (a run folder).
+/// (a run folder), or `dir/checkpoint.prev` in the moment a training run swaps them.
 pub fn checkpoint_folder(dir: &Path) -> PathBuf {
+    let newest = dir.join("checkpoint");
+    let prev = dir.join("checkpoint.prev");
     if dir.join("meta.ron").exists() {
         dir.to_path_buf()
+    } else if !newest.join("meta.ron").exists() && prev.join("meta.ron").exists() {
+        // A run being trained swaps checkpoint/ for a new one every few iterations.
+        prev
     } else {
-        dir.join("checkpoint")
+        newest
     }
+}
+
+/// A note when a training process writes the run that `dir` (a run or checkpoint
+/// folder) belongs to: reading it works, and the caller says it is in progress.
+pub fn run_in_progress(dir: &Path) -> Option<String> {
+    let run = if dir.join("meta.ron").exists() {
+        dir.parent()?
+    } else {
+        dir
+    };
+    crate::guard::writer_of(run).map(|holder| {
+        format!(
+            "note: {} is in progress ({holder} is training it); this reads its newest checkpoint",
+            run.display()
+        )
+    })
 }
 
 /// A trained policy loaded for evaluation or watching.
@@ -53,7 +74,8 @@ impl LoadedPolicy {
 
     /// Writes what acting needs (meta, normalisation, the policy's weights; no
     /// optimizer state, value network, discriminator or PPO-CMA history) to `out`, by
-    /// way of a partial folder, and checks the result loads. Returns the bytes written.
+    /// way of a partial folder, and checks the result loads; an existing `out` is moved
+    /// aside ([`crate::guard::move_aside`]). Returns the bytes written.
     pub fn export(&self, from: &Path, out: &Path) -> Result<u64, String> {
         let from = checkpoint_folder(from);
         let partial = out.with_extension("partial");
@@ -75,8 +97,8 @@ impl LoadedPolicy {
         LoadedPolicy::load(&partial, &self.meta.layout)
             .map_err(|e| format!("the exported policy does not load: {e}"))?;
         if out.exists() {
-            std::fs::remove_dir_all(out)
-                .map_err(|e| format!("cannot replace {}: {e}", out.display()))?;
+            let aside = crate::guard::move_aside(out)?;
+            eprintln!("moved the old {} to {}", out.display(), aside.display());
         }
         std::fs::rename(&partial, out)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;

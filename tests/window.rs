@@ -354,7 +354,7 @@ fn recording_app(scene_file: &str, name: &str) -> (App, PathBuf) {
 
     let scene = Arc::new(Scene::load(&repo(scene_file)).unwrap());
     let out = std::env::temp_dir().join(format!("agvuav-{name}-{}.ron", std::process::id()));
-    let writer = DemoWriter::create(&out, &DemoHeader::new(&scene, 0, "test")).unwrap();
+    let writer = DemoWriter::create(&out, &DemoHeader::new(&scene, 0, "test"), false).unwrap();
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
@@ -448,8 +448,10 @@ fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
         kept <= at_unplug + 1,
         "nothing is recorded while paused ({at_unplug} → {kept})"
     );
-    // Every recorded step is on disk already, complete.
-    let demo = Demo::load(&out).unwrap();
+    // Every recorded step is on disk already, complete, in the partial file; the demo's
+    // name appears when the recording ends.
+    assert!(!out.exists());
+    let demo = Demo::load(&agvuav::guard::partial_path(&out)).unwrap();
     assert_eq!(demo.steps.len() as u64, kept);
     assert!(!demo.truncated);
     assert!(
@@ -468,6 +470,9 @@ fn unplugging_a_pad_mid_recording_pauses_and_keeps_every_recorded_step() {
     }
     assert!(!app.world().resource::<Session>().paused);
     assert!(app.world().resource::<Recorder>().recorded() > kept + 10);
+    drop(app);
+    assert!(Demo::load(&out).unwrap().steps.len() as u64 > kept + 10);
+    let _ = std::fs::remove_file(&out);
 }
 
 #[test]
@@ -560,6 +565,9 @@ fn a_recorder_killed_at_random_moments_leaves_a_file_that_loads_to_its_last_flus
             std::process::id()
         ));
         let _ = std::fs::remove_file(&out);
+        // The recording is written under its partial name until it ends.
+        let partial = agvuav::guard::partial_path(&out);
+        let _ = std::fs::remove_file(&partial);
         // Its own process group, so one SIGKILL takes xvfb-run, Xvfb and agvuav at once.
         let mut child = Command::new("xvfb-run")
             .args([
@@ -590,14 +598,14 @@ fn a_recorder_killed_at_random_moments_leaves_a_file_that_loads_to_its_last_flus
         // Wait until the first flush is on disk, then kill at a seeded moment 0–2 s later,
         // wherever the recorder is (between flushes, inside one, mid-line).
         let started = Instant::now();
-        while Demo::load(&out).map_or(true, |d| d.steps.is_empty()) {
+        while Demo::load(&partial).map_or(true, |d| d.steps.is_empty()) {
             assert!(
                 started.elapsed() < Duration::from_secs(120),
                 "the recorder wrote no step in 2 minutes"
             );
             std::thread::sleep(Duration::from_millis(50));
         }
-        let before = Demo::load(&out).unwrap().steps.len();
+        let before = Demo::load(&partial).unwrap().steps.len();
         std::thread::sleep(Duration::from_millis((rng.unit_f32() * 2000.0) as u64));
         Command::new("kill")
             .args(["-s", "KILL", "--", &format!("-{}", child.id())])
@@ -605,7 +613,11 @@ fn a_recorder_killed_at_random_moments_leaves_a_file_that_loads_to_its_last_flus
             .unwrap();
         child.wait().unwrap();
 
-        let demo = Demo::load(&out).unwrap_or_else(|e| panic!("round {round}: {e}"));
+        assert!(
+            !out.exists(),
+            "round {round}: a cut recording never takes the final name"
+        );
+        let demo = Demo::load(&partial).unwrap_or_else(|e| panic!("round {round}: {e}"));
         let n = demo.steps.len();
         assert!(
             n >= before,
@@ -619,6 +631,6 @@ fn a_recorder_killed_at_random_moments_leaves_a_file_that_loads_to_its_last_flus
             );
             assert_eq!(s.obs.len(), demo.header.layout.len());
         }
-        let _ = std::fs::remove_file(&out);
+        let _ = std::fs::remove_file(&partial);
     }
 }

@@ -131,6 +131,7 @@ impl SoakArgs {
             } else {
                 Vec::new()
             },
+            existing: crate::train::ExistingRun::StartOver,
             ..crate::train::TrainOptions::new(train_scene.clone(), config, out.clone())
         };
         eprintln!(

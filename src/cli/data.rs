@@ -96,9 +96,13 @@ pub struct ExpertArgs {
     pub flights: crate::planner::FlightObjective,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The demo file to write (omit to only print the statistics).
+    /// The demo file to write (omit to only print the statistics). An existing file is
+    /// refused unless --force.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace an existing --out file (once the new demo is complete).
+    #[arg(long, requires = "out")]
+    pub force: bool,
     #[arg(long)]
     pub json: bool,
 }
@@ -119,6 +123,7 @@ impl ExpertArgs {
             flights,
             seed,
             out,
+            force,
             json,
         } = self;
         load_scene(&scene).and_then(|scene| {
@@ -136,7 +141,7 @@ impl ExpertArgs {
                 return Err(format!("error: --beta is a share of decisions, in [0, 1]; got {beta}"));
             }
             let dagger = policy.as_ref().map(|policy| crate::planner::Dagger { policy, beta });
-            let stats = crate::planner::run_expert(scene, run, seed, out.as_deref(), dagger)
+            let stats = crate::planner::run_expert(scene, run, seed, out.as_deref(), force, dagger)
                 .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
             print_report(json, &stats, || {
                 format!(
@@ -171,13 +176,14 @@ pub struct DemoInfoArgs {
 impl DemoInfoArgs {
     pub fn run(self) -> Result<(), String> {
         let DemoInfoArgs { file, json } = self;
+        let (file, partial) = crate::demo::locate(&file);
         crate::demo::Demo::load(&file).map_err(|e| format!("error: {e}")).map(|demo| {
-                let info = demo.info(&file);
+                let info = crate::demo::DemoInfo { partial, ..demo.info(&file) };
                 print_report(json, &info, || {
                     format!(
                         "{}: scene {} (hash {}), layout v{} ({} entries), seed {}, recorded {} by {}\n\
                          {} steps, {} episodes ({} finished, {} completed), mean return {:.2}, \
-                         mean finished-episode length {:.0} steps{}",
+                         mean finished-episode length {:.0} steps{}{}",
                         info.file,
                         info.scene,
                         info.scene_hash,
@@ -192,7 +198,8 @@ impl DemoInfoArgs {
                         info.completed_episodes,
                         info.mean_return,
                         info.mean_steps_per_finished_episode,
-                        if info.truncated { "; the file is cut after its last complete step" } else { "" }
+                        if info.truncated { "; the file is cut after its last complete step" } else { "" },
+                        info.partial.as_ref().map(|n| format!("\n{n}")).unwrap_or_default()
                     )
                 });
             })

@@ -122,7 +122,11 @@ pub(crate) fn load_policy(
     checkpoint: &Path,
     scene: Option<PathBuf>,
 ) -> Result<(PathBuf, Arc<Scene>, crate::loaded_policy::LoadedPolicy), String> {
-    let dir = crate::loaded_policy::checkpoint_folder(&resolve_scene_path(checkpoint));
+    let asked = resolve_scene_path(checkpoint);
+    if let Some(note) = crate::loaded_policy::run_in_progress(&asked) {
+        eprintln!("{note}");
+    }
+    let dir = crate::loaded_policy::checkpoint_folder(&asked);
     let meta =
         crate::learn::checkpoint::CheckpointMeta::load(&dir).map_err(|e| format!("error: {e}"))?;
     let scene_path =

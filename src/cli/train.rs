@@ -15,15 +15,28 @@ pub struct ExportArgs {
     /// A run folder or checkpoint folder.
     #[arg(long)]
     pub checkpoint: PathBuf,
-    /// The folder to write (replaced if it exists).
+    /// The folder to write; an existing one is refused unless --force.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace an existing --out (it is moved aside to <out>.replaced-N, not deleted).
+    #[arg(long)]
+    pub force: bool,
 }
 
 impl ExportArgs {
     pub fn run(self) -> Result<(), String> {
-        let ExportArgs { checkpoint, out } = self;
+        let ExportArgs {
+            checkpoint,
+            out,
+            force,
+        } = self;
         (|| {
+            if out.exists() && !force {
+                return Err(crate::guard::exists_error(
+                    &out,
+                    "an exported policy or other folder",
+                ));
+            }
             let dir = crate::loaded_policy::checkpoint_folder(&resolve_scene_path(&checkpoint));
             let meta = crate::learn::checkpoint::CheckpointMeta::load(&dir)?;
             let policy = crate::loaded_policy::LoadedPolicy::load(&dir, &meta.layout)?;
@@ -86,9 +99,13 @@ pub struct TrainArgs {
     /// Run folder: checkpoint/ and progress.jsonl (default: runs/<algo>-<scene>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Continue from <out>/checkpoint.
+    /// Continue from <out>/checkpoint. Without it, an --out that holds a run is refused.
     #[arg(long)]
     pub resume: bool,
+    /// Start over in an --out that holds a run: the old run is moved aside to
+    /// <out>.replaced-N, not deleted.
+    #[arg(long, conflicts_with = "resume")]
+    pub force: bool,
     /// Start from this trained policy (a checkpoint or an exported policy): its
     /// networks and normalisation, no behaviour-cloning pretraining.
     #[arg(long, value_name = "DIR", conflicts_with = "resume")]
@@ -129,6 +146,7 @@ impl TrainArgs {
             rerun,
             out,
             resume,
+            force,
             init_from,
             finetune_updates,
             demo_steps,
@@ -174,11 +192,27 @@ impl TrainArgs {
             steps_done: None,
             init_from: init_from.map(|d| resolve_scene_path(&d)),
             finetune_updates,
+            existing: if force {
+                crate::train::ExistingRun::MoveAside
+            } else {
+                crate::train::ExistingRun::Refuse
+            },
         };
+        if let Some(rrd) = options.rrd.as_ref().filter(|p| p.exists() && !force) {
+            return Err(format!(
+                "error: {}",
+                crate::guard::exists_error(
+                    rrd,
+                    "a Rerun log; a resumed run's segment goes to a new file"
+                )
+            ));
+        }
         let stop = crate::train::stop_on_ctrl_c();
         let summary = if no_render {
             rayon::scope(|_| crate::train::train(&options, stop))
         } else {
+            // A refused run folder is said before the window opens, not in its HUD.
+            drop(crate::train::claim_run_folder(&options).map_err(|e| format!("error: {e}"))?);
             train_in_window(options, &scene_path, seed, view, stop)?
         }
         .map_err(|e| format!("error: {e}"))?;

@@ -28,9 +28,13 @@ impl PlayArgs {
 pub struct RecordArgs {
     #[arg(long, default_value = DEFAULT_SCENE)]
     pub scene: PathBuf,
-    /// The demo file (default: demos/human-<scene>-<time>.ron).
+    /// The demo file (default: demos/human-<scene>-<time>.ron). When it exists, the
+    /// recording goes to the next free name (<stem>-2.ron, …), saying so.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace an existing --out file (when the recording ends) instead.
+    #[arg(long, requires = "out")]
+    pub force: bool,
     /// Stop after this many recorded steps (paper §4.2.1: 10,000).
     #[arg(long, default_value_t = 10_000)]
     pub steps: u64,
@@ -45,6 +49,7 @@ impl RecordArgs {
         let RecordArgs {
             scene,
             out,
+            force,
             steps,
             seed,
             view,
@@ -53,9 +58,25 @@ impl RecordArgs {
             .file_stem()
             .map_or("scene".into(), |s| s.to_string_lossy().to_string());
         let stamp = crate::demo::utc_now_iso8601().replace([':', '-'], "");
-        let out = out.unwrap_or_else(|| PathBuf::from(format!("demos/human-{name}-{stamp}.ron")));
+        let asked = out.unwrap_or_else(|| PathBuf::from(format!("demos/human-{name}-{stamp}.ron")));
+        let out = if force {
+            asked.clone()
+        } else {
+            crate::guard::next_free_name(&asked)
+        };
+        if out != asked {
+            eprintln!(
+                "{} exists: recording to {} instead (--force replaces it)",
+                asked.display(),
+                out.display()
+            );
+        }
         let mut args = WindowArgs::drive(&scene, seed, view);
-        args.record = Some((out, steps));
+        args.record = Some(RecordTo {
+            out,
+            steps,
+            replace: force,
+        });
         open_window(args)
     }
 }
@@ -170,12 +191,19 @@ pub enum Camera {
     TopDown,
 }
 
+/// Where `record` writes, and whether it may replace an existing file.
+pub struct RecordTo {
+    pub out: PathBuf,
+    pub steps: u64,
+    pub replace: bool,
+}
+
 /// What the window is opened with, from the command line.
 pub struct WindowArgs {
     pub scene: PathBuf,
     pub seed: u64,
     pub view: View,
-    pub record: Option<(PathBuf, u64)>,
+    pub record: Option<RecordTo>,
     pub replay: Option<(crate::demo::Demo, usize, usize)>,
     pub watch: Option<crate::loaded_policy::LoadedPolicy>,
     pub live: Option<(
@@ -248,7 +276,18 @@ pub(super) fn open_window(args: WindowArgs) -> Result<(), String> {
         ));
     }
     let mode = match (args.record, args.replay, args.watch, args.live) {
-        (Some((out, steps)), ..) => ModeOptions::Record { out, steps },
+        (
+            Some(RecordTo {
+                out,
+                steps,
+                replace,
+            }),
+            ..,
+        ) => ModeOptions::Record {
+            out,
+            steps,
+            replace,
+        },
         (None, Some((demo, speed, from_step)), ..) => ModeOptions::Replay {
             demo: Box::new(demo),
             speed,

@@ -143,6 +143,8 @@ fn run_config(options: &StudyOptions, spec: &RunSpec) -> Result<TrainConfig, Str
 
 /// Runs (or resumes) the study and writes its report; returns the report's path.
 pub fn run_study(options: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf, String> {
+    // One writer per study: a second `experiment` on the same folder is refused.
+    let _writer = crate::guard::FolderLock::acquire(&options.out, "agvuav experiment")?;
     std::fs::create_dir_all(options.out.join("runs"))
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
     let demo_len = demo_length(&options.demos)?;
@@ -490,6 +492,9 @@ fn train_and_evaluate(
         demo_steps: spec.demo_steps,
         recording: Some(format!("{}/{}", study_name(options), spec.name)),
         steps_done: Some(steps_done),
+        // The study owns its run folders (under its lock): a run cut before its first
+        // checkpoint starts over in place.
+        existing: crate::train::ExistingRun::StartOver,
         ..TrainOptions::new(options.scene.clone(), config.clone(), dir.clone())
     };
     let summary = crate::train::train(&train_options, stop)?;

@@ -67,13 +67,14 @@ pub struct ExpertRun {
 pub const KEYBOARD_PLANNER_SOURCE: &str = "keyboard-planner";
 
 /// Runs the expert (episodes back to back, episode `e` seeded `derive_seed(seed, e)`),
-/// writing every step to `out` when given; with `dagger`, the policy drives and the
-/// expert labels.
+/// writing every step to `out` when given (an existing file only when `replace`; see
+/// [`DemoWriter::create`]); with `dagger`, the policy drives and the expert labels.
 pub fn run_expert(
     scene: Arc<Scene>,
     run: ExpertRun,
     seed: u64,
     out: Option<&Path>,
+    replace: bool,
     dagger: Option<Dagger>,
 ) -> std::io::Result<ExpertStats> {
     let period = run.decision_period.max(1);
@@ -105,6 +106,7 @@ pub fn run_expert(
             &run,
             dagger.is_some(),
             path,
+            replace,
             coalitions,
         )?),
         None => None,
@@ -202,6 +204,7 @@ fn open_demo(
     run: &ExpertRun,
     dagger: bool,
     path: &Path,
+    replace: bool,
     coalitions: usize,
 ) -> std::io::Result<TeamWriter> {
     let source = if dagger {
@@ -215,7 +218,7 @@ fn open_demo(
     header.decision_period = run.decision_period.max(1);
     header.decisions_only = run.decisions_only;
     Ok(TeamWriter::new(
-        DemoWriter::create(path, &header)?,
+        DemoWriter::create(path, &header, replace)?,
         coalitions,
     ))
 }

@@ -64,6 +64,6 @@ impl TeamWriter {
     /// Writes what is pending (a run that stopped inside an episode) and flushes.
     pub(super) fn finish(mut self) -> std::io::Result<()> {
         self.end_episode()?;
-        self.writer.flush()
+        self.writer.finish()
     }
 }

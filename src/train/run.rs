@@ -3,6 +3,7 @@
 
 use super::demos::{load_demo_starts, load_experts_limited};
 use super::envs::{SharedLiveView, WarehouseEnvs};
+use crate::guard::FolderLock;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
 use crate::learn::config::{Model, TrainConfig};
 use crate::learn::envs::Envs;
@@ -57,6 +58,20 @@ pub struct TrainOptions {
     /// before the first iteration (`--finetune-updates`; a DAgger step on a trained
     /// policy). 0: none.
     pub finetune_updates: usize,
+    /// What a fresh run (not `resume`) does with an `out` that holds a run already.
+    pub existing: ExistingRun,
+}
+
+/// What a fresh run does with a run folder that holds something already.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExistingRun {
+    /// Refuse, naming `--resume` and `--force` (`train`'s default).
+    Refuse,
+    /// Move the old run aside to `<out>.replaced-N`, then start (`train --force`).
+    MoveAside,
+    /// Start over in place: the caller owns the folder (`experiment`, for a run cut
+    /// before its first checkpoint, under the study's lock).
+    StartOver,
 }
 
 impl TrainOptions {
@@ -81,6 +96,7 @@ impl TrainOptions {
             steps_done: None,
             init_from: None,
             finetune_updates: 0,
+            existing: ExistingRun::Refuse,
         }
     }
 }
@@ -189,9 +205,62 @@ fn trim_progress(path: &Path, iteration: u64) -> Result<(), String> {
     Ok(())
 }
 
+/// Takes `options.out` for this process ([`FolderLock`]: a second writer is refused,
+/// naming the first). A fresh run into a folder that holds anything is refused unless
+/// `options.existing` says otherwise, so a re-run from the shell's history never
+/// replaces a run silently.
+pub fn claim_run_folder(options: &TrainOptions) -> Result<FolderLock, String> {
+    let out = &options.out;
+    let lock = FolderLock::acquire(out, "agvuav train")?;
+    let held = folder_contents(out)?;
+    if options.resume || held.is_empty() || options.existing == ExistingRun::StartOver {
+        return Ok(lock);
+    }
+    let what = if held.iter().any(|n| RUN_FILES.contains(&n.as_str())) {
+        let iterations =
+            std::fs::read_to_string(out.join("progress.jsonl")).map_or(0, |t| t.lines().count());
+        format!("a training run ({iterations} iterations logged)")
+    } else {
+        format!("files that are not a run's ({})", held.join(", "))
+    };
+    if options.existing == ExistingRun::Refuse {
+        return Err(format!(
+            "{} holds {what}; pass --resume to continue it, or --force to start over \
+             (the old run is moved aside, not deleted), or choose another --out",
+            out.display()
+        ));
+    }
+    let aside = crate::guard::move_aside(out)?;
+    drop(lock);
+    eprintln!("moved the old run to {}", aside.display());
+    FolderLock::acquire(out, "agvuav train")
+}
+
+/// What a run folder holds when it holds a run.
+const RUN_FILES: [&str; 4] = [
+    "checkpoint",
+    "checkpoint.prev",
+    "checkpoint.partial",
+    "progress.jsonl",
+];
+
+/// The names in `dir` besides its lock file.
+fn folder_contents(dir: &Path) -> Result<Vec<String>, String> {
+    let entries =
+        std::fs::read_dir(dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
+    let mut names: Vec<String> = entries
+        .filter_map(Result::ok)
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != crate::guard::LOCK_FILE)
+        .collect();
+    names.sort();
+    Ok(names)
+}
+
 /// Runs (or resumes) a training run; returns its summary.
 pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, String> {
     let config = &options.config;
+    let _writer = claim_run_folder(options)?;
     let layout = ObsLayout::for_scene(&options.scene);
     let trainer = fresh_trainer(options, &layout)?;
     let (mut trainer, mut envs) = resume_or_start(options, trainer, &layout)?;

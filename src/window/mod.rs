@@ -51,6 +51,8 @@ pub enum ModeOptions {
     Record {
         out: PathBuf,
         steps: u64,
+        /// Replace `out` if it exists (`record --force`).
+        replace: bool,
     },
     Replay {
         demo: Box<Demo>,
@@ -114,12 +116,18 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         ModeOptions::Drive => {
             app.insert_resource(Session::new(Mode::Drive, options.seed));
         }
-        ModeOptions::Record { out, steps } => {
+        ModeOptions::Record {
+            out,
+            steps,
+            replace,
+        } => {
             let header = DemoHeader::new(&options.scene, options.seed, "human");
-            let writer = DemoWriter::create(&out, &header)
-                .map_err(|e| format!("cannot create {}: {e}", out.display()))?;
+            let writer = DemoWriter::create(&out, &header, replace)
+                .map_err(|e| format!("cannot record to {}: {e}", out.display()))?;
             app.insert_resource(Session::new(Mode::Record, options.seed));
-            app.insert_resource(recorder::Recorder::new(writer, steps));
+            app.insert_resource(
+                recorder::Recorder::new(writer, steps).reporting_to(summary.clone()),
+            );
             app.insert_resource(summary.clone());
             recording = Some(out);
         }

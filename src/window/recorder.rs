@@ -30,7 +30,9 @@ fn publish_summary(recorder: Res<Recorder>, summary: Res<RecordSummary>) {
     }
 }
 
-/// The open demo file and the recording's progress.
+/// The open demo file and the recording's progress. The demo is written under its
+/// partial name and renamed into place when the recorder is dropped as the app ends
+/// (not in a panic: a crash leaves the partial file, every flushed step in it).
 #[derive(Resource)]
 pub struct Recorder {
     writer: DemoWriter,
@@ -39,6 +41,8 @@ pub struct Recorder {
     unplugs_seen: u64,
     /// The last write error, if any (recording stops then).
     pub error: Option<String>,
+    /// Where the error of the final rename goes (read after the app has exited).
+    summary: RecordSummary,
 }
 
 impl Recorder {
@@ -49,7 +53,14 @@ impl Recorder {
             episode: 0,
             unplugs_seen: 0,
             error: None,
+            summary: RecordSummary::default(),
         }
+    }
+
+    /// Reports the final rename's error to `summary` too.
+    pub fn reporting_to(mut self, summary: RecordSummary) -> Self {
+        self.summary = summary;
+        self
     }
 
     pub fn recorded(&self) -> u64 {
@@ -111,7 +122,7 @@ impl Recorder {
         Some(format!(
             "gamepad unplugged: recording paused with {} steps safe in {}; plug it back (or use the keyboard) and press P",
             self.recorded(),
-            self.path().display()
+            self.writer.partial_path().display()
         ))
     }
 
@@ -119,6 +130,25 @@ impl Recorder {
         if let Err(e) = result {
             error!("cannot write {}: {e}", self.path().display());
             self.error = Some(e.to_string());
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            return;
+        }
+        if let Err(e) = self.writer.finish() {
+            let message = format!(
+                "cannot finish {}: {e}; the recording is kept in {}",
+                self.path().display(),
+                self.writer.partial_path().display()
+            );
+            error!("{message}");
+            if let Ok(mut s) = self.summary.0.lock() {
+                s.1 = Some(message);
+            }
         }
     }
 }

@@ -270,7 +270,7 @@ fn the_expert_records_every_coalition_as_an_episode_of_its_own() {
         keyboard: false,
         decisions_only: true,
     };
-    let stats = run_expert(s.clone(), run, 6, Some(&path), None).unwrap();
+    let stats = run_expert(s.clone(), run, 6, Some(&path), false, None).unwrap();
     assert_eq!((stats.finished_episodes, stats.completed_episodes), (2, 2));
     let demo = Demo::load(&path).unwrap();
     assert_eq!(demo.header.coalitions, 2);

@@ -5,7 +5,7 @@ fn a_demo_round_trips_and_discarded_episodes_are_dropped() {
     let s = scene("small.ron");
     let n = ObsLayout::for_scene(&s).len();
     let path = temp("roundtrip.ron");
-    let mut w = DemoWriter::create(&path, &DemoHeader::new(&s, 7, "test")).unwrap();
+    let mut w = DemoWriter::create(&path, &DemoHeader::new(&s, 7, "test"), false).unwrap();
     let mut kept = Vec::new();
     for episode in 0..3u64 {
         w.begin_episode(episode, 100 + episode).unwrap();
@@ -21,7 +21,7 @@ fn a_demo_round_trips_and_discarded_episodes_are_dropped() {
         }
     }
     assert_eq!(w.kept_steps(), 6);
-    drop(w);
+    w.finish().unwrap();
     let demo = Demo::load(&path).unwrap();
     assert!(!demo.truncated);
     assert_eq!(demo.header.seed, 7);
@@ -64,7 +64,7 @@ fn a_demo_cut_at_any_byte_loads_every_complete_step_and_says_it_was_cut() {
         keyboard: false,
         decisions_only: false,
     };
-    run_expert(s, run, 3, Some(&path), None).unwrap();
+    run_expert(s, run, 3, Some(&path), false, None).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let header_end = bytes
         .iter()
@@ -106,7 +106,7 @@ fn a_keyboard_demo_holds_key_states_a_person_could_press_and_still_finishes_layo
     let s = Arc::new(scene("small.ron"));
     let path = temp("keyboard.ron");
     let run = keyboard_run(3000);
-    let stats = run_expert(s.clone(), run, 5, Some(&path), None).unwrap();
+    let stats = run_expert(s.clone(), run, 5, Some(&path), false, None).unwrap();
     // Bang-bang keys with a 0.2 s reaction still drive the planner's routes to the end.
     assert!(stats.completed_episodes >= 2, "{stats:?}");
     assert_eq!(
@@ -144,6 +144,7 @@ fn a_keyboard_demo_holds_key_states_a_person_could_press_and_still_finishes_layo
         },
         5,
         None,
+        false,
         None,
     );
     assert!(refused.is_err());
@@ -155,7 +156,10 @@ fn a_demo_of_another_layout_version_is_refused_saying_so() {
     let path = temp("version.ron");
     let mut header = DemoHeader::new(&s, 0, "test");
     header.layout.version = OBS_LAYOUT_VERSION_FREE + 1;
-    DemoWriter::create(&path, &header).unwrap();
+    DemoWriter::create(&path, &header, false)
+        .unwrap()
+        .finish()
+        .unwrap();
     let err = Demo::load(&path).unwrap_err().to_string();
     assert!(
         err.contains("observation layout version") && err.contains(":2:"),
@@ -184,7 +188,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
         keyboard: false,
         decisions_only: false,
     };
-    let stats = run_expert(s.clone(), run, 4, Some(&path), None).unwrap();
+    let stats = run_expert(s.clone(), run, 4, Some(&path), false, None).unwrap();
     assert_eq!(stats.finished_episodes, 2);
     let demo = Demo::load(&path).unwrap();
     assert_eq!(demo.header.decision_period, 5);
@@ -210,7 +214,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
         decisions_only: true,
         ..run
     };
-    run_expert(s.clone(), compact_run, 4, Some(&compact), None).unwrap();
+    run_expert(s.clone(), compact_run, 4, Some(&compact), false, None).unwrap();
     let small = Demo::load(&compact).unwrap();
     assert!(small.header.decisions_only);
     let layout = ObsLayout::for_scene(&s);
@@ -227,7 +231,7 @@ fn the_expert_decides_at_its_period_and_labels_its_noisy_decisions() {
     // Without noise the file has no labels and reads as before.
     let clean = temp("clean.ron");
     let run = ExpertRun { noise: 0.0, ..run };
-    run_expert(s, run, 4, Some(&clean), None).unwrap();
+    run_expert(s, run, 4, Some(&clean), false, None).unwrap();
     let text = std::fs::read_to_string(&clean).unwrap();
     assert!(!text.contains("label"));
     let demo = Demo::load(&clean).unwrap();
@@ -282,13 +286,13 @@ fn the_shipped_planner_demos_load_and_match_their_scenes() {
 fn a_demo_step_holding_nan_or_infinity_is_refused_naming_its_line() {
     let path = temp("nan-demo.ron");
     let s = scene("small.ron");
-    let mut w = DemoWriter::create(&path, &DemoHeader::new(&s, 0, "test")).unwrap();
+    let mut w = DemoWriter::create(&path, &DemoHeader::new(&s, 0, "test"), false).unwrap();
     let n = ObsLayout::for_scene(&s).len();
     w.begin_episode(0, 7).unwrap();
     for k in 0..3 {
         w.step(&demo_step(0, k, n, 0.5)).unwrap();
     }
-    drop(w);
+    w.finish().unwrap();
     let good = std::fs::read_to_string(&path).unwrap();
     assert_eq!(Demo::load(&path).unwrap().steps.len(), 3);
     for bad in ["NaN", "inf", "-inf"] {

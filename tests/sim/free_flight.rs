@@ -275,7 +275,7 @@ fn a_demo_step_writes_three_action_entries_when_tethered_and_five_in_free_flight
     assert_eq!(header.action_names.len(), 5);
     assert_eq!(header.layout.version, OBS_LAYOUT_VERSION_FREE);
     let path = temp("free-demo.ron");
-    let mut w = DemoWriter::create(&path, &header).unwrap();
+    let mut w = DemoWriter::create(&path, &header, false).unwrap();
     w.begin_episode(0, 3).unwrap();
     let mut steps = Vec::new();
     for k in 0..3 {
@@ -287,7 +287,7 @@ fn a_demo_step_writes_three_action_entries_when_tethered_and_five_in_free_flight
         steps.push(st);
     }
     w.flush().unwrap();
-    drop(w);
+    w.finish().unwrap();
     let demo = Demo::load(&path).unwrap();
     let _ = std::fs::remove_file(&path);
     assert_eq!(demo.header.action_names.len(), 5);

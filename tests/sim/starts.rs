@@ -8,6 +8,7 @@ fn keyboard_episodes(steps: u64) -> (Demo, Vec<(u64, Vec<Action>)>) {
         keyboard_run(steps),
         9,
         Some(&path),
+        false,
         None,
     )
     .unwrap();

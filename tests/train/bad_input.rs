@@ -1,21 +1,31 @@
 use super::*;
 
-/// A full disk (`/dev/full`) under a demo, a run folder or a Rerun log: a sentence and a
-/// non-zero exit, never a panic.
+/// A full disk under a demo (a file-size limit: writes past it fail as on a full disk),
+/// a run folder or a Rerun log (`/dev/full`): a sentence and a non-zero exit, never a
+/// panic; the demo's final name is never a half file.
 #[test]
 fn writes_to_a_full_disk_end_with_a_clear_error() {
-    let err = fails(&[
-        "expert",
-        "--scene",
-        "scenes/small.ron",
-        "--episodes",
-        "2",
-        "--out",
-        "/dev/full",
-    ]);
+    let demo = temp("full-demo").join("d.ron");
+    let limited = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "trap '' XFSZ; ulimit -f 16; exec {} expert --scene scenes/small.ron --episodes 2 --out {}",
+            env!("CARGO_BIN_EXE_agvuav"),
+            demo.display()
+        ))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&limited.stderr);
+    assert_eq!(limited.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("cannot write the demo file") && err.contains("No space left"),
+        err.contains("cannot write the demo file") && err.contains("File too large"),
         "{err}"
+    );
+    assert!(!demo.exists(), "a cut demo never takes the final name");
+    assert!(
+        agvuav::guard::partial_path(&demo).exists(),
+        "the flushed part is kept"
     );
     let err = fails(&[
         "train",
@@ -46,6 +56,8 @@ fn writes_to_a_full_disk_end_with_a_clear_error() {
         "1280",
         "--rrd",
         "/dev/full",
+        // /dev/full exists: --force lets the run write to it.
+        "--force",
         "--out",
         out.to_str().unwrap(),
     ]);

@@ -5,7 +5,8 @@
 //! the window, so these run in the headless build only (CI builds both; once is enough).
 //! By topic: [`learning`] (each model, the fixed-run losses, the gym tasks, the shipped
 //! policies, DAgger, coalitions, free flight), [`resume`], [`bad_input`] (damaged files,
-//! full disks, bad configs), [`eval`], [`configs`], [`rerun_log`], [`study`], [`soak`]; the
+//! full disks, bad configs), [`slips`] (nothing replaced, one writer), [`eval`], [`configs`],
+//! [`rerun_log`], [`study`], [`soak`]; the
 //! command-line helpers they share are here.
 
 #![cfg(not(feature = "window"))]
@@ -16,6 +17,7 @@ mod eval;
 mod learning;
 mod rerun_log;
 mod resume;
+mod slips;
 mod soak;
 mod study;
 
