@@ -90,7 +90,21 @@ fn rerun(args: &[&str]) -> String {
 }
 
 fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
-    let config = format!("configs/ci/{model}.ron");
+    json(&ok(&train_small_args(model, out, extra)))
+}
+
+/// `train --algo MODEL` on the small scene with `configs/ci/MODEL.ron` into `out`, headless,
+/// with a JSON summary, then `extra`: the arguments.
+fn train_small_args<'a>(model: &'a str, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let config: &'static str = match model {
+        "ppo" => "configs/ci/ppo.ron",
+        "ppo-cma" => "configs/ci/ppo-cma.ron",
+        "bc" => "configs/ci/bc.ron",
+        "gail" => "configs/ci/gail.ron",
+        "iadrl" => "configs/ci/iadrl.ron",
+        "ppo-cma-gail" => "configs/ci/ppo-cma-gail.ron",
+        other => panic!("no CI config for {other}"),
+    };
     let mut args = vec![
         "train",
         "--algo",
@@ -98,12 +112,12 @@ fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
         "--scene",
         "scenes/small.ron",
         "--config",
-        &config,
+        config,
         "--no-render",
         "--json",
         "--out",
         out.to_str().unwrap(),
     ];
     args.extend_from_slice(extra);
-    json(&ok(&args))
+    args
 }

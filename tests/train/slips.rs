@@ -11,20 +11,7 @@ fn a_second_train_into_a_run_is_refused_and_force_moves_the_old_run_aside() {
     let run = temp("slip-run");
     train_small("ppo", &run, &["--steps", "2560"]);
     let first = progress(&run);
-    let err = fails(&[
-        "train",
-        "--algo",
-        "ppo",
-        "--scene",
-        "scenes/small.ron",
-        "--config",
-        "configs/ci/ppo.ron",
-        "--no-render",
-        "--steps",
-        "1280",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
+    let err = fails(&train_small_args("ppo", &run, &["--steps", "1280"]));
     assert!(
         err.contains(run.to_str().unwrap())
             && err.contains("--resume")
@@ -48,23 +35,8 @@ fn a_run_being_written_refuses_a_second_writer_and_reads_as_in_progress() {
     // This test process holds the run's lock, as a training process would.
     let lock = FolderLock::acquire(&run, "agvuav train").unwrap();
     let pid = std::process::id().to_string();
-    for extra in [&["--resume"][..], &["--force"][..]] {
-        let mut args = vec![
-            "train",
-            "--algo",
-            "ppo",
-            "--scene",
-            "scenes/small.ron",
-            "--config",
-            "configs/ci/ppo.ron",
-            "--no-render",
-            "--steps",
-            "2560",
-            "--out",
-            run.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        let err = fails(&args);
+    for extra in ["--resume", "--force"] {
+        let err = fails(&train_small_args("ppo", &run, &["--steps", "2560", extra]));
         assert!(err.contains("in use") && err.contains(&pid), "{err}");
     }
     let out = agvuav(&[
