@@ -106,10 +106,22 @@ pub struct TrainConfig {
     pub gail: GailConfig,
     /// Behaviour cloning (model `bc`).
     pub bc: BcConfig,
-    /// Observation entries (by layout name, e.g. `"episode/progress"`) that no network
-    /// sees: they are normalised to 0 for the policy, the critic and the discriminator.
-    /// Empty by default (the paper's agent sees everything).
+    /// Observation entries (by layout name, e.g. `"episode/progress"`, or a prefix ending
+    /// in `*`, e.g. `"uav/ray/*"`) that no network sees: they are normalised to 0 for the
+    /// policy, the critic and the discriminator. Empty by default (the paper's agent sees
+    /// everything).
     pub hidden_observations: Vec<String>,
+    /// Whether the networks' inputs are normalised by their running mean and variance
+    /// (true, the default) or read as the scene gives them, in [−1, 1] (false: ML-Agents'
+    /// default, `normalize: false`). Not written when true.
+    #[serde(skip_serializing_if = "is_true")]
+    pub normalize_observations: bool,
+    /// The smallest standard deviation the normalisation divides by (default 10⁻⁴). A
+    /// ray's one-hot tag that is almost always 0 has a tiny spread, so at 10⁻⁴ its rare 1
+    /// reads as +5 (clipped); a floor such as 0.3 keeps such entries near their scale.
+    /// Not written at its default.
+    #[serde(skip_serializing_if = "is_default_min_std")]
+    pub normalize_min_std: f64,
     /// Every network's hidden-layer nonlinearity (policy, critic, discriminator): `Tanh`
     /// (default) or `LeakyRelu` (ppocma's, slope 0.1, faster here).
     pub activation: Activation,
@@ -118,6 +130,11 @@ pub struct TrainConfig {
     /// horizontal distance ([`TargetFeatures`]). Every network reads them after the
     /// observation. Off by default (the paper's agent reads the observation as it is).
     pub target_directions: bool,
+    /// With `target_directions`: four features more, the direction, log distance and
+    /// height offset of the nearest uncollected target ([`TargetFeatures`]), so one place
+    /// of the input always reads where to go now. Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub next_target: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -162,6 +179,9 @@ impl TrainConfig {
             hidden_observations: Vec::new(),
             activation: Activation::Tanh,
             target_directions: false,
+            next_target: false,
+            normalize_observations: true,
+            normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),
             demo_starts: DemoStartsConfig::default(),
             cma: CmaConfig::default(),
@@ -299,6 +319,7 @@ impl TrainConfig {
             ("reward_scale", self.reward_scale),
             ("initial_std", self.initial_std),
             ("cma.min_std", self.cma.min_std),
+            ("normalize_min_std", self.normalize_min_std as f32),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -343,6 +364,14 @@ impl TrainConfig {
         }
         Ok(())
     }
+}
+
+fn is_true(v: &bool) -> bool {
+    *v
+}
+
+fn is_default_min_std(v: &f64) -> bool {
+    *v == super::norm::DEFAULT_MIN_STD
 }
 
 #[cfg(test)]

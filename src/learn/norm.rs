@@ -11,6 +11,10 @@ pub struct TargetEntries {
     pub dx: usize,
     pub dz: usize,
     pub collected: usize,
+    /// `target/<name>/dy`, where [`TargetFeatures::next_target`] reads it (absent in
+    /// checkpoints from before it).
+    #[serde(default)]
+    pub dy: Option<usize>,
 }
 
 /// Features derived from the observation's target entries (`target_directions`).
@@ -23,19 +27,33 @@ pub struct TargetEntries {
 /// Per target these add `dir_x`, `dir_z` (the offset over its length) and `ln(r + 10⁻³)`
 /// of the length `r` in floor units, which resolve every scale from millimetres to the
 /// whole floor. A collected target reads `(0, 0, 0)`: no direction, as far as the floor.
+///
+/// With `next_target` ([`TrainConfig::next_target`]) four more follow: the same three of
+/// the nearest uncollected target and its `dy`, so the networks read "where to go now"
+/// in one place, whichever target that is.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TargetFeatures {
     pub targets: Vec<TargetEntries>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub next_target: bool,
 }
 
 impl TargetFeatures {
     /// Features per target.
     pub const PER_TARGET: usize = 3;
+    /// Features of the nearest uncollected target, with `next_target`.
+    pub const NEXT_TARGET: usize = 4;
 
-    /// The features `config.target_directions` asks for, on entries `names`.
+    /// The features `config.target_directions` and `config.next_target` ask for, on
+    /// entries `names`.
     pub fn for_config(config: &TrainConfig, names: &[String]) -> Result<TargetFeatures, String> {
+        if config.next_target && !config.target_directions {
+            return Err("next_target adds to target_directions: set both".into());
+        }
         if config.target_directions {
-            TargetFeatures::for_names(names)
+            let mut features = TargetFeatures::for_names(names)?;
+            features.next_target = config.next_target;
+            Ok(features)
         } else {
             Ok(TargetFeatures::default())
         }
@@ -59,18 +77,24 @@ impl TargetFeatures {
                     dx,
                     dz: find(format!("target/{target}/dz"))?,
                     collected: find(format!("target/{target}/collected"))?,
+                    dy: names
+                        .iter()
+                        .position(|n| *n == format!("target/{target}/dy")),
                 });
             }
         }
         if targets.is_empty() {
             return Err("target_directions: the observation has no target/<name>/dx entry".into());
         }
-        Ok(TargetFeatures { targets })
+        Ok(TargetFeatures {
+            targets,
+            next_target: false,
+        })
     }
 
     /// Entries added after the observation.
     pub fn len(&self) -> usize {
-        self.targets.len() * Self::PER_TARGET
+        self.targets.len() * Self::PER_TARGET + usize::from(self.next_target) * Self::NEXT_TARGET
     }
 
     pub fn is_empty(&self) -> bool {
@@ -79,16 +103,38 @@ impl TargetFeatures {
 
     /// Appends the features of the raw observation `raw` to `out`.
     pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
+        let mut nearest: Option<(f32, &TargetEntries)> = None;
         for t in &self.targets {
-            let (dx, dz) = (raw[t.dx], raw[t.dz]);
-            let r = (dx * dx + dz * dz).sqrt();
-            if raw[t.collected] > 0.5 || !r.is_finite() {
-                out.extend_from_slice(&[0.0, 0.0, 0.0]);
-            } else if r < 1e-6 {
-                out.extend_from_slice(&[0.0, 0.0, (r + 1e-3).ln()]);
-            } else {
-                out.extend_from_slice(&[dx / r, dz / r, (r + 1e-3).ln()]);
+            let features = Self::direction_and_distance(raw, t);
+            if let Some(r) = features.map(|f| f[2])
+                && nearest.is_none_or(|(best, _)| r < best)
+            {
+                nearest = Some((r, t));
             }
+            out.extend_from_slice(&features.unwrap_or([0.0; 3]));
+        }
+        if self.next_target {
+            match nearest {
+                Some((_, t)) => {
+                    let f = Self::direction_and_distance(raw, t).unwrap_or([0.0; 3]);
+                    let dy = t.dy.map_or(0.0, |i| raw[i]);
+                    out.extend_from_slice(&[f[0], f[1], f[2], dy]);
+                }
+                None => out.extend_from_slice(&[0.0; Self::NEXT_TARGET]),
+            }
+        }
+    }
+
+    /// A target's direction and log distance; `None` once collected (or unreadable).
+    fn direction_and_distance(raw: &[f32], t: &TargetEntries) -> Option<[f32; 3]> {
+        let (dx, dz) = (raw[t.dx], raw[t.dz]);
+        let r = (dx * dx + dz * dz).sqrt();
+        if raw[t.collected] > 0.5 || !r.is_finite() {
+            None
+        } else if r < 1e-6 {
+            Some([0.0, 0.0, (r + 1e-3).ln()])
+        } else {
+            Some([dx / r, dz / r, (r + 1e-3).ln()])
         }
     }
 }
@@ -106,6 +152,28 @@ pub struct RunningNorm {
     /// Features derived from each raw observation and appended to it.
     #[serde(default)]
     pub derived: TargetFeatures,
+    /// The inputs pass through as they are, the statistics only kept
+    /// (`normalize_observations: false`, ML-Agents' default `normalize: false`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub pass_through: bool,
+    /// The smallest standard deviation an entry is divided by (`normalize_min_std`).
+    #[serde(
+        default = "default_min_std",
+        skip_serializing_if = "is_default_min_std"
+    )]
+    pub min_std: f64,
+}
+
+/// [`RunningNorm::min_std`] unless a config sets it: small enough that every entry
+/// that varies at all is scaled to unit variance.
+pub const DEFAULT_MIN_STD: f64 = 1e-4;
+
+fn default_min_std() -> f64 {
+    DEFAULT_MIN_STD
+}
+
+fn is_default_min_std(v: &f64) -> bool {
+    *v == DEFAULT_MIN_STD
 }
 
 impl RunningNorm {
@@ -123,6 +191,8 @@ impl RunningNorm {
             m2: vec![0.0; width],
             hidden: Vec::new(),
             derived,
+            pass_through: false,
+            min_std: DEFAULT_MIN_STD,
         }
     }
 
@@ -165,8 +235,9 @@ impl RunningNorm {
         }
     }
 
-    /// `(x − mean) / std` of the raw observation `x` and its derived features, clipped
-    /// to ±5.
+    /// `(x − mean) / max(std, min_std)` of the raw observation `x` and its derived
+    /// features, clipped to ±5 (or `x` and its features as they are, with `pass_through`);
+    /// hidden entries read 0.
     pub fn normalize(&self, x: &[f32]) -> Vec<f32> {
         self.inputs(x)
             .iter()
@@ -175,12 +246,16 @@ impl RunningNorm {
                 if self.hidden.contains(&i) {
                     return 0.0;
                 }
+                if self.pass_through {
+                    return *v;
+                }
                 let var = if self.count > 1.0 {
                     self.m2[i] / self.count
                 } else {
                     1.0
                 };
-                ((f64::from(*v) - self.mean[i]) / var.sqrt().max(1e-4)).clamp(-5.0, 5.0) as f32
+                ((f64::from(*v) - self.mean[i]) / var.sqrt().max(self.min_std)).clamp(-5.0, 5.0)
+                    as f32
             })
             .collect()
     }
@@ -228,6 +303,29 @@ mod tests {
         let mut under = Vec::new();
         features.append(&[0.5, 0.0, 0.0, 0.2, 0.0, 0.4, 0.1, 0.3, 1.0], &mut under);
         assert_eq!(&under[..3], &[0.0, 0.0, 1e-3f32.ln()]);
+        // With next_target, the nearest uncollected target follows with its dy: red here.
+        let next = TargetFeatures {
+            next_target: true,
+            ..features.clone()
+        };
+        let mut with_next = Vec::new();
+        next.append(&raw, &mut with_next);
+        assert_eq!(next.len(), 10);
+        assert_eq!(&with_next[..6], &out[..]);
+        let near =
+            |got: &[f32], want: &[f32]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-6);
+        let want_red = [0.6, -0.8, (0.05f32 + 1e-3).ln(), 0.2];
+        assert!(near(&with_next[6..], &want_red), "{with_next:?}");
+        // Both uncollected: blue is nearer.
+        let near_blue = [0.5, 0.03, -0.04, 0.2, 0.0, 0.01, 0.0, 0.3, 0.0];
+        let mut both = Vec::new();
+        next.append(&near_blue, &mut both);
+        let want_blue = [1.0, 0.0, (0.01f32 + 1e-3).ln(), 0.3];
+        assert!(near(&both[6..], &want_blue), "{both:?}");
+        // All collected: zeros.
+        let mut none = Vec::new();
+        next.append(&[0.5, 0.0, 0.0, 0.2, 1.0, 0.0, 0.0, 0.3, 1.0], &mut none);
+        assert_eq!(&none[6..], &[0.0; 4]);
         // A layout without targets, or with a target's entry missing, is refused.
         assert!(TargetFeatures::for_names(&names[..1]).is_err());
         assert!(TargetFeatures::for_names(&names[..3]).is_err());

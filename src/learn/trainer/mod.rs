@@ -57,6 +57,48 @@ pub struct Trainer {
     pub state: TrainerState,
 }
 
+/// The indices of the entries `hidden` names among `names`: a name, or a pattern where
+/// `*` stands for any run of characters (`"uav/ray/*"`: every UAV ray entry;
+/// `"agv/ray/*/rack"`: the AGV rays' rack tags). A pattern that matches nothing is an
+/// error, so a typo never leaves an entry visible.
+fn hidden_entries(hidden: &[String], names: &[String]) -> Result<Vec<usize>, String> {
+    let mut entries = Vec::new();
+    for pattern in hidden {
+        let matched: Vec<usize> = (0..names.len())
+            .filter(|&i| glob_matches(pattern, &names[i]))
+            .collect();
+        if matched.is_empty() {
+            return Err(format!(
+                "hidden_observations names {pattern:?}, which is not an observation entry"
+            ));
+        }
+        entries.extend(matched);
+    }
+    entries.sort_unstable();
+    entries.dedup();
+    Ok(entries)
+}
+
+/// Whether `name` matches `pattern`, `*` matching any run of characters.
+fn glob_matches(pattern: &str, name: &str) -> bool {
+    let mut parts = pattern.split('*');
+    let first = parts.next().unwrap_or("");
+    let Some(mut rest) = name.strip_prefix(first) else {
+        return false;
+    };
+    let middle: Vec<&str> = parts.collect();
+    let Some((last, between)) = middle.split_last() else {
+        return rest.is_empty(); // no `*`: the whole name
+    };
+    for part in between {
+        match rest.find(part) {
+            Some(at) => rest = &rest[at + part.len()..],
+            None => return false,
+        }
+    }
+    rest.ends_with(last)
+}
+
 impl Trainer {
     /// Fresh networks for `config.model` on `obs_dim → act_dim`. Models that imitate take
     /// the demonstration pairs; their observations seed the normalisation.
@@ -99,17 +141,7 @@ impl Trainer {
         seed: u64,
         pretrain: bool,
     ) -> Result<Trainer, String> {
-        let hidden = config
-            .hidden_observations
-            .iter()
-            .map(|hidden| {
-                names.iter().position(|n| n == hidden).ok_or_else(|| {
-                    format!(
-                        "hidden_observations names {hidden:?}, which is not an observation entry"
-                    )
-                })
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+        let hidden = hidden_entries(&config.hidden_observations, names)?;
         let derived = TargetFeatures::for_config(&config, names)?;
         Trainer::build(
             config,
@@ -168,6 +200,8 @@ impl Trainer {
         let device = super::device();
         let mut norm = RunningNorm::with_features(obs_dim, derived);
         norm.hidden = hidden_entries;
+        norm.pass_through = !config.normalize_observations;
+        norm.min_std = config.normalize_min_std;
         for row in expert.obs.chunks(obs_dim) {
             norm.update(row);
         }
@@ -400,6 +434,28 @@ impl Trainer {
 mod tests {
     use super::*;
     use crate::learn::bc::BcConfig;
+
+    #[test]
+    fn hidden_observations_take_names_and_prefixes() {
+        let names: Vec<String> = ["agv/x", "agv/ray/00/rack", "agv/ray/01/rack", "uav/lift"]
+            .iter()
+            .map(|n| n.to_string())
+            .collect();
+        let hide = |patterns: &[&str]| {
+            let patterns: Vec<String> = patterns.iter().map(|p| p.to_string()).collect();
+            super::hidden_entries(&patterns, &names)
+        };
+        assert_eq!(hide(&["agv/ray/*"]).unwrap(), vec![1, 2]);
+        assert_eq!(hide(&["uav/lift", "agv/ray/01/rack"]).unwrap(), vec![2, 3]);
+        assert_eq!(hide(&["agv/*", "agv/x"]).unwrap(), vec![0, 1, 2]);
+        assert_eq!(hide(&["agv/ray/*/rack"]).unwrap(), vec![1, 2]);
+        assert_eq!(hide(&["*/01/*"]).unwrap(), vec![2]);
+        assert_eq!(hide(&["*"]).unwrap(), vec![0, 1, 2, 3]);
+        for typo in ["agv/rays/*", "uav/lft", "agv/ray/*/wall", "agv/x*x"] {
+            let err = hide(&[typo]).unwrap_err();
+            assert!(err.contains(typo), "{err}");
+        }
+    }
 
     #[test]
     fn target_directions_widen_every_network_and_survive_a_checkpoint() {
