@@ -11,6 +11,7 @@ pub mod obs;
 pub mod sensors;
 pub mod starts;
 pub mod targets;
+pub mod transforms;
 pub mod vec_env;
 
 pub use crate::scene::action::{
@@ -144,23 +145,23 @@ impl Plugin for SimPlugin {
                 ..RapierConfiguration::new(1.0)
             },
         };
+        // The `SyncBackend` systems come from `transforms`: bevy_rapier's, with transform
+        // propagation that stays serial in the windowed build too.
         app.add_plugins(
             RapierPhysicsPlugin::<NoUserData>::default()
                 .with_custom_initialization(gravity_free)
+                .with_physics_sets_systems(
+                    [PhysicsSet::StepSimulation, PhysicsSet::Writeback]
+                        .into_iter()
+                        .collect(),
+                )
                 .in_schedule(SimStep),
         );
+        transforms::plugin(app, SimStep);
         app.insert_resource(TimestepMode::Fixed {
             dt: scene.dt_s(),
             substeps: scene.physics.substeps as usize,
         });
-        // bevy_rapier propagates transforms itself but leaves the dirty-tree marking to
-        // Bevy's PostUpdate; mark here so the UAV's offset on the AGV reaches rapier.
-        app.add_systems(
-            SimStep,
-            bevy::transform::systems::mark_dirty_trees
-                .in_set(PhysicsSet::SyncBackend)
-                .before(RapierTransformPropagateSet),
-        );
         app.add_plugins((
             arena::plugin,
             coalition::plugin,
