@@ -52,7 +52,9 @@ impl TargetFeatures {
         }
         if config.target_directions {
             let mut features = TargetFeatures::for_names(names)?;
-            features.next_target = config.next_target;
+            if config.next_target {
+                features.read_heights(names);
+            }
             Ok(features)
         } else {
             Ok(TargetFeatures::default())
@@ -77,9 +79,7 @@ impl TargetFeatures {
                     dx,
                     dz: find(format!("target/{target}/dz"))?,
                     collected: find(format!("target/{target}/collected"))?,
-                    dy: names
-                        .iter()
-                        .position(|n| *n == format!("target/{target}/dy")),
+                    dy: None,
                 });
             }
         }
@@ -90,6 +90,16 @@ impl TargetFeatures {
             targets,
             next_target: false,
         })
+    }
+
+    /// Turns on the next-target features, reading each target's `dy` from `names`
+    /// (checkpoints without them keep `dy` unset, so they compare equal as before).
+    pub fn read_heights(&mut self, names: &[String]) {
+        self.next_target = true;
+        for t in &mut self.targets {
+            let prefix = names[t.dx].strip_suffix("/dx").unwrap_or_default();
+            t.dy = names.iter().position(|n| *n == format!("{prefix}/dy"));
+        }
     }
 
     /// Entries added after the observation.
@@ -304,10 +314,8 @@ mod tests {
         features.append(&[0.5, 0.0, 0.0, 0.2, 0.0, 0.4, 0.1, 0.3, 1.0], &mut under);
         assert_eq!(&under[..3], &[0.0, 0.0, 1e-3f32.ln()]);
         // With next_target, the nearest uncollected target follows with its dy: red here.
-        let next = TargetFeatures {
-            next_target: true,
-            ..features.clone()
-        };
+        let mut next = features.clone();
+        next.read_heights(&names);
         let mut with_next = Vec::new();
         next.append(&raw, &mut with_next);
         assert_eq!(next.len(), 10);

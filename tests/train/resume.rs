@@ -114,6 +114,10 @@ fn a_training_run_killed_at_random_moments_resumes_to_the_same_result() {
         a.push(cut.to_str().unwrap().into());
         if resume {
             a.push("--resume".into());
+        } else if cut.exists() {
+            // Killed before its first checkpoint: nothing to resume, and the folder holds
+            // the cut run's log, which train refuses to overwrite without --force.
+            a.push("--force".into());
         }
         a
     };
