@@ -106,10 +106,10 @@ pub struct TrainConfig {
     pub gail: GailConfig,
     /// Behaviour cloning (model `bc`).
     pub bc: BcConfig,
-    /// Observation entries (by layout name, e.g. `"episode/progress"`, or a prefix ending
-    /// in `*`, e.g. `"uav/ray/*"`) that no network sees: they are normalised to 0 for the
-    /// policy, the critic and the discriminator. Empty by default (the paper's agent sees
-    /// everything).
+    /// Observation entries (by layout name, e.g. `"episode/progress"`, or a pattern where
+    /// `*` stands for any run of characters, e.g. `"uav/ray/*"`) that no network sees: they
+    /// are normalised to 0 for the policy, the critic and the discriminator. Empty by
+    /// default (the paper's agent sees everything).
     pub hidden_observations: Vec<String>,
     /// Whether the networks' inputs are normalised by their running mean and variance
     /// (true, the default) or read as the scene gives them, in [−1, 1] (false: ML-Agents'
@@ -120,7 +120,7 @@ pub struct TrainConfig {
     /// ray's one-hot tag that is almost always 0 has a tiny spread, so at 10⁻⁴ its rare 1
     /// reads as +5 (clipped); a floor such as 0.3 keeps such entries near their scale.
     /// Not written at its default.
-    #[serde(skip_serializing_if = "is_default_min_std")]
+    #[serde(skip_serializing_if = "super::norm::is_default_min_std")]
     pub normalize_min_std: f64,
     /// Every network's hidden-layer nonlinearity (policy, critic, discriminator): `Tanh`
     /// (default) or `LeakyRelu` (ppocma's, slope 0.1, faster here).
@@ -368,10 +368,6 @@ impl TrainConfig {
 
 fn is_true(v: &bool) -> bool {
     *v
-}
-
-fn is_default_min_std(v: &f64) -> bool {
-    *v == super::norm::DEFAULT_MIN_STD
 }
 
 #[cfg(test)]

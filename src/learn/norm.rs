@@ -113,20 +113,19 @@ impl TargetFeatures {
 
     /// Appends the features of the raw observation `raw` to `out`.
     pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
-        let mut nearest: Option<(f32, &TargetEntries)> = None;
+        let mut nearest: Option<([f32; 3], &TargetEntries)> = None;
         for t in &self.targets {
             let features = Self::direction_and_distance(raw, t);
-            if let Some(r) = features.map(|f| f[2])
-                && nearest.is_none_or(|(best, _)| r < best)
+            if let Some(f) = features
+                && nearest.is_none_or(|(best, _)| f[2] < best[2])
             {
-                nearest = Some((r, t));
+                nearest = Some((f, t));
             }
             out.extend_from_slice(&features.unwrap_or([0.0; 3]));
         }
         if self.next_target {
             match nearest {
-                Some((_, t)) => {
-                    let f = Self::direction_and_distance(raw, t).unwrap_or([0.0; 3]);
+                Some((f, t)) => {
                     let dy = t.dy.map_or(0.0, |i| raw[i]);
                     out.extend_from_slice(&[f[0], f[1], f[2], dy]);
                 }
@@ -182,7 +181,7 @@ fn default_min_std() -> f64 {
     DEFAULT_MIN_STD
 }
 
-fn is_default_min_std(v: &f64) -> bool {
+pub(crate) fn is_default_min_std(v: &f64) -> bool {
     *v == DEFAULT_MIN_STD
 }
 
@@ -249,11 +248,27 @@ impl RunningNorm {
     /// features, clipped to ±5 (or `x` and its features as they are, with `pass_through`);
     /// hidden entries read 0.
     pub fn normalize(&self, x: &[f32]) -> Vec<f32> {
+        self.normalize_masked(x, &self.hidden_mask())
+    }
+
+    /// Which network inputs are hidden, one flag per entry: `hidden` as a lookup, so a
+    /// row costs the same with 200 hidden entries as with one.
+    fn hidden_mask(&self) -> Vec<bool> {
+        let mut mask = vec![false; self.mean.len()];
+        for &i in &self.hidden {
+            if let Some(m) = mask.get_mut(i) {
+                *m = true;
+            }
+        }
+        mask
+    }
+
+    fn normalize_masked(&self, x: &[f32], hidden: &[bool]) -> Vec<f32> {
         self.inputs(x)
             .iter()
             .enumerate()
             .map(|(i, v)| {
-                if self.hidden.contains(&i) {
+                if hidden[i] {
                     return 0.0;
                 }
                 if self.pass_through {
@@ -273,8 +288,9 @@ impl RunningNorm {
     /// [`RunningNorm::normalize`] of every row of `rows` (raw, [`RunningNorm::raw_dim`]
     /// wide).
     pub fn normalize_rows(&self, rows: &[f32]) -> Vec<f32> {
+        let hidden = self.hidden_mask();
         rows.chunks(self.raw_dim().max(1))
-            .flat_map(|r| self.normalize(r))
+            .flat_map(|r| self.normalize_masked(r, &hidden))
             .collect()
     }
 }

@@ -96,15 +96,8 @@ fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
 /// `train --algo MODEL` on the small scene with `configs/ci/MODEL.ron` into `out`, headless,
 /// with a JSON summary, then `extra`: the arguments.
 fn train_small_args<'a>(model: &'a str, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
-    let config: &'static str = match model {
-        "ppo" => "configs/ci/ppo.ron",
-        "ppo-cma" => "configs/ci/ppo-cma.ron",
-        "bc" => "configs/ci/bc.ron",
-        "gail" => "configs/ci/gail.ron",
-        "iadrl" => "configs/ci/iadrl.ron",
-        "ppo-cma-gail" => "configs/ci/ppo-cma-gail.ron",
-        other => panic!("no CI config for {other}"),
-    };
+    // A few bytes per call, kept for the test's life, so the arguments stay `&str`.
+    let config: &'a str = Box::leak(format!("configs/ci/{model}.ron").into_boxed_str());
     let mut args = vec![
         "train",
         "--algo",
