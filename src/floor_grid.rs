@@ -2,8 +2,9 @@
 //! paths over it: A* between two points (the planner's routes) and Dijkstra from one point
 //! to every cell (flight staging, reward shaping's path distance).
 
-use crate::scene::Scene;
+use crate::scene::{Rack, Scene};
 use bevy::math::Vec2;
+use serde::{Deserialize, Serialize};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -25,23 +26,54 @@ pub struct FloorGrid {
     clearance: Vec<f32>,
 }
 
+/// What the AGV's grid is built from: the floor's size, the AGV's footprint and the
+/// racks. Small enough to travel in a checkpoint, so a policy whose inputs read paths
+/// over the grid (`path_guide`) rebuilds it without the scene file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorPlan {
+    pub size_x_m: f32,
+    pub size_z_m: f32,
+    /// The AGV's half extents over the floor (X, Z), metres.
+    pub agv_half_m: (f32, f32),
+    pub racks: Vec<Rack>,
+}
+
+impl FloorPlan {
+    /// The AGV's floor plan of `scene`.
+    pub fn of_scene(scene: &Scene) -> Self {
+        FloorPlan {
+            size_x_m: scene.room.size_x_m,
+            size_z_m: scene.room.size_z_m,
+            agv_half_m: (scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]),
+            racks: scene.racks.clone(),
+        }
+    }
+}
+
 impl FloorGrid {
     /// The AGV's grid: every rack blocks.
     pub fn new(scene: &Scene) -> Self {
-        let half = Vec2::new(scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]);
-        Self::for_footprint(scene, half, 0.0)
+        Self::of_plan(&FloorPlan::of_scene(scene))
+    }
+
+    /// The AGV's grid of a floor plan.
+    pub fn of_plan(plan: &FloorPlan) -> Self {
+        let half = Vec2::new(plan.agv_half_m.0, plan.agv_half_m.1);
+        Self::for_footprint((plan.size_x_m, plan.size_z_m), &plan.racks, half, 0.0)
     }
 
     /// The free UAV's grid at a flight level whose box bottom is `bottom_m` above the
     /// floor: only racks reaching above that level (less the hard clearance) block.
     pub fn at_altitude(scene: &Scene, bottom_m: f32) -> Self {
         let half = Vec2::new(scene.uav.half_extents_m[0], scene.uav.half_extents_m[2]);
-        Self::for_footprint(scene, half, bottom_m - HARD_CLEARANCE_M)
+        let size = (scene.room.size_x_m, scene.room.size_z_m);
+        Self::for_footprint(size, &scene.racks, half, bottom_m - HARD_CLEARANCE_M)
     }
 
-    /// Cells for a footprint of half size `half`, among the racks taller than `above_m`.
-    fn for_footprint(scene: &Scene, half: Vec2, above_m: f32) -> Self {
-        let (sx, sz) = (scene.room.size_x_m, scene.room.size_z_m);
+    /// Cells of a floor of `size` for a footprint of half size `half`, among the racks
+    /// taller than `above_m`.
+    fn for_footprint((sx, sz): (f32, f32), racks: &[Rack], half: Vec2, above_m: f32) -> Self {
         let (nx, nz) = (
             (sx / CELL_M).floor() as usize,
             (sz / CELL_M).floor() as usize,
@@ -52,8 +84,7 @@ impl FloorGrid {
             for i in 0..nx {
                 let c = origin + Vec2::new((i as f32 + 0.5) * CELL_M, (j as f32 + 0.5) * CELL_M);
                 let to_walls = (sx / 2.0 - c.x.abs() - half.x).min(sz / 2.0 - c.y.abs() - half.y);
-                let to_racks = scene
-                    .racks
+                let to_racks = racks
                     .iter()
                     .filter(|r| r.size_m[1] > above_m)
                     .map(|r| {
@@ -208,19 +239,10 @@ impl FloorGrid {
         if own.is_finite() {
             return own;
         }
-        let reach = (1.0 / CELL_M).ceil() as i64;
-        let mut best = f32::INFINITY;
-        for dj in -reach..=reach {
-            for di in -reach..=reach {
-                let (ni, nj) = (i as i64 + di, j as i64 + dj);
-                if ni < 0 || nj < 0 || ni >= self.nx as i64 || nj >= self.nz as i64 {
-                    continue;
-                }
-                let cell = (ni as usize, nj as usize);
-                let via = lengths[cell.1 * self.nx + cell.0] + p.distance(self.center(cell));
-                best = best.min(via);
-            }
-        }
+        let best = self
+            .cells_within((i, j), 1.0)
+            .map(|cell| lengths[cell.1 * self.nx + cell.0] + p.distance(self.center(cell)))
+            .fold(f32::INFINITY, f32::min);
         if best.is_finite() {
             best
         } else {
@@ -269,6 +291,52 @@ impl FloorGrid {
     pub fn cost_at(&self, costs: &[f32], p: Vec2) -> f32 {
         let (i, j) = self.cell_of(p);
         costs[j * self.nx + i]
+    }
+
+    /// Where the cheapest path from `p` down `field` (a [`FloorGrid::costs_to`] or
+    /// [`FloorGrid::lengths_to`] towards a goal) stands after `cells` moves, with the
+    /// field's value at `p`: from `p`'s cell, or where that cell is blocked (the AGV
+    /// pressed against a rack) from the cell within 1 m that is cheapest counting the
+    /// straight line to it. Each move goes to the neighbour with the lowest value and the
+    /// walk stops at the goal. `None` when no path leads from `p`.
+    pub fn path_ahead(&self, field: &[f32], p: Vec2, cells: usize) -> Option<(Vec2, f32)> {
+        let value = |c: (usize, usize)| field[c.1 * self.nx + c.0];
+        let own = self.cell_of(p);
+        let (mut cell, at_p) = if value(own).is_finite() {
+            (own, value(own))
+        } else {
+            self.cells_within(own, 1.0)
+                .map(|c| (c, value(c) + p.distance(self.center(c))))
+                .filter(|(_, v)| v.is_finite())
+                .min_by(|a, b| a.1.total_cmp(&b.1))?
+        };
+        for _ in 0..cells {
+            let next = self
+                .steps(cell, cell)
+                .map(|(c, _)| c)
+                .min_by(|a, b| value(*a).total_cmp(&value(*b)));
+            match next {
+                Some(c) if value(c) < value(cell) => cell = c,
+                _ => break,
+            }
+        }
+        Some((self.center(cell), at_p))
+    }
+
+    /// The cells within `radius_m` (a square) of `cell`, on the grid.
+    fn cells_within(
+        &self,
+        (i, j): (usize, usize),
+        radius_m: f32,
+    ) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let reach = (radius_m / CELL_M).ceil() as i64;
+        (-reach..=reach).flat_map(move |dj| {
+            (-reach..=reach).filter_map(move |di| {
+                let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                let inside = ni >= 0 && nj >= 0 && ni < self.nx as i64 && nj < self.nz as i64;
+                inside.then_some((ni as usize, nj as usize))
+            })
+        })
     }
 }
 

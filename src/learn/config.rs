@@ -135,6 +135,12 @@ pub struct TrainConfig {
     /// of the input always reads where to go now. Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub next_target: bool,
+    /// With `target_directions`: three features more, which way the AGV's cheapest path
+    /// over the planner's floor grid to the nearest uncollected target leaves and its
+    /// cost ([`super::path_guide`]), the one rack-aware input once the rays are hidden.
+    /// Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub path_guide: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -180,6 +186,7 @@ impl TrainConfig {
             activation: Activation::Tanh,
             target_directions: false,
             next_target: false,
+            path_guide: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

@@ -14,6 +14,7 @@ pub mod gail;
 pub mod gym_train;
 pub mod nets;
 pub mod norm;
+pub mod path_guide;
 pub mod policy;
 pub mod ppo;
 pub mod ppo_cma;

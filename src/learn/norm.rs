@@ -3,6 +3,9 @@
 //! ([`TargetFeatures`]: offset direction and log distance).
 
 use super::config::TrainConfig;
+use super::path_guide::PathGuide;
+use crate::floor_grid::FloorPlan;
+use bevy::math::Vec2;
 use serde::{Deserialize, Serialize};
 
 /// Where one target's entries sit in the observation, for [`TargetFeatures`].
@@ -31,11 +34,17 @@ pub struct TargetEntries {
 /// With `next_target` ([`TrainConfig::next_target`]) four more follow: the same three of
 /// the nearest uncollected target and its `dy`, so the networks read "where to go now"
 /// in one place, whichever target that is.
+///
+/// With `path_guide` ([`TrainConfig::path_guide`]) three more close the row: which way
+/// the cheapest path to the path-nearest uncollected target leaves, and its cost
+/// ([`PathGuide`]).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TargetFeatures {
     pub targets: Vec<TargetEntries>,
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub next_target: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathGuide>,
 }
 
 impl TargetFeatures {
@@ -44,16 +53,29 @@ impl TargetFeatures {
     /// Features of the nearest uncollected target, with `next_target`.
     pub const NEXT_TARGET: usize = 4;
 
-    /// The features `config.target_directions` and `config.next_target` ask for, on
-    /// entries `names`.
-    pub fn for_config(config: &TrainConfig, names: &[String]) -> Result<TargetFeatures, String> {
-        if config.next_target && !config.target_directions {
-            return Err("next_target adds to target_directions: set both".into());
+    /// The features `config.target_directions`, `next_target` and `path_guide` ask for,
+    /// on entries `names`; the path guide runs over `floor` (`None` in a trainer that
+    /// loads a checkpoint, whose features bring theirs).
+    pub fn for_config(
+        config: &TrainConfig,
+        names: &[String],
+        floor: Option<FloorPlan>,
+    ) -> Result<TargetFeatures, String> {
+        for (on, name) in [
+            (config.next_target, "next_target"),
+            (config.path_guide, "path_guide"),
+        ] {
+            if on && !config.target_directions {
+                return Err(format!("{name} adds to target_directions: set both"));
+            }
         }
         if config.target_directions {
             let mut features = TargetFeatures::for_names(names)?;
             if config.next_target {
                 features.read_heights(names);
+            }
+            if config.path_guide {
+                features.path = Some(PathGuide::new(floor, names)?);
             }
             Ok(features)
         } else {
@@ -89,6 +111,7 @@ impl TargetFeatures {
         Ok(TargetFeatures {
             targets,
             next_target: false,
+            path: None,
         })
     }
 
@@ -104,7 +127,17 @@ impl TargetFeatures {
 
     /// Entries added after the observation.
     pub fn len(&self) -> usize {
-        self.targets.len() * Self::PER_TARGET + usize::from(self.next_target) * Self::NEXT_TARGET
+        self.targets.len() * Self::PER_TARGET
+            + usize::from(self.next_target) * Self::NEXT_TARGET
+            + self.path.as_ref().map_or(0, |_| PathGuide::LEN)
+    }
+
+    /// Takes the floor plan of `loaded` (a checkpoint's features) where the path guide
+    /// has none, so a trainer built for acting compares equal to what it loads.
+    pub fn adopt_plan(&mut self, loaded: &TargetFeatures) {
+        if let (Some(mine), Some(theirs)) = (self.path.as_mut(), loaded.path.as_ref()) {
+            mine.adopt_plan(theirs);
+        }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -131,6 +164,14 @@ impl TargetFeatures {
                 }
                 None => out.extend_from_slice(&[0.0; Self::NEXT_TARGET]),
             }
+        }
+        if let Some(guide) = &self.path {
+            let uncollected = self
+                .targets
+                .iter()
+                .filter(|t| raw[t.collected] <= 0.5)
+                .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
+            out.extend_from_slice(&guide.features(raw, uncollected));
         }
     }
 

@@ -372,6 +372,7 @@ fn fresh_trainer(options: &TrainOptions, layout: &ObsLayout) -> Result<Trainer, 
         expert,
         options.seed,
         clone_now,
+        Some(crate::floor_grid::FloorPlan::of_scene(&options.scene)),
     )?;
     trainer.hide_from_discriminator(&names)?;
     if let Some(from) = options.init_from.as_ref().filter(|_| !options.resume) {

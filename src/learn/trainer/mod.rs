@@ -24,6 +24,7 @@ use super::policy::Policy;
 use super::ppo::PpoPolicy;
 use super::ppo_cma::CmaPolicy;
 use super::weights::{load_trained, save_trained};
+use crate::floor_grid::FloorPlan;
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
 use serde::{Deserialize, Serialize};
@@ -133,6 +134,7 @@ impl Trainer {
     /// config's `hidden_observations`; an unknown name is an error.
     /// `pretrain`: run `bc_pretrain_updates` of behaviour cloning now (a new run); false
     /// for a trainer that a checkpoint is about to be loaded into (`--resume`).
+    /// `floor`: the scene's floor plan, which `path_guide` needs.
     pub fn for_layout(
         config: TrainConfig,
         names: &[String],
@@ -140,9 +142,13 @@ impl Trainer {
         expert: ExpertData,
         seed: u64,
         pretrain: bool,
+        floor: Option<FloorPlan>,
     ) -> Result<Trainer, String> {
         let hidden = hidden_entries(&config.hidden_observations, names)?;
-        let derived = TargetFeatures::for_config(&config, names)?;
+        if config.path_guide && floor.is_none() {
+            return Err("path_guide needs the scene's floor plan".into());
+        }
+        let derived = TargetFeatures::for_config(&config, names, floor)?;
         Trainer::build(
             config,
             names.len(),
@@ -163,7 +169,7 @@ impl Trainer {
         names: &[String],
         act_dim: usize,
     ) -> Result<Trainer, String> {
-        let derived = TargetFeatures::for_config(&config, names)?;
+        let derived = TargetFeatures::for_config(&config, names, None)?;
         Trainer::build(
             config,
             names.len(),
@@ -409,8 +415,9 @@ impl Trainer {
         let path = dir.join("trainer.ron");
         let text = std::fs::read_to_string(&path)
             .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        let derived = self.state.norm.derived.clone();
+        let mut derived = self.state.norm.derived.clone();
         self.state = ron::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        derived.adopt_plan(&self.state.norm.derived);
         if self.state.norm.derived != derived {
             return Err(format!(
                 "{}: its derived target features do not match the config's target_directions \
@@ -434,6 +441,7 @@ impl Trainer {
 mod tests {
     use super::*;
     use crate::learn::bc::BcConfig;
+    use crate::learn::path_guide::PathGuide;
 
     #[test]
     fn hidden_observations_take_names_and_prefixes() {
@@ -469,8 +477,16 @@ mod tests {
             target_directions: true,
             ..TrainConfig::for_model(Model::PpoCma)
         };
-        let trainer =
-            Trainer::for_layout(config.clone(), &names, 2, ExpertData::default(), 1, true).unwrap();
+        let trainer = Trainer::for_layout(
+            config.clone(),
+            &names,
+            2,
+            ExpertData::default(),
+            1,
+            true,
+            None,
+        )
+        .unwrap();
         assert_eq!(trainer.state.norm.input_dim(), 7);
         assert_eq!(trainer.state.norm.raw_dim(), 4);
         // Two observations that differ only in the target's direction: the critic, which
@@ -501,6 +517,51 @@ mod tests {
     }
 
     #[test]
+    fn the_path_guide_travels_in_the_checkpoint_with_its_floor_plan() {
+        let scene = crate::scene::Scene::load(std::path::Path::new("scenes/small.ron")).unwrap();
+        let names = crate::sim::obs::ObsLayout::for_scene(&scene).names();
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            target_directions: true,
+            path_guide: true,
+            ..TrainConfig::for_model(Model::PpoCma)
+        };
+        let act = scene.action_len();
+        let build = |floor| {
+            Trainer::for_layout(
+                config.clone(),
+                &names,
+                act,
+                ExpertData::default(),
+                1,
+                true,
+                floor,
+            )
+        };
+        let err = build(None).err().unwrap();
+        assert!(err.contains("floor plan"), "{err}");
+        let trainer = build(Some(FloorPlan::of_scene(&scene))).unwrap();
+        let targets = scene.targets.len();
+        assert_eq!(
+            trainer.state.norm.input_dim(),
+            names.len() + 3 * targets + PathGuide::LEN
+        );
+        let dir = std::env::temp_dir().join(format!("agvuav-path-{}", std::process::id()));
+        trainer.save(&dir).unwrap();
+        // A trainer built to act has no plan of its own: it takes the checkpoint's.
+        let acting = Trainer::for_inference(config.clone(), &names, act)
+            .unwrap()
+            .load_for_acting(&dir)
+            .unwrap();
+        let mut env = crate::sim::env::Env::new(std::sync::Arc::new(scene.clone()));
+        env.reset_in_place(7);
+        let obs = env.observations().to_vec();
+        assert_eq!(acting.act(&obs), trainer.act(&obs));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
     fn hidden_observations_reach_no_network() {
         // Entry 1 ("b") hidden: the networks answer the same whatever its value, and the
         // normaliser writes 0 there; an unknown name and the layout-less constructor are
@@ -512,8 +573,16 @@ mod tests {
             hidden_observations: vec!["b".into()],
             ..TrainConfig::for_model(Model::PpoCma)
         };
-        let trainer =
-            Trainer::for_layout(config.clone(), &names, 2, ExpertData::default(), 1, true).unwrap();
+        let trainer = Trainer::for_layout(
+            config.clone(),
+            &names,
+            2,
+            ExpertData::default(),
+            1,
+            true,
+            None,
+        )
+        .unwrap();
         assert_eq!(trainer.state.norm.hidden, vec![1]);
         // The critic (randomly initialised, unlike the policy mean's zero start).
         let v1 = trainer.value_of(&[0.3, -4.0, 0.7]);
@@ -528,7 +597,7 @@ mod tests {
             hidden_observations: vec!["nope".into()],
             ..config.clone()
         };
-        let err = Trainer::for_layout(unknown, &names, 2, ExpertData::default(), 1, true)
+        let err = Trainer::for_layout(unknown, &names, 2, ExpertData::default(), 1, true, None)
             .err()
             .unwrap();
         assert!(err.contains("\"nope\""), "{err}");
