@@ -182,25 +182,10 @@ fn ppo_cma_and_ppo_solve_mountain_car_at_a_five_step_decision_period() {
 }
 
 #[test]
-fn ppo_cma_gail_from_covering_demos_finishes_the_small_scene() {
+fn ppo_cma_gail_from_the_keyboard_demo_finishes_the_small_scene() {
+    // The paper's pipeline at a CI budget: the shipped 10,000-step keyboard demo, the
+    // path-guide config (configs/ci/ppo-cma-gail-learn.ron, 400,000 env steps).
     let out = temp("learn");
-    let demo = temp("learn-dart.ron");
-    let demo_arg = demo.to_str().unwrap();
-    // The demo the config names: 1,000 noise-injected planner episodes, decisions only.
-    ok(&[
-        "expert",
-        "--scene",
-        "scenes/small.ron",
-        "--episodes",
-        "1000",
-        "--noise",
-        "0.2",
-        "--seed",
-        "11",
-        "--decisions-only",
-        "--out",
-        demo_arg,
-    ]);
     let summary = json(&ok(&[
         "train",
         "--algo",
@@ -210,14 +195,15 @@ fn ppo_cma_gail_from_covering_demos_finishes_the_small_scene() {
         "--config",
         "configs/ci/ppo-cma-gail-learn.ron",
         "--demos",
-        demo_arg,
+        "demos/keyboard-small.ron",
+        "--seed",
+        "101",
         "--no-render",
         "--json",
         "--out",
         out.to_str().unwrap(),
     ]));
-    let _ = std::fs::remove_file(&demo);
-    assert!(summary["env_steps"].as_u64().unwrap() >= 300_000);
+    assert!(summary["env_steps"].as_u64().unwrap() >= 400_000);
     let eval = |driver: &[&str]| {
         let mut args = vec![
             "eval",
@@ -232,9 +218,9 @@ fn ppo_cma_gail_from_covering_demos_finishes_the_small_scene() {
         args.extend_from_slice(driver);
         json(&ok(&args))
     };
-    // Random actions held for the models' decision period (5), the fair baseline.
-    let random = eval(&["--random"]);
-    assert_eq!(random["decision_period"], 5);
+    // Random actions held for the config's decision period (20), the fair baseline.
+    let random = eval(&["--random", "--decision-period", "20"]);
+    assert_eq!(random["decision_period"], 20);
     let trained = eval(&["--checkpoint", out.to_str().unwrap()]);
     let (r, t) = (
         random["completion_rate"].as_f64().unwrap(),
@@ -243,18 +229,20 @@ fn ppo_cma_gail_from_covering_demos_finishes_the_small_scene() {
     eprintln!(
         "completion over 40 unseen episodes (policy mean): ppo-cma-gail {t:.3}, random {r:.3}"
     );
-    // Measured (release, 100 unseen episodes): 0.93 for seed 0 (docs/training.md).
+    // Measured (release, 100 unseen episodes, seeds 101-103): docs/training.md.
     assert!(t >= 0.8 && t >= r + 0.5, "ppo-cma-gail {t} vs random {r}");
 }
 
 #[test]
 fn the_shipped_policies_load_and_collect_the_targets() {
-    // trained/small-ppo-cma-gail: the paper's model from DAgger demos
-    // (configs/small/ppo-cma-gail-dagger.ron), 0.99 over 100 unseen episodes;
-    // trained/small-bc: BC on 2,000 noise-injected planner episodes, 0.945 (docs/training.md).
-    // Both 1.00 on these 10.
+    // trained/small-ppo-cma-gail: the paper's model from the 10,000-step keyboard demo
+    // (configs/small/ppo-cma-gail-kb-p20-next-lr2-path.ron, seed 103), 0.990 over 100
+    // unseen episodes; trained/small-ppo-cma-gail-dagger: from 2,000 planner layouts and
+    // DAgger (configs/small/ppo-cma-gail-dagger.ron), 0.99; trained/small-bc: BC on 2,000
+    // noise-injected planner episodes, 0.945 (docs/training.md). All 1.00 on these 10.
     for dir in [
         "trained/small-ppo-cma-gail",
+        "trained/small-ppo-cma-gail-dagger",
         "trained/small-bc",
         "trained/warehouse-bc",
         "trained/warehouse-ppo-cma-gail",
@@ -265,6 +253,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     }
     for (dir, model) in [
         ("trained/small-ppo-cma-gail", "ppo-cma-gail"),
+        ("trained/small-ppo-cma-gail-dagger", "ppo-cma-gail"),
         ("trained/small-bc", "bc"),
     ] {
         let report = json(&ok(&[
