@@ -88,11 +88,15 @@ impl PathGuide {
         };
         let floor = Vec2::new(plan.size_x_m, plan.size_z_m);
         let agv = Vec2::new(raw[self.agv.0], raw[self.agv.1]) * floor / 2.0;
-        let grid = self.grid(plan);
+        // One lock a row: the grid and every target's field come from the cache together.
+        let mut fields = self.cache.0.lock().expect("path guide cache");
+        let grid = fields
+            .grid
+            .get_or_insert_with(|| Arc::new(FloorGrid::of_plan(plan)))
+            .clone();
         let best = offsets
             .filter_map(|offset| {
-                let goal = agv + offset * floor;
-                let field = self.field(&grid, goal);
+                let field = fields.field(&grid, agv + offset * floor);
                 grid.path_ahead(&field, agv, LOOK_AHEAD_CELLS)
             })
             .min_by(|a, b| a.1.total_cmp(&b.1));
@@ -109,37 +113,23 @@ impl PathGuide {
             None => [0.0; 3],
         }
     }
+}
 
-    fn grid(&self, plan: &FloorPlan) -> Arc<FloorGrid> {
-        let mut fields = self.cache.0.lock().expect("path guide cache");
-        fields
-            .grid
-            .get_or_insert_with(|| Arc::new(FloorGrid::of_plan(plan)))
-            .clone()
-    }
-
+impl Fields {
     /// The cost field towards `goal`'s cell, from the cache or a new Dijkstra.
-    fn field(&self, grid: &FloorGrid, goal: Vec2) -> Arc<Vec<f32>> {
+    fn field(&mut self, grid: &FloorGrid, goal: Vec2) -> Arc<Vec<f32>> {
         let cell = (
             (goal.x / CELL_M).floor() as i32,
             (goal.y / CELL_M).floor() as i32,
         );
-        if let Some(f) = self
-            .cache
-            .0
-            .lock()
-            .expect("path guide cache")
-            .by_cell
-            .get(&cell)
-        {
+        if let Some(f) = self.by_cell.get(&cell) {
             return f.clone();
         }
-        let field = Arc::new(grid.costs_to(goal, f32::INFINITY));
-        let mut fields = self.cache.0.lock().expect("path guide cache");
-        if fields.by_cell.len() >= CACHED_FIELDS {
-            fields.by_cell.clear();
+        if self.by_cell.len() >= CACHED_FIELDS {
+            self.by_cell.clear();
         }
-        fields.by_cell.insert(cell, field.clone());
+        let field = Arc::new(grid.costs_to(goal, f32::INFINITY));
+        self.by_cell.insert(cell, field.clone());
         field
     }
 }

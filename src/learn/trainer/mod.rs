@@ -443,6 +443,20 @@ mod tests {
     use crate::learn::bc::BcConfig;
     use crate::learn::path_guide::PathGuide;
 
+    /// A new trainer of two actions for `config` on entries `names`, no demos, no floor plan.
+    fn trainer_for(config: &TrainConfig, names: &[String]) -> Trainer {
+        Trainer::for_layout(
+            config.clone(),
+            names,
+            2,
+            ExpertData::default(),
+            1,
+            true,
+            None,
+        )
+        .unwrap()
+    }
+
     #[test]
     fn hidden_observations_take_names_and_prefixes() {
         let names: Vec<String> = ["agv/x", "agv/ray/00/rack", "agv/ray/01/rack", "uav/lift"]
@@ -477,16 +491,7 @@ mod tests {
             target_directions: true,
             ..TrainConfig::for_model(Model::PpoCma)
         };
-        let trainer = Trainer::for_layout(
-            config.clone(),
-            &names,
-            2,
-            ExpertData::default(),
-            1,
-            true,
-            None,
-        )
-        .unwrap();
+        let trainer = trainer_for(&config, &names);
         assert_eq!(trainer.state.norm.input_dim(), 7);
         assert_eq!(trainer.state.norm.raw_dim(), 4);
         // Two observations that differ only in the target's direction: the critic, which
@@ -573,16 +578,7 @@ mod tests {
             hidden_observations: vec!["b".into()],
             ..TrainConfig::for_model(Model::PpoCma)
         };
-        let trainer = Trainer::for_layout(
-            config.clone(),
-            &names,
-            2,
-            ExpertData::default(),
-            1,
-            true,
-            None,
-        )
-        .unwrap();
+        let trainer = trainer_for(&config, &names);
         assert_eq!(trainer.state.norm.hidden, vec![1]);
         // The critic (randomly initialised, unlike the policy mean's zero start).
         let v1 = trainer.value_of(&[0.3, -4.0, 0.7]);
