@@ -5,7 +5,7 @@ fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
     let mut seen = 0;
     for folder in [
         "configs/small",
-        "configs/small-kb",
+        "configs/small-first-study",
         "configs/warehouse",
         "configs/warehouse-2x",
         "configs/warehouse-free",
