@@ -141,6 +141,16 @@ pub struct TrainConfig {
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub path_guide: bool,
+    /// With `path_guide`: three features more, which way the nearest rack or wall is
+    /// from the AGV's footprint and the log of the gap ([`super::path_guide`]), a
+    /// compact stand-in for the hidden rays. Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub obstacle_guide: bool,
+    /// With `path_guide`: two features more, the direction to the path's point ≈ 6 m on
+    /// (about the AGV's stopping distance), so a turn shows before the AGV must brake
+    /// ([`super::path_guide`]). Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub path_guide_far: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -187,6 +197,8 @@ impl TrainConfig {
             target_directions: false,
             next_target: false,
             path_guide: false,
+            obstacle_guide: false,
+            path_guide_far: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

@@ -37,7 +37,8 @@ pub struct TargetEntries {
 ///
 /// With `path_guide` ([`TrainConfig::path_guide`]) three more close the row: which way
 /// the cheapest path to the path-nearest uncollected target leaves, and its cost
-/// ([`PathGuide`]).
+/// ([`PathGuide`]); with `path_guide_far` two more, the direction to a point 6 m along
+/// that path; with `obstacle_guide` three more, where the nearest rack or wall is.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TargetFeatures {
     pub targets: Vec<TargetEntries>,
@@ -69,13 +70,24 @@ impl TargetFeatures {
                 return Err(format!("{name} adds to target_directions: set both"));
             }
         }
+        for (on, name) in [
+            (config.obstacle_guide, "obstacle_guide"),
+            (config.path_guide_far, "path_guide_far"),
+        ] {
+            if on && !config.path_guide {
+                return Err(format!("{name} adds to path_guide: set both"));
+            }
+        }
         if config.target_directions {
             let mut features = TargetFeatures::for_names(names)?;
             if config.next_target {
                 features.read_heights(names);
             }
             if config.path_guide {
-                features.path = Some(PathGuide::new(floor, names)?);
+                let mut guide = PathGuide::new(floor, names)?;
+                guide.obstacles = config.obstacle_guide;
+                guide.far = config.path_guide_far;
+                features.path = Some(guide);
             }
             Ok(features)
         } else {
@@ -129,7 +141,7 @@ impl TargetFeatures {
     pub fn len(&self) -> usize {
         self.targets.len() * Self::PER_TARGET
             + usize::from(self.next_target) * Self::NEXT_TARGET
-            + self.path.as_ref().map_or(0, |_| PathGuide::LEN)
+            + self.path.as_ref().map_or(0, PathGuide::len)
     }
 
     /// Takes the floor plan of `loaded` (a checkpoint's features) where the path guide
@@ -171,7 +183,7 @@ impl TargetFeatures {
                 .iter()
                 .filter(|t| raw[t.collected] <= 0.5)
                 .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
-            out.extend_from_slice(&guide.features(raw, uncollected));
+            guide.append(raw, uncollected, out);
         }
     }
 

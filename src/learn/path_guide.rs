@@ -19,6 +19,9 @@ use std::sync::{Arc, Mutex};
 
 /// Grid moves the guide looks ahead along the path (≈ 1.5 m at 0.25–0.35 m a move).
 pub const LOOK_AHEAD_CELLS: usize = 6;
+/// Grid moves of the far look-ahead (`path_guide_far`, ≈ 6 m): about the AGV's stopping
+/// distance from its top speed, so the turn after next shows before it must brake.
+pub const FAR_LOOK_AHEAD_CELLS: usize = 24;
 /// Cost fields kept before the cache starts over (one per target cell seen).
 const CACHED_FIELDS: usize = 512;
 
@@ -30,13 +33,24 @@ pub struct PathGuide {
     pub plan: Option<FloorPlan>,
     /// `agv/x` and `agv/z` (positions over half the floor's size).
     pub agv: (usize, usize),
+    /// Three features more (`obstacle_guide`): [`PathGuide::obstacle_features`]. Absent
+    /// in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub obstacles: bool,
+    /// Two features more (`path_guide_far`): the direction to the path's point
+    /// [`FAR_LOOK_AHEAD_CELLS`] moves on. Absent in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub far: bool,
     #[serde(skip)]
     cache: FieldCache,
 }
 
 impl PartialEq for PathGuide {
     fn eq(&self, other: &Self) -> bool {
-        self.plan == other.plan && self.agv == other.agv
+        self.plan == other.plan
+            && self.agv == other.agv
+            && self.obstacles == other.obstacles
+            && self.far == other.far
     }
 }
 
@@ -51,8 +65,21 @@ struct Fields {
 }
 
 impl PathGuide {
-    /// Features the guide adds.
+    /// Features of the path.
     pub const LEN: usize = 3;
+    /// Features of the nearest obstacle (`obstacle_guide`).
+    pub const OBSTACLE_LEN: usize = 3;
+    /// Features of the far look-ahead (`path_guide_far`).
+    pub const FAR_LEN: usize = 2;
+    /// The smallest gap [`PathGuide::obstacle_features`] resolves, metres (its log's offset).
+    pub const GAP_FLOOR_M: f32 = 0.05;
+
+    /// Features the guide adds.
+    pub fn len(&self) -> usize {
+        Self::LEN
+            + usize::from(self.far) * Self::FAR_LEN
+            + usize::from(self.obstacles) * Self::OBSTACLE_LEN
+    }
 
     /// A guide over `plan` reading the AGV's position from entries `names`.
     pub fn new(plan: Option<FloorPlan>, names: &[String]) -> Result<PathGuide, String> {
@@ -65,6 +92,8 @@ impl PathGuide {
         Ok(PathGuide {
             plan,
             agv: (find("agv/x")?, find("agv/z")?),
+            obstacles: false,
+            far: false,
             cache: FieldCache::default(),
         })
     }
@@ -83,6 +112,24 @@ impl PathGuide {
     /// (clearance weighed as the planner weighs it). Zeros with no target left, or none
     /// reachable.
     pub fn features(&self, raw: &[f32], offsets: impl Iterator<Item = Vec2>) -> [f32; 3] {
+        let mut out = Vec::with_capacity(Self::LEN + Self::FAR_LEN);
+        self.path_features(raw, offsets, &mut out);
+        [out[0], out[1], out[2]]
+    }
+
+    /// Appends every feature the guide adds for raw observation `raw` (see
+    /// [`PathGuide::features`]): the path's three, then with `far` the direction to the
+    /// point [`FAR_LOOK_AHEAD_CELLS`] moves on, then with `obstacles`
+    /// [`PathGuide::obstacle_features`].
+    pub fn append(&self, raw: &[f32], offsets: impl Iterator<Item = Vec2>, out: &mut Vec<f32>) {
+        self.path_features(raw, offsets, out);
+        if self.obstacles {
+            out.extend_from_slice(&self.obstacle_features(raw));
+        }
+    }
+
+    /// The path's features, and the far point's direction with `far`.
+    fn path_features(&self, raw: &[f32], offsets: impl Iterator<Item = Vec2>, out: &mut Vec<f32>) {
         let Some(plan) = &self.plan else {
             panic!("path_guide: a trainer without a floor plan acted; load a checkpoint first")
         };
@@ -98,21 +145,75 @@ impl PathGuide {
             .filter_map(|offset| {
                 let field = fields.field(&grid, agv + offset * floor);
                 grid.path_ahead(&field, agv, LOOK_AHEAD_CELLS)
+                    .map(|(ahead, cost)| (ahead, cost, field))
             })
             .min_by(|a, b| a.1.total_cmp(&b.1));
-        match best {
-            Some((ahead, cost)) => {
-                let way = ahead - agv;
-                let dir = if way.length() > 1e-3 {
-                    way / way.length()
-                } else {
-                    Vec2::ZERO
-                };
-                [dir.x, dir.y, (cost + 0.01).ln()]
+        let towards = |point: Vec2| (point - agv).normalize_or_zero();
+        match &best {
+            Some((ahead, cost, _)) => {
+                let dir = towards(*ahead);
+                out.extend_from_slice(&[dir.x, dir.y, (cost + 0.01).ln()]);
             }
-            None => [0.0; 3],
+            None => out.extend_from_slice(&[0.0; Self::LEN]),
+        }
+        if self.far {
+            let far = best
+                .and_then(|(_, _, field)| grid.path_ahead(&field, agv, FAR_LOOK_AHEAD_CELLS))
+                .map_or(Vec2::ZERO, |(point, _)| towards(point));
+            out.extend_from_slice(&[far.x, far.y]);
         }
     }
+}
+
+impl PathGuide {
+    /// `[dir_x, dir_z, ln(gap + GAP_FLOOR_M)]` for raw observation `raw`: the unit
+    /// direction from the AGV's centre towards the nearest wall or rack, and the gap in
+    /// metres between its footprint and that obstacle (0 in contact). The rays give the
+    /// same, scattered over 16 entries scaled by their 20 m length; the log resolves the
+    /// last metre, where a collision is decided.
+    pub fn obstacle_features(&self, raw: &[f32]) -> [f32; 3] {
+        let Some(plan) = &self.plan else {
+            panic!("obstacle_guide: a trainer without a floor plan acted; load a checkpoint first")
+        };
+        let floor = Vec2::new(plan.size_x_m, plan.size_z_m);
+        let agv = Vec2::new(raw[self.agv.0], raw[self.agv.1]) * floor / 2.0;
+        let (gap, toward) = nearest_obstacle(plan, agv);
+        [toward.x, toward.y, (gap + Self::GAP_FLOOR_M).ln()]
+    }
+}
+
+/// The gap between the AGV's footprint at `agv` and the nearest wall or rack of `plan`,
+/// and the unit direction towards it.
+fn nearest_obstacle(plan: &FloorPlan, agv: Vec2) -> (f32, Vec2) {
+    let half = Vec2::new(plan.agv_half_m.0, plan.agv_half_m.1);
+    let room = Vec2::new(plan.size_x_m, plan.size_z_m) / 2.0;
+    let walls = [
+        (room.x - half.x - agv.x, Vec2::X),
+        (room.x - half.x + agv.x, Vec2::NEG_X),
+        (room.y - half.y - agv.y, Vec2::Y),
+        (room.y - half.y + agv.y, Vec2::NEG_Y),
+    ];
+    let racks = plan.racks.iter().map(|r| {
+        let from_rack = agv - Vec2::new(r.center_m.0, r.center_m.1);
+        let reach = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0 + half;
+        // Per axis, how far the footprint is outside the rack (negative: overlapping).
+        let outside = from_rack.abs() - reach;
+        let sign = Vec2::new(from_rack.x.signum(), from_rack.y.signum());
+        if outside.x > 0.0 || outside.y > 0.0 {
+            let gap = outside.max(Vec2::ZERO);
+            (gap.length(), -(gap * sign).normalize_or_zero())
+        } else if outside.x > outside.y {
+            (0.0, Vec2::new(-sign.x, 0.0))
+        } else {
+            (0.0, Vec2::new(0.0, -sign.y))
+        }
+    });
+    walls
+        .into_iter()
+        .map(|(gap, dir)| (gap.max(0.0), dir))
+        .chain(racks)
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .expect("four walls")
 }
 
 impl Fields {
@@ -184,5 +285,58 @@ mod tests {
         assert!(g[0] > 0.9, "towards the open target: {g:?}");
         // The cached field gives the same answer again.
         assert_eq!(guide.features(&at(agv, floor), both.into_iter()), g);
+    }
+
+    #[test]
+    fn the_far_look_ahead_shows_the_turn_round_the_rack_before_the_near_one() {
+        let (mut guide, floor) = guide();
+        guide.far = true;
+        // Below rack A's east end (x = -1), heading for a goal north of the rack's middle:
+        // the near point (1.5 m on) still leads east along the rack's face, the far one
+        // (6 m on) has turned north round its end.
+        let (agv, goal) = (Vec2::new(-4.0, -2.0), Vec2::new(-3.0, 3.0));
+        let mut out = Vec::new();
+        guide.append(
+            &at(agv, floor),
+            [(goal - agv) / floor].into_iter(),
+            &mut out,
+        );
+        assert_eq!(out.len(), PathGuide::LEN + PathGuide::FAR_LEN);
+        let (near, far) = (Vec2::new(out[0], out[1]), Vec2::new(out[3], out[4]));
+        assert!((far.length() - 1.0).abs() < 1e-4, "{out:?}");
+        assert!(
+            far.y > near.y + 0.2,
+            "the far point is further round: {out:?}"
+        );
+        // The near features are the guide's own.
+        assert_eq!(
+            &out[..3],
+            &guide.features(&at(agv, floor), [(goal - agv) / floor].into_iter())
+        );
+    }
+
+    #[test]
+    fn the_obstacle_features_point_at_the_nearest_rack_or_wall_with_the_log_gap() {
+        let (guide, floor) = guide();
+        let close =
+            |f: [f32; 3], want: [f32; 3]| f.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-4);
+        let ln_gap = |gap: f32| (gap + PathGuide::GAP_FLOOR_M).ln();
+        // Rack A (x in [-5, -1], z in [-0.75, 0.75]) 2 m north of the AGV's centre: the
+        // 0.6 m half footprint leaves 0.65 m.
+        let f = guide.obstacle_features(&at(Vec2::new(-3.0, -2.0), floor));
+        assert!(close(f, [0.0, 1.0, ln_gap(0.65)]), "{f:?}");
+        // Off the rack's corner: the gap is the diagonal, the direction along it.
+        let f = guide.obstacle_features(&at(Vec2::new(0.0, -1.75), floor));
+        let d = Vec2::new(-0.4, 0.4);
+        assert!(
+            close(f, [d.normalize().x, d.normalize().y, ln_gap(d.length())]),
+            "{f:?}"
+        );
+        // Nearer the east wall (x = 8) than any rack.
+        let f = guide.obstacle_features(&at(Vec2::new(7.0, -6.0), floor));
+        assert!(close(f, [1.0, 0.0, ln_gap(0.4)]), "{f:?}");
+        // Overlapping a rack (pressed into it): gap 0, towards its nearer face.
+        let f = guide.obstacle_features(&at(Vec2::new(-3.0, -1.2), floor));
+        assert!(close(f, [0.0, 1.0, ln_gap(0.0)]), "{f:?}");
     }
 }

@@ -6,6 +6,7 @@ fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
     for folder in [
         "configs/small",
         "configs/small-first-study",
+        "configs/warehouse-first-study",
         "configs/warehouse",
         "configs/warehouse-2x",
         "configs/warehouse-free",

@@ -530,8 +530,16 @@ mod tests {
             value_hidden: vec![8],
             target_directions: true,
             path_guide: true,
+            obstacle_guide: true,
+            path_guide_far: true,
             ..TrainConfig::for_model(Model::PpoCma)
         };
+        let without_path = TrainConfig {
+            path_guide: false,
+            ..config.clone()
+        };
+        let err = Trainer::for_inference(without_path, &names, scene.action_len()).err();
+        assert!(err.unwrap().contains("path_guide"));
         let act = scene.action_len();
         let build = |floor| {
             Trainer::for_layout(
@@ -550,7 +558,11 @@ mod tests {
         let targets = scene.targets.len();
         assert_eq!(
             trainer.state.norm.input_dim(),
-            names.len() + 3 * targets + PathGuide::LEN
+            names.len()
+                + 3 * targets
+                + PathGuide::LEN
+                + PathGuide::FAR_LEN
+                + PathGuide::OBSTACLE_LEN
         );
         let dir = std::env::temp_dir().join(format!("agvuav-path-{}", std::process::id()));
         trainer.save(&dir).unwrap();
