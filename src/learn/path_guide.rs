@@ -148,7 +148,16 @@ impl PathGuide {
                     .map(|(ahead, cost)| (ahead, cost, field))
             })
             .min_by(|a, b| a.1.total_cmp(&b.1));
-        let towards = |point: Vec2| (point - agv).normalize_or_zero();
+        // Over its own length (not `normalize_or_zero`'s reciprocal, a last bit apart), as
+        // the shipped policies were trained.
+        let towards = |point: Vec2| {
+            let way = point - agv;
+            if way.length() > 1e-3 {
+                way / way.length()
+            } else {
+                Vec2::ZERO
+            }
+        };
         match &best {
             Some((ahead, cost, _)) => {
                 let dir = towards(*ahead);
