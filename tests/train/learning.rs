@@ -246,6 +246,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "trained/small-bc",
         "trained/warehouse-bc",
         "trained/warehouse-ppo-cma-gail",
+        "trained/warehouse-ppo-cma-gail-layouts",
         "trained/warehouse-free-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
@@ -269,14 +270,18 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         let completion = report["completion_rate"].as_f64().unwrap();
         assert!(completion >= 0.9, "{report}");
     }
-    // The paper scene, both with target_directions (docs/training.md): trained/warehouse-bc,
-    // BC on 2,000 noise-injected planner episodes (configs/warehouse/bc-directions.ron),
-    // 0.973 over 100 unseen episodes from seed 1000, and trained/warehouse-ppo-cma-gail,
-    // the paper's model started from such a clone, 1.5M env steps
-    // (configs/warehouse/ppo-cma-gail-directions.ron), 0.970; both 1.00 on these 3.
+    // The paper scene (docs/training.md): trained/warehouse-ppo-cma-gail, the paper's model
+    // from the 10,000-step keyboard demo (configs/warehouse/ppo-cma-gail.ron, seed 102),
+    // 0.837 over 100 unseen episodes from seed 1000; with target_directions,
+    // trained/warehouse-bc, BC on 2,000 noise-injected planner episodes
+    // (configs/warehouse/bc-directions.ron), 0.973, and
+    // trained/warehouse-ppo-cma-gail-layouts, the paper's model started from such a clone,
+    // 1.5M env steps (configs/warehouse/ppo-cma-gail-directions.ron), 0.970. All 1.00 on
+    // these 3.
     for (dir, model) in [
-        ("trained/warehouse-bc", "bc"),
         ("trained/warehouse-ppo-cma-gail", "ppo-cma-gail"),
+        ("trained/warehouse-bc", "bc"),
+        ("trained/warehouse-ppo-cma-gail-layouts", "ppo-cma-gail"),
     ] {
         let report = json(&ok(&[
             "eval",
