@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 pub fn checkpoint_folder(dir: &Path) -> PathBuf {
     let newest = dir.join("checkpoint");
     let prev = dir.join("checkpoint.prev");
-    if dir.join("meta.ron").exists() {
+    if is_checkpoint(dir) {
         dir.to_path_buf()
     } else if !newest.join("meta.ron").exists() && prev.join("meta.ron").exists() {
         // A run being trained swaps checkpoint/ for a new one every few iterations.
@@ -24,10 +24,15 @@ pub fn checkpoint_folder(dir: &Path) -> PathBuf {
     }
 }
 
+/// Whether `dir` is a checkpoint folder itself (holds `meta.ron`), not a run folder.
+fn is_checkpoint(dir: &Path) -> bool {
+    dir.join("meta.ron").exists()
+}
+
 /// A note when a training process writes the run that `dir` (a run or checkpoint
 /// folder) belongs to: reading it works, and the caller says it is in progress.
 pub fn run_in_progress(dir: &Path) -> Option<String> {
-    let run = if dir.join("meta.ron").exists() {
+    let run = if is_checkpoint(dir) {
         dir.parent()?
     } else {
         dir

@@ -211,6 +211,18 @@ fn trim_progress(path: &Path, iteration: u64) -> Result<(), String> {
 /// replaces a run silently.
 pub fn claim_run_folder(options: &TrainOptions) -> Result<FolderLock, String> {
     let out = &options.out;
+    // Nothing to resume: say so before the lock creates the folder or its lock file.
+    if options.resume
+        && !["checkpoint", "checkpoint.prev"]
+            .iter()
+            .any(|c| out.join(c).exists())
+    {
+        return Err(format!(
+            "{} holds no run to resume (no checkpoint/ or checkpoint.prev/); start one \
+             without --resume, or name the run folder that holds it",
+            out.display()
+        ));
+    }
     let lock = FolderLock::acquire(out, "agvuav train")?;
     let held = folder_contents(out)?;
     if options.resume || held.is_empty() || options.existing == ExistingRun::StartOver {

@@ -129,6 +129,27 @@ fn bad_configs_and_missing_demos_are_refused_with_a_reason() {
         err.contains("\"no/such\", which is not an observation entry"),
         "{err}"
     );
+    // `--resume` into a folder with no run (a typo in its name): refused, and neither the
+    // folder nor a lock file is left behind.
+    let missing = out.join("no-such-run");
+    let err = fails(&[
+        "train",
+        "--algo",
+        "ppo",
+        "--scene",
+        "scenes/small.ron",
+        "--config",
+        "configs/ci/ppo.ron",
+        "--no-render",
+        "--resume",
+        "--out",
+        missing.to_str().unwrap(),
+    ]);
+    assert!(err.contains("holds no run to resume"), "{err}");
+    assert!(
+        !missing.exists(),
+        "nothing is created for a run that is not there"
+    );
 }
 
 /// Seeded damage to a file: a flipped bit, an inserted or deleted byte or run of bytes, a
