@@ -141,7 +141,7 @@ impl TargetFeatures {
     pub fn len(&self) -> usize {
         self.targets.len() * Self::PER_TARGET
             + usize::from(self.next_target) * Self::NEXT_TARGET
-            + self.path.as_ref().map_or(0, PathGuide::len)
+            + self.path.as_ref().map_or(0, PathGuide::feature_count)
     }
 
     /// Takes the floor plan of `loaded` (a checkpoint's features) where the path guide

@@ -75,7 +75,7 @@ impl PathGuide {
     pub const GAP_FLOOR_M: f32 = 0.05;
 
     /// Features the guide adds.
-    pub fn len(&self) -> usize {
+    pub fn feature_count(&self) -> usize {
         Self::LEN
             + usize::from(self.far) * Self::FAR_LEN
             + usize::from(self.obstacles) * Self::OBSTACLE_LEN
