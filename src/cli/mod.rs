@@ -5,6 +5,7 @@
 
 mod bench;
 mod data;
+mod experiment;
 mod train;
 mod window;
 
@@ -59,7 +60,7 @@ pub enum Command {
     /// The paper's experiment in one command: trains every (model, seed) run with the
     /// scene's shipped configs, evaluates each on unseen seeds, and writes `report.md`
     /// and the paper's figures (PNG). Resumable: run it again to go on.
-    Experiment(train::ExperimentArgs),
+    Experiment(experiment::ExperimentArgs),
     /// Prints a model's default config (the paper's setup) as RON, to copy and edit.
     Config(train::ConfigArgs),
     /// Evaluates a checkpoint (or a random policy) headless: completion, steps, collisions

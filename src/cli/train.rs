@@ -1,5 +1,5 @@
-//! The learning commands: `train`, `experiment`, `eval`, `export`, `config` and `gym`,
-//! with the defaults they share (the scene's config and demo).
+//! The learning commands: `train`, `eval`, `export`, `config` and `gym`, with the
+//! defaults they share with `experiment` (the scene's config and demo).
 
 use super::window::{View, train_in_window};
 use super::{
@@ -237,105 +237,6 @@ impl TrainArgs {
     }
 }
 
-/// The paper's experiment in one command: trains every (model, seed) run with the
-/// scene's shipped configs, evaluates each on unseen seeds, and writes `report.md`
-/// and the paper's figures (PNG). Resumable: run it again to go on.
-#[derive(clap::Args, Debug)]
-pub struct ExperimentArgs {
-    #[arg(long, default_value = "scenes/small.ron")]
-    pub scene: PathBuf,
-    /// Comma-separated models, or `all` (the paper's five: ppo, bc, gail, iadrl,
-    /// ppo-cma-gail).
-    #[arg(long, default_value = "all")]
-    pub models: String,
-    /// Training seeds 0..N per model.
-    #[arg(long, default_value_t = 3)]
-    pub seeds: u64,
-    /// Env steps per run (default: each config's total_steps).
-    #[arg(long)]
-    pub steps: Option<u64>,
-    /// Study folder (default: runs/study-<scene>).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Runs trained side by side (each already uses every core for its envs and
-    /// updates).
-    #[arg(long, default_value_t = 1)]
-    pub jobs: usize,
-    /// Demo sizes (env steps) for the proposed model's Fig. 7 runs, comma-separated,
-    /// or `none`. Sizes at or above the demo's length are the main runs.
-    #[arg(long, default_value = "1000,5000,10000")]
-    pub demo_sizes: String,
-    /// Folder of `<model>.ron` configs (default: configs/<scene name>).
-    #[arg(long)]
-    pub configs: Option<PathBuf>,
-    /// Demo files for the models that need them (default: demos/keyboard-<scene>.ron
-    /// where shipped, else demos/planner-<scene>.ron).
-    #[arg(long, value_delimiter = ',')]
-    pub demos: Vec<PathBuf>,
-    /// Evaluation episodes per run (and for the reference rows).
-    #[arg(long, default_value_t = 100)]
-    pub episodes: usize,
-    /// First evaluation seed (episode i runs from derive_seed(seed, i)).
-    #[arg(long, default_value_t = 1000)]
-    pub eval_seed: u64,
-    /// Pendulum iterations per seed for Figs. 2–3 (PPO-CMA vs PPO); 0 for none.
-    #[arg(long, default_value_t = 50)]
-    pub gym_iterations: usize,
-}
-
-impl ExperimentArgs {
-    pub fn run(self) -> Result<(), String> {
-        let ExperimentArgs {
-            scene,
-            models,
-            seeds,
-            steps,
-            out,
-            jobs,
-            demo_sizes,
-            configs,
-            demos,
-            episodes,
-            eval_seed,
-            gym_iterations,
-        } = self;
-        let scene_path = resolve_scene_path(&scene);
-        let scene = load_scene(&scene_path)?;
-        let models = parse_models(&models)?;
-        let demo_sizes = parse_sizes(&demo_sizes)?;
-        let mut demos: Vec<PathBuf> = demos.iter().map(|d| resolve_scene_path(d)).collect();
-        if demos.is_empty() {
-            demos.push(default_demo(&scene));
-        }
-        if seeds == 0 {
-            return Err("error: --seeds must be at least 1".to_string());
-        }
-        let options = crate::experiment::StudyOptions {
-            scene_path: scene_path.clone(),
-            configs: configs.unwrap_or_else(|| {
-                resolve_scene_path(Path::new(&format!("configs/{}", scene.name)))
-            }),
-            out: out.unwrap_or_else(|| PathBuf::from(format!("runs/study-{}", scene.name))),
-            scene,
-            models,
-            seeds,
-            steps,
-            jobs,
-            demo_sizes,
-            demos,
-            eval_episodes: episodes,
-            eval_seed,
-            gym_iterations,
-            command_line: std::env::args().collect::<Vec<_>>().join(" "),
-        };
-        let stop = crate::train::stop_on_ctrl_c();
-        let report =
-            crate::experiment::run_study(&options, stop).map_err(|e| format!("error: {e}"))?;
-        println!("wrote {}", report.display());
-        Ok(())
-    }
-}
-
 /// Prints a model's default config (the paper's setup) as RON, to copy and edit.
 #[derive(clap::Args, Debug)]
 pub struct ConfigArgs {
@@ -522,48 +423,10 @@ impl GymArgs {
     }
 }
 
-/// `all` (the paper's five models) or a comma-separated list of model names.
-fn parse_models(text: &str) -> Result<Vec<crate::learn::config::Model>, String> {
-    use crate::learn::config::Model;
-    use clap::ValueEnum;
-    if text.trim() == "all" {
-        return Ok(vec![
-            Model::Ppo,
-            Model::Bc,
-            Model::Gail,
-            Model::Iadrl,
-            Model::PpoCmaGail,
-        ]);
-    }
-    text.split(',')
-        .map(|name| {
-            Model::from_str(name.trim(), true).map_err(|_| {
-                format!("error: --models: unknown model {name:?} (ppo, ppo-cma, bc, gail, iadrl, ppo-cma-gail or all)")
-            })
-        })
-        .collect()
-}
-
-/// `none` or a comma-separated list of env step counts.
-fn parse_sizes(text: &str) -> Result<Vec<usize>, String> {
-    if matches!(text.trim(), "" | "none") {
-        return Ok(Vec::new());
-    }
-    text.split(',')
-        .map(|n| {
-            n.trim()
-                .parse::<usize>()
-                .ok()
-                .filter(|n| *n > 0)
-                .ok_or_else(|| format!("error: --demo-sizes: {n:?} is not a positive step count"))
-        })
-        .collect()
-}
-
 /// The demo `train` and `experiment` learn from by default: the 10,000-step keyboard demo
 /// of `scene` where one is shipped (`demos/keyboard-<name>.ron`, what a person records),
 /// else its planner demo.
-fn default_demo(scene: &crate::scene::Scene) -> PathBuf {
+pub(super) fn default_demo(scene: &crate::scene::Scene) -> PathBuf {
     let keyboard = resolve_scene_path(Path::new(&format!("demos/keyboard-{}.ron", scene.name)));
     if keyboard.exists() {
         keyboard
@@ -574,7 +437,7 @@ fn default_demo(scene: &crate::scene::Scene) -> PathBuf {
 
 /// The config `train --algo M` uses without `--config`: `configs/<scene>/<M>.ron` where it
 /// exists (what `experiment` runs), else the paper's setup for M.
-fn default_config(
+pub(super) fn default_config(
     scene: &crate::scene::Scene,
     model: crate::learn::config::Model,
 ) -> Result<crate::learn::config::TrainConfig, String> {
