@@ -135,6 +135,11 @@ pub struct TrainConfig {
     /// of the input always reads where to go now. Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub next_target: bool,
+    /// With `next_target`: one feature more, the next target's height offset on a signed
+    /// log scale, which resolves the UAV's pick-up window ([`TargetFeatures`]). Off by
+    /// default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fine_height: bool,
     /// With `target_directions`: three features more, which way the AGV's cheapest path
     /// over the planner's floor grid to the nearest uncollected target leaves and its
     /// cost ([`super::path_guide`]), the one rack-aware input once the rays are hidden.
@@ -196,6 +201,7 @@ impl TrainConfig {
             activation: Activation::Tanh,
             target_directions: false,
             next_target: false,
+            fine_height: false,
             path_guide: false,
             obstacle_guide: false,
             path_guide_far: false,

@@ -33,7 +33,8 @@ pub struct TargetEntries {
 ///
 /// With `next_target` ([`TrainConfig::next_target`]) four more follow: the same three of
 /// the nearest uncollected target and its `dy`, so the networks read "where to go now"
-/// in one place, whichever target that is.
+/// in one place, whichever target that is; with `fine_height` its height offset once
+/// more, on a signed log scale.
 ///
 /// With `path_guide` ([`TrainConfig::path_guide`]) three more close the row: which way
 /// the cheapest path to the path-nearest uncollected target leaves, and its cost
@@ -44,6 +45,10 @@ pub struct TargetFeatures {
     pub targets: Vec<TargetEntries>,
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub next_target: bool,
+    /// With `next_target`, one more: the next target's height offset on a signed log
+    /// scale ([`TargetFeatures::fine_height`]). Absent in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fine_height: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathGuide>,
 }
@@ -62,6 +67,9 @@ impl TargetFeatures {
         names: &[String],
         floor: Option<FloorPlan>,
     ) -> Result<TargetFeatures, String> {
+        if config.fine_height && !config.next_target {
+            return Err("fine_height adds to next_target: set both".into());
+        }
         for (on, name) in [
             (config.next_target, "next_target"),
             (config.path_guide, "path_guide"),
@@ -82,6 +90,7 @@ impl TargetFeatures {
             let mut features = TargetFeatures::for_names(names)?;
             if config.next_target {
                 features.read_heights(names);
+                features.fine_height = config.fine_height;
             }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
@@ -123,6 +132,7 @@ impl TargetFeatures {
         Ok(TargetFeatures {
             targets,
             next_target: false,
+            fine_height: false,
             path: None,
         })
     }
@@ -141,6 +151,7 @@ impl TargetFeatures {
     pub fn len(&self) -> usize {
         self.targets.len() * Self::PER_TARGET
             + usize::from(self.next_target) * Self::NEXT_TARGET
+            + usize::from(self.fine_height)
             + self.path.as_ref().map_or(0, PathGuide::feature_count)
     }
 
@@ -173,8 +184,16 @@ impl TargetFeatures {
                 Some((f, t)) => {
                     let dy = t.dy.map_or(0.0, |i| raw[i]);
                     out.extend_from_slice(&[f[0], f[1], f[2], dy]);
+                    if self.fine_height {
+                        out.push(Self::fine_height(dy));
+                    }
                 }
-                None => out.extend_from_slice(&[0.0; Self::NEXT_TARGET]),
+                None => {
+                    out.extend_from_slice(&[0.0; Self::NEXT_TARGET]);
+                    if self.fine_height {
+                        out.push(0.0);
+                    }
+                }
             }
         }
         if let Some(guide) = &self.path {
@@ -185,6 +204,13 @@ impl TargetFeatures {
                 .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
             guide.append(raw, uncollected, out);
         }
+    }
+
+    /// `sign(dy) · ln(1 + |dy| / 0.01)` of a height offset `dy` over the room's height: in
+    /// a 10 m room 0.1 m reads 0.69, 1 m 2.4 and 8 m 4.4, where `dy` itself gives the
+    /// UAV's 1 m pick-up window as ±0.05 beside offsets up to ±0.8.
+    pub fn fine_height(dy: f32) -> f32 {
+        dy.signum() * (dy.abs() / 0.01).ln_1p()
     }
 
     /// A target's direction and log distance; `None` once collected (or unreadable).
@@ -403,6 +429,16 @@ mod tests {
         let mut none = Vec::new();
         next.append(&[0.5, 0.0, 0.0, 0.2, 1.0, 0.0, 0.0, 0.3, 1.0], &mut none);
         assert_eq!(&none[6..], &[0.0; 4]);
+        // With fine_height, red's dy 0.2 once more as sign · ln(1 + 20) after its four.
+        let mut fine = next.clone();
+        fine.fine_height = true;
+        let mut with_fine = Vec::new();
+        fine.append(&raw, &mut with_fine);
+        assert_eq!(fine.len(), 11);
+        assert!(near(&with_fine[6..10], &want_red), "{with_fine:?}");
+        assert!((with_fine[10] - 21f32.ln()).abs() < 1e-5, "{with_fine:?}");
+        assert!((TargetFeatures::fine_height(-0.01) + 2f32.ln()).abs() < 1e-6);
+        assert_eq!(TargetFeatures::fine_height(0.0), 0.0);
         // A layout without targets, or with a target's entry missing, is refused.
         assert!(TargetFeatures::for_names(&names[..1]).is_err());
         assert!(TargetFeatures::for_names(&names[..3]).is_err());
