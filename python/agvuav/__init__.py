@@ -6,8 +6,9 @@
 - ``agvuav.load_demo(path)``: a recorded demo as NumPy arrays; ``agvuav.to_minari`` writes
   one as a Farama Minari dataset.
 
-Registered ids: ``agvuav/Small-v0`` and ``agvuav/Warehouse-v0`` (decision period 1, as the
-simulation steps; pass ``decision_period=5`` to ``gymnasium.make`` for the trainer's).
+Registered ids: ``agvuav/Small-v0``, ``agvuav/Warehouse-v0`` and ``agvuav/WarehouseFree-v0``
+(the paper's floor with a UAV that flies free: five action entries; decision period 1, as
+the simulation steps; pass ``decision_period=5`` to ``gymnasium.make`` for the trainer's).
 """
 
 from agvuav._agvuav import ACTION_NAMES, INFO_KEYS, bundled_scenes, derive_seed, load_demo
@@ -29,7 +30,11 @@ __all__ = [
 def _register() -> None:
     import gymnasium
 
-    for env_id, scene in [("agvuav/Small-v0", "small"), ("agvuav/Warehouse-v0", "warehouse")]:
+    for env_id, scene in [
+        ("agvuav/Small-v0", "small"),
+        ("agvuav/Warehouse-v0", "warehouse"),
+        ("agvuav/WarehouseFree-v0", "warehouse-free"),
+    ]:
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,

@@ -26,7 +26,7 @@ _DTYPES = {**{k: np.int64 for k in _INT_KEYS}, **{k: np.bool_ for k in _BOOL_KEY
 def _spaces(raw: RawEnv | RawVectorEnv) -> tuple[list[str], spaces.Box, spaces.Box]:
     names, low, high = raw.layout()
     observation = spaces.Box(np.array(low, np.float32), np.array(high, np.float32), dtype=np.float32)
-    action = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+    action = spaces.Box(-1.0, 1.0, shape=(len(raw.action_names),), dtype=np.float32)
     return names, observation, action
 
 
@@ -48,7 +48,9 @@ class Env(gymnasium.Env):
             view needs the window build, ``agvuav replay``).
 
     Observations are the scene's layout (``env.obs_names``, bounds per entry); actions are
-    ``(agv_accel_x, agv_accel_y, uav_accel_z)`` in [-1, 1]. ``info`` holds the reward terms,
+    ``(agv_accel_x, agv_accel_y, uav_accel_z)`` in [-1, 1], and on a scene whose UAV flies
+    free (``scenes/warehouse-free.ron``) ``uav_accel_x, uav_accel_y`` follow
+    (``env.action_names``). ``info`` holds the reward terms,
     this step's collisions and pick-ups and the episode's totals (``agvuav.INFO_KEYS``).
     ``reset(options={"episode_seed": s})`` starts the episode drawn from ``s`` itself (the
     seeds ``agvuav eval`` prints).
@@ -61,6 +63,7 @@ class Env(gymnasium.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self._raw = RawEnv(scene, int(decision_period))
         self.obs_names, self.observation_space, self.action_space = _spaces(self._raw)
+        self.action_names = self._raw.action_names
         self.render_mode = render_mode
         self.scene_name = self._raw.scene_name
         self.scene_hash = self._raw.scene_hash
@@ -90,8 +93,8 @@ class Env(gymnasium.Env):
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float32)
-        if action.shape != (3,):
-            raise ValueError(f"the action must have shape (3,), got {action.shape}")
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"the action must have shape {self.action_space.shape}, got {action.shape}")
         obs, reward, terminated, truncated, values = self._raw.step(np.ascontiguousarray(action))
         return obs, float(reward), terminated, truncated, _info(values)
 
@@ -166,6 +169,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         self._raw = RawVectorEnv(scene, int(num_envs), int(decision_period), raw_mode)
         self.num_envs = self._raw.num_envs
         self.obs_names, self.single_observation_space, self.single_action_space = _spaces(self._raw)
+        self.action_names = self._raw.action_names
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
@@ -204,8 +208,8 @@ class VectorEnv(gymnasium.vector.VectorEnv):
 
     def step(self, actions):
         actions = np.ascontiguousarray(actions, dtype=np.float32)
-        if actions.shape != (self.num_envs, 3):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {actions.shape}")
+        if actions.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {actions.shape}")
         b = self._buffers
         self._raw.step(actions, b)
         reset = b["reset_mask"].copy()

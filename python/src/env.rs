@@ -4,11 +4,8 @@
 
 use crate::scene::{layout_lists, resolve};
 use agvuav::scene::Scene;
-use agvuav::sim::{Action, tethered};
-
-/// Entries of the action the Python envs take: a tethered scene's three.
-pub const ACTION_LEN: usize = 3;
 use agvuav::sim::env::{Env, Transition};
+use agvuav::sim::{Action, action_from};
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -53,20 +50,23 @@ pub fn info_values(t: &Transition, taken: u32) -> [f64; INFO_KEYS.len()] {
     ]
 }
 
-/// `action` as three finite numbers (a tethered scene's action), or the error to raise.
-pub fn checked_action(action: &[f32], what: &str) -> PyResult<Action> {
-    let action: [f32; ACTION_LEN] = action.try_into().map_err(|_| {
-        PyValueError::new_err(format!(
-            "{what} must hold {ACTION_LEN} numbers (agv_accel_x, agv_accel_y, uav_accel_z), got {}",
+/// `action` as the scene's `names.len()` finite numbers (three for a tethered scene, five
+/// for a free-flying UAV), or the error to raise.
+pub fn checked_action(action: &[f32], names: &[&str], what: &str) -> PyResult<Action> {
+    if action.len() != names.len() {
+        return Err(PyValueError::new_err(format!(
+            "{what} must hold {} numbers ({}), got {}",
+            names.len(),
+            names.join(", "),
             action.len()
-        ))
-    })?;
+        )));
+    }
     if let Some(bad) = action.iter().find(|v| !v.is_finite()) {
         return Err(PyValueError::new_err(format!(
             "{what} holds {bad}: actions must be finite (they are clipped to [-1, 1])"
         )));
     }
-    Ok(tethered(action))
+    Ok(action_from(action))
 }
 
 pub fn checked_period(decision_period: u32) -> PyResult<u32> {
@@ -120,6 +120,17 @@ impl RawEnv {
         layout_lists(self.env.layout())
     }
 
+    /// The action's entries, in order: three for a tethered scene, five when the UAV flies
+    /// free.
+    #[getter]
+    fn action_names(&self) -> Vec<String> {
+        self.scene
+            .action_names()
+            .iter()
+            .map(|n| n.to_string())
+            .collect()
+    }
+
     #[getter]
     fn layout_version(&self) -> u32 {
         self.env.layout().version
@@ -161,7 +172,8 @@ impl RawEnv {
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f32>,
     ) -> PyResult<StepAnswer<'py>> {
-        let action = checked_action(action.as_slice()?, "the action")?;
+        let names = self.scene.action_names();
+        let action = checked_action(action.as_slice()?, names, "the action")?;
         if !self.running {
             return Err(PyRuntimeError::new_err(
                 "no episode under way: call reset() first (and again after an episode ends)",

@@ -18,11 +18,14 @@ fn derive_seed(seed: u64, index: u64) -> u64 {
     agvuav::rng::derive_seed(seed, index)
 }
 
-/// The first `n` actions of `agvuav rollout --policy random --seed SEED`, shape `(n, 3)`.
+/// The first `n` actions of `agvuav rollout --policy random --seed SEED` on a scene whose
+/// action has `len` entries (3 tethered, 5 free), shape `(n, len)`.
 #[pyfunction]
-fn random_actions(py: Python<'_>, seed: u64, n: usize) -> Bound<'_, PyArray2<f32>> {
-    let mut actions = PolicyActions::with_len(Policy::Random, seed, 3);
-    let rows: Vec<Vec<f32>> = (0..n).map(|_| actions.action()[..3].to_vec()).collect();
+#[pyo3(signature = (seed, n, len = 3))]
+fn random_actions(py: Python<'_>, seed: u64, n: usize, len: usize) -> Bound<'_, PyArray2<f32>> {
+    let len = len.clamp(1, agvuav::sim::ACTION_MAX);
+    let mut actions = PolicyActions::with_len(Policy::Random, seed, len);
+    let rows: Vec<Vec<f32>> = (0..n).map(|_| actions.action()[..len].to_vec()).collect();
     PyArray2::from_vec2(py, &rows).expect("rows of equal length")
 }
 

@@ -1,4 +1,4 @@
-//! Scenes by bundled name (`"small"`, `"warehouse"`, compiled in, so registered envs work
+//! Scenes by bundled name (`"small"`, `"warehouse"`, `"warehouse-free"`, compiled in, so registered envs work
 //! from any folder) or by path to a `.ron` file; errors become Python exceptions.
 
 use agvuav::scene::Scene;
@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use std::path::Path;
 use std::sync::Arc;
 
-const BUNDLED: [(&str, &str, &str); 2] = [
+const BUNDLED: [(&str, &str, &str); 3] = [
     (
         "small",
         "scenes/small.ron",
@@ -18,6 +18,11 @@ const BUNDLED: [(&str, &str, &str); 2] = [
         "warehouse",
         "scenes/warehouse.ron",
         include_str!("../../scenes/warehouse.ron"),
+    ),
+    (
+        "warehouse-free",
+        "scenes/warehouse-free.ron",
+        include_str!("../../scenes/warehouse-free.ron"),
     ),
 ];
 
@@ -62,14 +67,6 @@ pub fn single_coalition(scene: &Scene) -> PyResult<()> {
             "scene {:?} has {} coalitions: agvuav.Env and agvuav.VectorEnv drive one coalition; \
              train several with `agvuav train` (one shared policy)",
             scene.name, scene.coalitions
-        )));
-    }
-    if !scene.uav.mode.is_tethered() {
-        return Err(PyValueError::new_err(format!(
-            "scene {:?} lets the UAV fly free (a five-entry action): agvuav.Env and \
-             agvuav.VectorEnv take the tethered scenes' three entries; train it with \
-             `agvuav train`",
-            scene.name
         )));
     }
     Ok(())

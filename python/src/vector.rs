@@ -12,7 +12,6 @@
 //! Env `i` draws its episodes from the stream `derive_seed(seed, i)`, episode `k` from
 //! `derive_seed(derive_seed(seed, i), k)`, as the trainer's `VecEnv` does.
 
-use crate::env::ACTION_LEN;
 use crate::env::{INFO_KEYS, checked_action, checked_period, info_values};
 use crate::scene::{layout_lists, resolve};
 use agvuav::rng::derive_seed;
@@ -146,6 +145,13 @@ impl RawVectorEnv {
         layout_lists(self.slots[0].env.layout())
     }
 
+    /// The action's entries, in order (see `RawEnv.action_names`).
+    #[getter]
+    fn action_names(&self) -> Vec<String> {
+        let names = self.slots[0].env.scene().action_names();
+        names.iter().map(|n| n.to_string()).collect()
+    }
+
     #[getter]
     fn num_envs(&self) -> usize {
         self.slots.len()
@@ -228,18 +234,19 @@ impl RawVectorEnv {
         if !self.started {
             return Err(PyRuntimeError::new_err("call reset() before step()"));
         }
-        if actions.shape() != [n, ACTION_LEN] {
-            return Err(shape_error("actions", &[n, ACTION_LEN], actions.shape()));
+        let names = self.slots[0].env.scene().action_names();
+        let k = names.len();
+        if actions.shape() != [n, k] {
+            return Err(shape_error("actions", &[n, k], actions.shape()));
         }
         let rows = actions
             .as_slice()
             .map_err(|_| PyValueError::new_err("actions must be a C-contiguous array"))?;
         if let Some(bad) = rows.iter().position(|v| !v.is_finite()) {
-            let i = bad / ACTION_LEN;
-            let row = &rows[i * ACTION_LEN..(i + 1) * ACTION_LEN];
-            checked_action(row, &format!("action {i}"))?;
+            let i = bad / k;
+            checked_action(&rows[i * k..(i + 1) * k], names, &format!("action {i}"))?;
         }
-        let actions: Vec<Action> = rows.chunks_exact(ACTION_LEN).map(action_from).collect();
+        let actions: Vec<Action> = rows.chunks_exact(k).map(action_from).collect();
         check_buffers(&buffers, n, len)?;
         let obs = contiguous(buffers.obs.as_slice_mut(), "obs")?;
         let final_obs = contiguous(buffers.final_obs.as_slice_mut(), "final_obs")?;

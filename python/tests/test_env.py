@@ -16,7 +16,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("env_id", ["agvuav/Small-v0", "agvuav/Warehouse-v0"])
+@pytest.mark.parametrize("env_id", ["agvuav/Small-v0", "agvuav/Warehouse-v0", "agvuav/WarehouseFree-v0"])
 def test_gymnasiums_env_checker_passes(env_id):
     for render_mode in [None, "rgb_array"]:
         env = gym.make(env_id, decision_period=5, render_mode=render_mode).unwrapped
@@ -30,6 +30,12 @@ def test_spaces_follow_the_observation_layout():
     i = env.obs_names.index("agv/x")
     assert (env.observation_space.low[i], env.observation_space.high[i]) == (-1.0, 1.0)
     assert env.action_space.shape == (3,) and agvuav.ACTION_NAMES == ["agv_accel_x", "agv_accel_y", "uav_accel_z"]
+    assert env.action_names == agvuav.ACTION_NAMES
+    # A UAV that flies free takes two entries more, its horizontal accelerations.
+    free = agvuav.Env("warehouse-free")
+    assert free.action_space.shape == (5,)
+    assert free.action_names == agvuav.ACTION_NAMES + ["uav_accel_x", "uav_accel_y"]
+    assert "uav/carried" in free.obs_names and "uav/carried" not in env.obs_names
 
 
 def fnv1a(data: bytes, h: int = 0xCBF29CE484222325) -> int:
@@ -42,14 +48,16 @@ def f32_bytes(values) -> bytes:
     return b"".join(struct.pack("<f", v) for v in values)
 
 
-def test_same_seed_and_actions_give_the_clis_trajectory(run_cli):
+@pytest.mark.parametrize("scene, steps, ends", [("small", 2500, 2), ("warehouse-free", 1500, 0)])
+def test_same_seed_and_actions_give_the_clis_trajectory(run_cli, scene, steps, ends):
     """`agvuav rollout --json` hashes every state, reward and episode end; the Python env
-    driven by the same seed and the same random actions must hash the same."""
-    steps, seed = 2500, 7
-    cli = json.loads(run_cli("rollout", "--scene", "scenes/small.ron", "--policy", "random",
+    driven by the same seed and the same random actions must hash the same (on the
+    free-flight scene with five action entries too)."""
+    seed = 7
+    cli = json.loads(run_cli("rollout", "--scene", f"scenes/{scene}.ron", "--policy", "random",
                              "--steps", str(steps), "--seed", str(seed), "--json"))
-    env = agvuav.Env("small", decision_period=1)
-    actions = random_actions(seed, steps)
+    env = agvuav.Env(scene, decision_period=1)
+    actions = random_actions(seed, steps, env.action_space.shape[0])
     h, total, collisions, episodes, finished = 0xCBF29CE484222325, 0.0, 0, 0, 0
     need_reset = True
     for t in range(steps):
@@ -67,7 +75,7 @@ def test_same_seed_and_actions_give_the_clis_trajectory(run_cli):
             h = fnv1a(bytes([int(terminated), int(truncated)]), h)
             finished += 1
             need_reset = True
-    assert finished >= 2, "the rollout should cross episode ends"
+    assert finished >= ends, "the rollout should cross episode ends"
     assert (episodes, finished, collisions) == (cli["episodes"], cli["finished_episodes"], cli["collisions"])
     assert abs(total - cli["return"]) < 1e-3
     assert f"{h:016x}" == cli["trajectory_hash"]
@@ -121,7 +129,7 @@ def test_render_draws_the_floor_plan_top_down():
 
 
 def test_bad_arguments_raise_clear_python_exceptions(tmp_path):
-    with pytest.raises(FileNotFoundError, match="bundled scene: small, warehouse"):
+    with pytest.raises(FileNotFoundError, match="bundled scene: small, warehouse, warehouse-free"):
         agvuav.Env("no-such-scene")
     broken = tmp_path / "broken.ron"
     broken.write_text((REPO / "scenes/small.ron").read_text().replace("max_steps: 1000", "max_steps: -3"))
@@ -137,12 +145,13 @@ def test_bad_arguments_raise_clear_python_exceptions(tmp_path):
         agvuav.Env(two)
     with pytest.raises(ValueError, match="2 coalitions"):
         agvuav.VectorEnv(two, num_envs=2)
-    # A scene whose UAV flies free takes a five-entry action: refused too, saying why.
-    free = str(REPO / "scenes/warehouse-free.ron")
-    with pytest.raises(ValueError, match="fly free"):
-        agvuav.Env(free)
-    with pytest.raises(ValueError, match="fly free"):
-        agvuav.VectorEnv(free, num_envs=2)
+    # A scene whose UAV flies free takes a five-entry action: three are refused, naming them.
+    free = agvuav.Env(str(REPO / "scenes/warehouse-free.ron"))
+    free.reset(seed=0)
+    with pytest.raises(ValueError, match="uav_accel_y"):
+        free._raw.step(np.zeros(3, np.float32))
+    with pytest.raises(ValueError, match=r"shape \(5,\)"):
+        free.step(np.zeros(3, np.float32))
     env = agvuav.Env("small")
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(3, np.float32))

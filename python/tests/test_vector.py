@@ -90,6 +90,24 @@ def test_seed_streams_are_the_trainers():
     assert not np.array_equal(obs, nxt), "an unseeded reset goes on with each env's stream"
 
 
+def test_a_free_flying_uav_takes_five_entries_and_matches_sync_vector_env():
+    ours = agvuav.VectorEnv("warehouse-free", num_envs=N, decision_period=PERIOD)
+    sync = SyncVectorEnv([lambda: agvuav.Env("warehouse-free", decision_period=PERIOD) for _ in range(N)])
+    assert ours.action_space == sync.action_space and ours.single_action_space.shape == (5,)
+    a, _ = ours.reset(seed=SEED)
+    b, _ = sync.reset(seed=[agvuav.derive_seed(SEED, i) for i in range(N)])
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(1)
+    for t in range(60):
+        actions = rng.uniform(-1, 1, size=(N, 5)).astype(np.float32)
+        oa, ra, *_ = ours.step(actions)
+        ob, rb, *_ = sync.step(actions)
+        np.testing.assert_array_equal(oa, ob, err_msg=f"observations at step {t}")
+        np.testing.assert_allclose(ra, rb, rtol=0, atol=1e-6, err_msg=f"rewards at step {t}")
+    with pytest.raises(ValueError, match=r"shape \(3, 5\)"):
+        ours.step(np.zeros((N, 3), np.float32))
+
+
 def test_bad_arguments_raise_clear_python_exceptions():
     with pytest.raises(ValueError, match="num_envs"):
         agvuav.VectorEnv("small", num_envs=0)
