@@ -76,8 +76,13 @@ impl PolicyActions {
 }
 
 /// Runs `steps` steps of `policy` on one env, episode `e` seeded `derive_seed(seed, e)`.
+/// On a scene with several coalitions every coalition draws its action from the one
+/// stream in turn (coalition order), and the hash takes every coalition's state and
+/// reward; returns, collisions and pick-ups are the team's sums. One coalition hashes
+/// exactly as it always has.
 pub fn rollout(scene: Arc<Scene>, policy: Policy, steps: u64, seed: u64) -> RolloutStats {
     let mut env = Env::new(scene.clone());
+    let coalitions = scene.coalition_count();
     let mut actions = PolicyActions::new(policy, seed, &scene);
     let mut hasher = Hasher::default();
     let mut stats = RolloutStats {
@@ -93,26 +98,42 @@ pub fn rollout(scene: Arc<Scene>, policy: Policy, steps: u64, seed: u64) -> Roll
         targets_collected: 0,
         trajectory_hash: String::new(),
     };
+    let hash_states = |env: &Env, hasher: &mut Hasher| {
+        for i in 0..coalitions {
+            env.state_of(i).hash_into(hasher);
+        }
+    };
     let mut finished_return = 0.0;
     let mut need_reset = true;
+    let mut team: Vec<Action> = Vec::with_capacity(coalitions);
+    let mut rewards: Vec<f32> = Vec::with_capacity(coalitions);
     for _ in 0..steps {
         if need_reset {
             env.reset_in_place(derive_seed(seed, stats.episodes));
-            env.state().hash_into(&mut hasher);
+            hash_states(&env, &mut hasher);
             stats.episodes += 1;
             need_reset = false;
         }
-        let t = env.step_in_place(actions.action());
-        env.state().hash_into(&mut hasher);
-        hasher.write_f32s(&[t.reward]);
-        stats.total_return += f64::from(t.reward);
-        stats.collisions += u64::from(t.info.new_collisions);
-        stats.targets_collected += u64::from(t.info.new_targets);
-        if t.terminated || t.truncated {
-            hasher.write(&[u8::from(t.terminated), u8::from(t.truncated)]);
+        team.clear();
+        team.extend((0..coalitions).map(|_| actions.action()));
+        let transitions = env.step_all_in_place(&team);
+        rewards.clear();
+        rewards.extend(transitions.iter().map(|t| t.reward));
+        let first = transitions[0];
+        for t in transitions {
+            stats.total_return += f64::from(t.reward);
+            stats.collisions += u64::from(t.info.new_collisions);
+            stats.targets_collected += u64::from(t.info.new_targets);
+        }
+        let episode_return: f64 = transitions.iter().map(|t| t.episode.episode_return).sum();
+        hash_states(&env, &mut hasher);
+        hasher.write_f32s(&rewards);
+        // The episode ends for every coalition together.
+        if first.terminated || first.truncated {
+            hasher.write(&[u8::from(first.terminated), u8::from(first.truncated)]);
             stats.finished_episodes += 1;
-            stats.completed_episodes += u64::from(t.terminated);
-            finished_return += t.episode.episode_return;
+            stats.completed_episodes += u64::from(first.terminated);
+            finished_return += episode_return;
             need_reset = true;
         }
     }

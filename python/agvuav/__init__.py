@@ -3,6 +3,8 @@
 - ``agvuav.Env(scene="warehouse", decision_period=1)``: one environment (``gymnasium.Env``).
 - ``agvuav.VectorEnv(scene, num_envs)``: envs stepped in parallel in Rust
   (``gymnasium.vector.VectorEnv``).
+- ``agvuav.parallel_env(scene="warehouse-2x", decision_period=5)``: every coalition of a
+  scene as an agent of a PettingZoo ``ParallelEnv`` (needs ``pettingzoo``).
 - ``agvuav.load_demo(path)``: a recorded demo as NumPy arrays; ``agvuav.to_minari`` writes
   one as a Farama Minari dataset.
 
@@ -23,8 +25,17 @@ __all__ = [
     "bundled_scenes",
     "derive_seed",
     "load_demo",
+    "parallel_env",
     "to_minari",
 ]
+
+
+def parallel_env(scene: str = "warehouse-2x", decision_period: int = 5):
+    """Every coalition of ``scene`` as an agent of a PettingZoo ``ParallelEnv``
+    (:class:`agvuav.parallel.ParallelEnv`); PettingZoo is imported here, not by ``import agvuav``."""
+    from agvuav.parallel import parallel_env as make
+
+    return make(scene, decision_period)
 
 
 def _register() -> None:

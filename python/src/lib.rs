@@ -1,11 +1,12 @@
 //! Python bindings of agvuav (the extension module `agvuav._agvuav`): one env, a vector
-//! of envs stepped in parallel with the GIL released, demo files as NumPy arrays, and the
+//! of envs stepped in parallel with the GIL released, every coalition of a scene as agents, demo files as NumPy arrays, and the
 //! seed and action streams the CLI uses. The gymnasium classes around them are Python
 //! (`agvuav/env.py`); everything that steps the simulation is here.
 
 mod demo;
 mod env;
 mod scene;
+mod team;
 mod vector;
 
 use agvuav::rollout::{Policy, PolicyActions};
@@ -48,6 +49,7 @@ fn bench_rust_vectorized(
 fn _agvuav(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::RawEnv>()?;
     m.add_class::<vector::RawVectorEnv>()?;
+    m.add_class::<team::RawTeamEnv>()?;
     m.add_function(wrap_pyfunction!(derive_seed, m)?)?;
     m.add_function(wrap_pyfunction!(random_actions, m)?)?;
     m.add_function(wrap_pyfunction!(bench_rust_vectorized, m)?)?;
