@@ -247,6 +247,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "trained/warehouse-bc",
         "trained/warehouse-ppo-cma-gail",
         "trained/warehouse-ppo-cma-gail-layouts",
+        "trained/warehouse-iadrl",
         "trained/warehouse-free-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
@@ -276,10 +277,12 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     // trained/warehouse-bc, BC on 2,000 noise-injected planner episodes
     // (configs/warehouse/bc-directions.ron), 0.973, and
     // trained/warehouse-ppo-cma-gail-layouts, the paper's model started from such a clone,
-    // 1.5M env steps (configs/warehouse/ppo-cma-gail-directions.ron), 0.970. All 1.00 on
-    // these 3.
+    // 1.5M env steps (configs/warehouse/ppo-cma-gail-directions.ron), 0.970;
+    // trained/warehouse-iadrl, IADRL from the keyboard demo (configs/warehouse/iadrl.ron,
+    // seed 0 of the study in docs/results.md), 1.000 in 1,505 steps. All 1.00 on these 3.
     for (dir, model) in [
         ("trained/warehouse-ppo-cma-gail", "ppo-cma-gail"),
+        ("trained/warehouse-iadrl", "iadrl"),
         ("trained/warehouse-bc", "bc"),
         ("trained/warehouse-ppo-cma-gail-layouts", "ppo-cma-gail"),
     ] {
