@@ -217,6 +217,11 @@ impl FloorGrid {
         })
     }
 
+    /// Cells of the grid (the length of every field [`FloorGrid::costs_to`] answers).
+    pub fn cells(&self) -> usize {
+        self.nx * self.nz
+    }
+
     /// The cost (as [`FloorGrid::plan`] counts it) of the cheapest path from every cell to
     /// `to`, at most `limit` (cells beyond it stay infinite): a Dijkstra from `to`.
     pub fn costs_to(&self, to: Vec2, limit: f32) -> Vec<f32> {
