@@ -10,12 +10,16 @@ scripts/deps.sh
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/agvuav/target}"
 export VK_ICD_FILENAMES="${VK_ICD_FILENAMES:-/usr/share/vulkan/icd.d/lvp_icd.x86_64.json}"
 start=$(date +%s)
+# Each phase says when it starts (seconds since the suite began), so a CI log shows where
+# the time goes.
+phase() { echo "== [$(( $(date +%s) - start )) s] $*"; }
 cargo fmt --all --check
-echo "== headless build and tests (--no-default-features)"
+phase "headless build and tests (--no-default-features)"
 cargo test --locked --no-default-features
+phase "the kernels crate"
 cargo test --locked -p agvuav-kernels
-echo "== Python package (maturin) and its tests"
+phase "Python package (maturin) and its tests"
 scripts/python-tests.sh
-echo "== windowed build and tests (default features)"
+phase "windowed build and tests (default features)"
 cargo test --locked
-echo "== all tests passed in $(( $(date +%s) - start )) s"
+phase "all tests passed in $(( $(date +%s) - start )) s"
