@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # One PPO-CMA iteration at the paper's sizes, burn (agvuav bench learn, release) against
 # PyTorch on the CPU (bench/ppo_cma_iteration.py), side by side:
-#   [ROUNDS=5] bench/compare.sh [--hidden 512 512 512] [--activation leaky-relu]
+#   [ROUNDS=5] [COMPILED=1] bench/compare.sh [--hidden 512 512 512] [--activation leaky-relu]
+# Each round times burn, PyTorch eager and PyTorch under torch.compile (COMPILED=0 leaves
+# the compiled one out: it compiles for a minute or two a round, untimed).
 # PYTHON=/path/to/python-with-torch picks the interpreter. Without it, a Python that
 # imports torch is used, else torch is installed once into a virtual environment at
 # ~/.cache/agvuav/venv-torch (pip install torch numpy: on Linux the PyPI wheel is the CUDA
@@ -26,23 +28,32 @@ cargo build --release --locked --quiet --no-default-features
 # Alternated rounds (ROUNDS, default 5): a shared 2-core VM drifts ±25 % between minutes,
 # so one pair says little; the median ratio of alternated pairs is the figure to quote.
 rounds="${ROUNDS:-5}"
+compiled="${COMPILED:-1}"
 results=()
 for _ in $(seq "$rounds"); do
   results+=("$("$CARGO_TARGET_DIR/release/agvuav" bench learn --json "$@")")
   results+=("$("$PYTHON" bench/ppo_cma_iteration.py "$@")")
+  if [ "$compiled" = 1 ]; then
+    results+=("$("$PYTHON" bench/ppo_cma_iteration.py --compile "$@")")
+  fi
 done
-python3 - "${results[@]}" <<'PY'
+python3 - "$compiled" "${results[@]}" <<'PY'
 import json, statistics, sys
-runs = [json.loads(r) for r in sys.argv[1:]]
-pairs = list(zip(runs[0::2], runs[1::2]))
+width = 3 if sys.argv[1] == "1" else 2
+runs = [json.loads(r) for r in sys.argv[2:]]
+rounds = [runs[i:i + width] for i in range(0, len(runs), width)]
 keys = ["policy_update_s", "variance_update_s", "mean_update_s", "value_update_s", "inference_s", "samples_per_s"]
-ratios = []
-for i, (b, t) in enumerate(pairs, 1):
-    print(f"round {i}{'':16}{'burn (flex)':>14}{t['framework']:>16}")
+ratios = {}
+for i, (b, *torch) in enumerate(rounds, 1):
+    print(f"round {i}{'':16}{'burn (flex)':>14}" + "".join(f"{t['framework']:>24}" for t in torch))
     for key in keys:
-        print(f"  {key:22}{b[key]:14.3f}{t[key]:16.3f}")
-    ratios.append(b["samples_per_s"] / t["samples_per_s"])
-    print(f"  ratio burn / torch (samples_per_s): {ratios[-1]:.2f}x")
-print("ratios: " + ", ".join(f"{r:.2f}" for r in ratios))
-print(f"median ratio burn / torch over {len(ratios)} alternated rounds: {statistics.median(ratios):.2f}x")
+        print(f"  {key:22}{b[key]:14.3f}" + "".join(f"{t[key]:24.3f}" for t in torch))
+    for t in torch:
+        ratio = b["samples_per_s"] / t["samples_per_s"]
+        kind = "compiled" if t["framework"].endswith("compiled") else "eager"
+        ratios.setdefault(kind, []).append(ratio)
+        print(f"  ratio burn / torch {kind} (samples_per_s): {ratio:.2f}x")
+for kind, values in ratios.items():
+    print(f"ratios against torch {kind}: " + ", ".join(f"{r:.2f}" for r in values))
+    print(f"median ratio burn / torch {kind} over {len(values)} alternated rounds: {statistics.median(values):.2f}x")
 PY

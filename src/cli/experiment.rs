@@ -50,6 +50,25 @@ pub struct ExperimentArgs {
     /// Pendulum iterations per seed for Figs. 2–3 (PPO-CMA vs PPO); 0 for none.
     #[arg(long, default_value_t = 50)]
     pub gym_iterations: usize,
+    /// Run the study on a Ray cluster at ADDRESS (`auto`, `HOST:6379`, `ray://HOST:10001`):
+    /// hands it to `python -m agvuav.experiment` (the Python package with its `ray`
+    /// extra), one Ray task a run; the study folder must be on storage every node sees.
+    /// See docs/experiment.md.
+    #[arg(long, value_name = "ADDRESS", conflicts_with_all = ["plan_json", "run"])]
+    pub ray: Option<String>,
+    /// With --ray: CPUs each run asks the cluster for where its config names none
+    /// (`cpus`); default 1.
+    #[arg(long, value_name = "N", requires = "ray")]
+    pub cpus_per_run: Option<usize>,
+    /// Print the study's tasks (its runs, `references`, `gym`) as JSON and exit; writes
+    /// nothing. For a driver that runs them elsewhere.
+    #[arg(long, conflicts_with = "run")]
+    pub plan_json: bool,
+    /// Do one task of the study (a run's name from --plan-json, `references` or `gym`)
+    /// and exit, writing what the study writes; takes the run folder's lock, not the
+    /// study's. What the Ray driver runs on each node.
+    #[arg(long, value_name = "TASK")]
+    pub run: Option<String>,
 }
 
 impl ExperimentArgs {
@@ -67,7 +86,14 @@ impl ExperimentArgs {
             episodes,
             eval_seed,
             gym_iterations,
+            ray,
+            cpus_per_run: _,
+            plan_json,
+            run,
         } = self;
+        if ray.is_some() {
+            return hand_to_ray_driver();
+        }
         let scene_path = resolve_scene_path(&scene);
         let scene = load_scene(&scene_path)?;
         let models = parse_models(&models)?;
@@ -97,12 +123,62 @@ impl ExperimentArgs {
             gym_iterations,
             command_line: std::env::args().collect::<Vec<_>>().join(" "),
         };
+        if plan_json {
+            let plan =
+                crate::experiment::tasks::task_plan(&options).map_err(|e| format!("error: {e}"))?;
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&plan).map_err(|e| e.to_string())?
+            );
+            return Ok(());
+        }
         let stop = crate::train::stop_on_ctrl_c();
+        if let Some(task) = run {
+            return crate::experiment::tasks::run_task(&options, &task, stop)
+                .map_err(|e| format!("error: {e}"));
+        }
         let report =
             crate::experiment::run_study(&options, stop).map_err(|e| format!("error: {e}"))?;
         println!("wrote {}", report.display());
         Ok(())
     }
+}
+
+/// `experiment --ray`: runs `python3 -m agvuav.experiment` (`AGVUAV_PYTHON` names
+/// another interpreter) in this process's place, with the same arguments and this binary
+/// as `AGVUAV_BIN`, after checking that the Python package is there.
+fn hand_to_ray_driver() -> Result<(), String> {
+    use std::os::unix::process::CommandExt;
+    let python = std::env::var_os("AGVUAV_PYTHON").unwrap_or_else(|| "python3".into());
+    let exe =
+        std::env::current_exe().map_err(|e| format!("error: cannot find this binary: {e}"))?;
+    let found = std::process::Command::new(&python)
+        .args(["-c", "import agvuav.experiment"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status();
+    if !found.is_ok_and(|s| s.success()) {
+        return Err(format!(
+            "error: --ray hands the study to the Python package's driver, and {} cannot import \
+             agvuav.experiment: install it with `pip install './python[ray]'` (or name the \
+             interpreter that has it in AGVUAV_PYTHON)",
+            python.to_string_lossy()
+        ));
+    }
+    // Everything after the subcommand goes to the driver as it was typed.
+    let args: Vec<std::ffi::OsString> = std::env::args_os()
+        .skip_while(|a| a != "experiment")
+        .skip(1)
+        .collect();
+    let error = std::process::Command::new(&python)
+        .args(["-m", "agvuav.experiment"])
+        .args(args)
+        .env("AGVUAV_BIN", exe)
+        .exec();
+    Err(format!(
+        "error: cannot run {}: {error}",
+        python.to_string_lossy()
+    ))
 }
 
 /// `all` (the paper's five models) or a comma-separated list of model names.

@@ -14,6 +14,7 @@
 pub mod figures;
 pub mod report;
 pub mod study_figures;
+pub mod tasks;
 
 use crate::learn::config::{Model, TrainConfig};
 use crate::loaded_policy::LoadedPolicy;

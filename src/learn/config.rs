@@ -166,6 +166,10 @@ pub struct TrainConfig {
     /// off.
     #[serde(skip_serializing_if = "DemoStartsConfig::is_off")]
     pub demo_starts: DemoStartsConfig,
+    /// CPUs a run of this config asks a Ray cluster for (`experiment --ray`); unset: the
+    /// driver's `--cpus-per-run`. A local run ignores it. Not written when unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpus: Option<usize>,
 }
 
 impl Default for TrainConfig {
@@ -209,6 +213,7 @@ impl TrainConfig {
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),
             demo_starts: DemoStartsConfig::default(),
+            cpus: None,
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -277,6 +282,7 @@ impl TrainConfig {
             ("ppo.minibatch", self.ppo.minibatch, MANY),
             ("gail.minibatch", self.gail.minibatch, MANY),
             ("bc.minibatch", self.bc.minibatch, MANY),
+            ("cpus", self.cpus.unwrap_or(1), 4096),
         ];
         for (name, v, most) in counts {
             if v == 0 || v > most {

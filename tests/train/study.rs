@@ -129,3 +129,49 @@ fn a_tiny_study_writes_its_report_and_figures_and_resumes_without_redoing_a_run(
     assert!(third.contains("6 of 6 runs already finished"), "{third}");
     std::fs::remove_dir_all(&out).ok();
 }
+
+#[test]
+fn a_study_lists_its_tasks_for_a_cluster_and_refuses_one_it_does_not_have() {
+    let out = temp("plan");
+    let out_s = out.to_str().unwrap();
+    let study = [
+        "experiment",
+        "--scene",
+        "scenes/small.ron",
+        "--models",
+        "ppo,bc",
+        "--seeds",
+        "2",
+        "--configs",
+        "configs/ci",
+        "--demo-sizes",
+        "none",
+        "--out",
+        out_s,
+    ];
+    let plan: serde_json::Value =
+        serde_json::from_str(&ok(&[&study[..], &["--plan-json"]].concat())).unwrap();
+    let names: Vec<&str> = plan["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["ppo-s0", "ppo-s1", "bc-s0", "bc-s1", "references", "gym"]
+    );
+    assert!(plan["tasks"][0]["finished"] == false && plan["tasks"][0]["total_steps"] == 4096);
+    assert!(
+        Path::new(plan["out"].as_str().unwrap()).is_absolute(),
+        "{plan}"
+    );
+    assert!(!out.exists(), "--plan-json wrote {}", out.display());
+    let unknown = fails(&[&study[..], &["--run", "ppo-s7"]].concat());
+    assert!(
+        unknown.contains("no such task") && unknown.contains("bc-s1"),
+        "{unknown}"
+    );
+    assert!(!out.exists(), "an unknown task wrote {}", out.display());
+    std::fs::remove_dir_all(&out).ok();
+}
