@@ -3,7 +3,7 @@ two-node Ray cluster on this machine (a head and a second node of one CPU each, 
 python/tests/test_ray_study.py makes one), alternated; prints the wall times and checks that
 both give the same evaluations, run for run.
 
-    python python/bench/ray_study.py [--rounds 2] [--steps 12800] [--agvuav PATH]
+    python python/bench/ray_study.py [--rounds 2] [--steps 7680] [--agvuav PATH]
 
 Needs the package with Ray (`pip install "./python[ray]"`) and the CLI (default: the debug
 build in the target folder, as the tests use). Prints one JSON object.
@@ -26,7 +26,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def study(out: Path, steps: int) -> list[str]:
     return [
-        "--scene", "scenes/small.ron", "--models", "ppo,bc", "--seeds", "2",
+        "--scene", "scenes/small.ron", "--models", "ppo,ppo-cma", "--seeds", "2",
         "--configs", "configs/ci", "--steps", str(steps), "--demo-sizes", "none",
         "--episodes", "3", "--gym-iterations", "1", "--out", str(out),
     ]  # fmt: skip
@@ -48,7 +48,7 @@ def evals(out: Path) -> dict:
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--rounds", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=12800)
+    parser.add_argument("--steps", type=int, default=7680)
     parser.add_argument("--agvuav")
     args = parser.parse_args()
     target = Path(os.environ.get("CARGO_TARGET_DIR", Path.home() / ".cache/agvuav/target"))

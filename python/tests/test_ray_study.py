@@ -16,15 +16,15 @@ from ray.cluster_utils import Cluster
 
 from conftest import REPO
 
-# Two seeds of two models (one with the demo) on the small room, the CI configs: long enough
-# for checkpoints (every 2 iterations of 1,280 env steps), short enough for CI.
-RUNS = ["ppo-s0", "ppo-s1", "bc-s0", "bc-s1"]
+# Two seeds of two models on the small room, the CI configs: long enough
+# for checkpoints (every 2 of the 6 iterations of 1,280 env steps), short enough for CI.
+RUNS = ["ppo-s0", "ppo-s1", "ppo-cma-s0", "ppo-cma-s1"]
 
 
 def study_args(out: Path) -> list[str]:
     return [
-        "--scene", "scenes/small.ron", "--models", "ppo,bc", "--seeds", "2",
-        "--configs", "configs/ci", "--steps", "12800", "--demo-sizes", "none",
+        "--scene", "scenes/small.ron", "--models", "ppo,ppo-cma", "--seeds", "2",
+        "--configs", "configs/ci", "--steps", "7680", "--demo-sizes", "none",
         "--episodes", "3", "--gym-iterations", "1", "--out", str(out),
     ]  # fmt: skip
 
@@ -45,7 +45,9 @@ def local_study(agvuav_bin, tmp_path_factory) -> Path:
 
 @pytest.fixture()
 def cluster():
-    made = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    # A lost node is declared dead after ~3 s of failed health checks (Ray's default ~30 s).
+    health = {"health_check_period_ms": 1000, "health_check_timeout_ms": 1000, "health_check_failure_threshold": 3}
+    made = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "_system_config": health})
     yield made
     made.shutdown()
 

@@ -148,7 +148,7 @@ pub fn run_study(options: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf, S
     let _writer = crate::guard::FolderLock::acquire(&options.out, "agvuav experiment")?;
     std::fs::create_dir_all(options.out.join("runs"))
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;
-    let demo_len = demo_length(&options.demos)?;
+    let demo_len = demo_length(options)?;
     let runs = plan(options, demo_len)?;
     let configs: Vec<TrainConfig> = runs
         .iter()
@@ -171,9 +171,14 @@ pub fn run_study(options: &StudyOptions, stop: &AtomicBool) -> Result<PathBuf, S
     Ok(report)
 }
 
-/// Env steps in the demo files (what the demo sizes are measured against).
-fn demo_length(demos: &[PathBuf]) -> Result<usize, String> {
-    demos
+/// Env steps in the demo files (what the demo sizes are measured against). Only a study
+/// with demo-size runs reads them: 0 otherwise, where neither the plan nor the report asks.
+fn demo_length(options: &StudyOptions) -> Result<usize, String> {
+    if !options.models.contains(&Model::PpoCmaGail) || options.demo_sizes.is_empty() {
+        return Ok(0);
+    }
+    options
+        .demos
         .iter()
         .map(|p| {
             crate::demo::Demo::load(p)

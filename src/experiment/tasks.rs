@@ -120,7 +120,7 @@ pub fn run_task(options: &StudyOptions, name: &str, stop: &AtomicBool) -> Result
 fn runs_and_configs(
     options: &StudyOptions,
 ) -> Result<(Vec<RunSpec>, Vec<crate::learn::config::TrainConfig>), String> {
-    let demo_len = super::demo_length(&options.demos)?;
+    let demo_len = super::demo_length(options)?;
     let runs = super::plan(options, demo_len)?;
     let configs = runs
         .iter()
