@@ -124,11 +124,7 @@ impl RawEnv {
     /// free.
     #[getter]
     fn action_names(&self) -> Vec<String> {
-        self.scene
-            .action_names()
-            .iter()
-            .map(|n| n.to_string())
-            .collect()
+        crate::scene::action_name_list(&self.scene)
     }
 
     #[getter]

@@ -64,6 +64,11 @@ pub fn layout_lists(layout: &ObsLayout) -> (Vec<String>, Vec<f32>, Vec<f32>) {
     (names, low, high)
 }
 
+/// The action's entries of `scene`, as Python strings.
+pub fn action_name_list(scene: &Scene) -> Vec<String> {
+    scene.action_names().iter().map(|n| n.to_string()).collect()
+}
+
 /// Ok for a one-coalition scene; the Python envs are single-agent, so a scene with several
 /// coalitions is refused with the reason.
 pub fn single_coalition(scene: &Scene) -> PyResult<()> {

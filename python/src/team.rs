@@ -65,11 +65,7 @@ impl RawTeamEnv {
     /// The action's entries (every agent's), in order.
     #[getter]
     fn action_names(&self) -> Vec<String> {
-        self.scene
-            .action_names()
-            .iter()
-            .map(|n| n.to_string())
-            .collect()
+        crate::scene::action_name_list(&self.scene)
     }
 
     /// Coalitions in the scene: the agents.
