@@ -14,6 +14,8 @@ start=$(date +%s)
 # the time goes.
 phase() { echo "== [$(( $(date +%s) - start )) s] $*"; }
 cargo fmt --all --check
+# Both builds compile the crates they share once (shared-features/Cargo.toml).
+scripts/shared-features.sh
 phase "headless build and tests (--no-default-features)"
 cargo test --locked --no-default-features
 phase "the kernels crate"
