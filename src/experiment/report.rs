@@ -19,6 +19,8 @@ struct EpisodeRow {
     steps: u32,
     collisions: u32,
     completion: f32,
+    #[serde(default)]
+    from_demo: bool,
 }
 
 #[derive(Deserialize)]
@@ -26,7 +28,9 @@ struct ProgressLine {
     episodes: Vec<EpisodeRow>,
 }
 
-/// One run's training episodes, in order, as series.
+/// One run's training episodes from fresh layouts, in order, as series (episodes that
+/// started from a demo state, `demo_starts`, are left out: their figures include the
+/// demo's replayed prefix).
 #[derive(Clone, Debug, Default)]
 pub(super) struct Episodes {
     pub(super) returns: Vec<f64>,
@@ -47,7 +51,7 @@ fn read_episodes(dir: &Path) -> Result<Episodes, String> {
     {
         let parsed: ProgressLine = serde_json::from_str(line)
             .map_err(|e| format!("{}, line {}: {e}", path.display(), n + 1))?;
-        rows.extend(parsed.episodes);
+        rows.extend(parsed.episodes.into_iter().filter(|e| !e.from_demo));
     }
     rows.sort_by_key(|r| r.index);
     Ok(Episodes {

@@ -414,6 +414,8 @@ mod tests {
         on.demo_starts = DemoStartsConfig {
             share: 0.5,
             fade_steps: 1000,
+            before_pickup: 200,
+            widen_steps: 500,
         };
         on.validate().unwrap();
         let back: TrainConfig = ron::from_str(&on.to_ron()).unwrap();
@@ -431,7 +433,7 @@ mod tests {
         let too_many = TrainConfig {
             demo_starts: DemoStartsConfig {
                 share: 1.5,
-                fade_steps: 0,
+                ..DemoStartsConfig::default()
             },
             ..plain.clone()
         };

@@ -21,6 +21,10 @@ pub struct EpisodeEnd {
     pub completion: f32,
     /// The AGV's and UAV's path, for the envs that record it (env 0 of the warehouse).
     pub path: Option<Vec<[[f32; 3]; 2]>>,
+    /// The episode started from a demo state (`demo_starts`): its steps, return and
+    /// completion include the demo's replayed prefix.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub from_demo: bool,
 }
 
 /// One env's step, as the trainer needs it.

@@ -88,6 +88,7 @@ impl Envs for GymEnvs {
                     collisions: 0,
                     completion: if terminated { 1.0 } else { 0.0 },
                     path: None,
+                    from_demo: false,
                 });
                 outcome.final_obs = Some(next);
                 self.steps[e] = 0;

@@ -5,6 +5,14 @@
 //! al. 2018. A learner then meets the states near each pick-up from the first iteration,
 //! not only once its own exploration gets there. Which episodes start where is a function
 //! of the episode's own seed, so a run is as reproducible as without.
+//!
+//! Optionally backwards from the pick-ups, as Salimans & Chen move the start back from the
+//! demo's end: at first only the states at most `before_pickup` env steps before one of
+//! the demo's pick-ups, the window widening to every state over `widen_steps` of
+//! training. Anchored on every pick-up rather than the demo's end (three short stretches
+//! per demo episode instead of one), and widened on a clock of env steps rather than on
+//! the success rate, so the schedule, like the share's fade, is a function of the step
+//! count alone and a resumed run draws the same starts.
 
 use super::Action;
 use crate::rng::{Rng, derive_seed};
@@ -22,6 +30,43 @@ pub struct DemoStartsConfig {
     /// share); 0: the share stays.
     #[serde(default)]
     pub fade_steps: u64,
+    /// When above 0, a demo start is first drawn only among the states at most this many
+    /// env steps before the demo's next pick-up; 0: among every state from the start.
+    #[serde(default, skip_serializing_if = "is_zero_u32")]
+    pub before_pickup: u32,
+    /// Over this many env steps the window of `before_pickup` widens linearly to the
+    /// demos' longest stretch between pick-ups, then to every state; 0: it stays.
+    #[serde(default, skip_serializing_if = "is_zero_u64")]
+    pub widen_steps: u64,
+}
+
+fn is_zero_u32(v: &u32) -> bool {
+    *v == 0
+}
+
+fn is_zero_u64(v: &u64) -> bool {
+    *v == 0
+}
+
+/// How a new episode's start is drawn at one moment of training: the share of episodes
+/// from the demo, and the window before a pick-up (see [`DemoStartsConfig`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StartDraw {
+    pub share: f32,
+    /// `None`: any demo state. `Some((steps, widened))`: states at most `steps` env steps
+    /// before a pick-up, the window grown by the fraction `widened` of the way from there to
+    /// the demos' longest stretch between pick-ups.
+    pub window: Option<(u32, f32)>,
+}
+
+impl StartDraw {
+    /// A share of episodes from any demo state.
+    pub fn anywhere(share: f32) -> StartDraw {
+        StartDraw {
+            share,
+            window: None,
+        }
+    }
 }
 
 impl DemoStartsConfig {
@@ -37,6 +82,24 @@ impl DemoStartsConfig {
         let left = 1.0 - env_steps as f64 / self.fade_steps as f64;
         (f64::from(self.share) * left.max(0.0)) as f32
     }
+
+    /// The draw after `env_steps` env steps of training.
+    pub fn draw_at(&self, env_steps: u64) -> StartDraw {
+        let window = (self.before_pickup > 0)
+            .then(|| {
+                let widened = if self.widen_steps == 0 {
+                    0.0
+                } else {
+                    env_steps as f64 / self.widen_steps as f64
+                };
+                (widened < 1.0).then_some((self.before_pickup, widened as f32))
+            })
+            .flatten();
+        StartDraw {
+            share: self.share_at(env_steps),
+            window,
+        }
+    }
 }
 
 /// Stream id of the draw that decides an episode's start.
@@ -47,6 +110,11 @@ const START_STREAM: u64 = 0x57a7;
 pub struct DemoStarts {
     /// Per demo episode: its seed and its actions, one per env step.
     episodes: Vec<(u64, Vec<Action>)>,
+    /// Per demo episode and start point (the state after that many of its actions): the env
+    /// steps to its next pick-up, `u32::MAX` after the last one.
+    to_pickup: Vec<Vec<u32>>,
+    /// The longest of those stretches that ends in a pick-up (0 without pick-ups).
+    longest_stretch: u32,
     /// Total of the start points over the episodes (each episode's steps but its last).
     points: usize,
 }
@@ -63,10 +131,38 @@ impl DemoStarts {
     /// but its last (whose replay would end the episode). Episodes of fewer than two
     /// steps offer none; `None` when no episode offers one.
     pub fn new(episodes: Vec<(u64, Vec<Action>)>) -> Option<DemoStarts> {
+        Self::with_pickups(
+            episodes
+                .into_iter()
+                .map(|(s, a)| (s, a, Vec::new()))
+                .collect(),
+        )
+    }
+
+    /// [`DemoStarts::new`] with, per episode, the steps whose action collected a target
+    /// (from 0), which a window before the pick-ups draws from.
+    pub fn with_pickups(episodes: Vec<(u64, Vec<Action>, Vec<u32>)>) -> Option<DemoStarts> {
+        let episodes: Vec<_> = episodes.into_iter().filter(|e| e.1.len() >= 2).collect();
+        let to_pickup: Vec<Vec<u32>> = episodes
+            .iter()
+            .map(|(_, actions, pickups)| steps_to_pickup(actions.len() - 1, pickups))
+            .collect();
+        let longest_stretch = to_pickup
+            .iter()
+            .flatten()
+            .copied()
+            .filter(|&g| g != u32::MAX)
+            .max()
+            .unwrap_or(0);
         let episodes: Vec<(u64, Vec<Action>)> =
-            episodes.into_iter().filter(|(_, a)| a.len() >= 2).collect();
+            episodes.into_iter().map(|(s, a, _)| (s, a)).collect();
         let points = episodes.iter().map(|(_, a)| a.len() - 1).sum();
-        (points > 0).then_some(DemoStarts { episodes, points })
+        (points > 0).then_some(DemoStarts {
+            episodes,
+            to_pickup,
+            longest_stretch,
+            points,
+        })
     }
 
     /// Start points in all.
@@ -74,27 +170,76 @@ impl DemoStarts {
         self.points
     }
 
-    /// The start of the episode seeded `episode_seed` when a `share` of episodes starts
-    /// from the demo: `None` for a fresh layout of its own; else a demo state drawn
-    /// uniformly over all start points (so the demo's first state too, a full episode).
-    pub fn pick(&self, episode_seed: u64, share: f32) -> Option<DemoStart<'_>> {
+    /// The steps before a pick-up that `window` admits (see [`StartDraw::window`]).
+    fn window_steps(&self, (steps, widened): (u32, f32)) -> u32 {
+        let longest = self.longest_stretch.max(steps);
+        steps + ((longest - steps) as f32 * widened.clamp(0.0, 1.0)) as u32
+    }
+
+    /// The start of the episode seeded `episode_seed` under `draw`: `None` for a fresh
+    /// layout of its own (for the share of episodes that does not start from the demo);
+    /// else a demo state drawn uniformly over the start points the window admits (with no
+    /// window, every start point, so the demo's first state too, a full episode; a window
+    /// that admits none, as for demos without pick-ups, admits every one).
+    pub fn pick(&self, episode_seed: u64, draw: StartDraw) -> Option<DemoStart<'_>> {
         let mut rng = Rng::new(derive_seed(episode_seed, START_STREAM));
-        if rng.unit_f32() >= share {
+        if rng.unit_f32() >= draw.share {
             return None;
         }
-        let mut k = (rng.unit_f32() * self.points as f32) as usize % self.points;
-        for (seed, actions) in &self.episodes {
-            let here = actions.len() - 1;
+        let u = rng.unit_f32();
+        let within = draw.window.map(|w| self.window_steps(w));
+        let admitted = |gap: u32| within.is_none_or(|w| gap <= w);
+        let eligible = match within {
+            None => self.points,
+            Some(_) => self
+                .to_pickup
+                .iter()
+                .flatten()
+                .filter(|&&g| admitted(g))
+                .count(),
+        };
+        if eligible == 0 {
+            return self.pick(episode_seed, StartDraw::anywhere(draw.share));
+        }
+        let mut k = (u * eligible as f32) as usize % eligible;
+        for ((seed, actions), gaps) in self.episodes.iter().zip(&self.to_pickup) {
+            let here = match within {
+                None => gaps.len(),
+                Some(_) => gaps.iter().filter(|&&g| admitted(g)).count(),
+            };
             if k < here {
+                let point = match within {
+                    None => k,
+                    Some(_) => (0..gaps.len())
+                        .filter(|&i| admitted(gaps[i]))
+                        .nth(k)
+                        .expect("k < admitted points"),
+                };
                 return Some(DemoStart {
                     seed: *seed,
-                    prefix: &actions[..k],
+                    prefix: &actions[..point],
                 });
             }
             k -= here;
         }
-        unreachable!("k < points")
+        unreachable!("k < eligible points")
     }
+}
+
+/// For each of an episode's `points` start points (the state after that many actions), the
+/// env steps until the next of `pickups` (steps whose action collected a target) has
+/// collected: `p + 1 − k` for the first pick-up step `p ≥ k`; `u32::MAX` after the last.
+fn steps_to_pickup(points: usize, pickups: &[u32]) -> Vec<u32> {
+    let mut sorted = pickups.to_vec();
+    sorted.sort_unstable();
+    (0..points as u32)
+        .map(|k| {
+            sorted
+                .iter()
+                .find(|&&p| p >= k)
+                .map_or(u32::MAX, |&p| p + 1 - k)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -107,6 +252,7 @@ mod tests {
         let c = DemoStartsConfig {
             share: 0.6,
             fade_steps: 1000,
+            ..DemoStartsConfig::default()
         };
         assert_eq!(c.share_at(0), 0.6);
         assert!((c.share_at(500) - 0.3).abs() < 1e-6);
@@ -127,17 +273,91 @@ mod tests {
         assert_eq!(starts.points(), 4 + 2);
         let mut from_demo = 0;
         for s in 0..2000 {
-            assert_eq!(starts.pick(s, 0.0), None);
-            if let Some(start) = starts.pick(s, 0.3) {
+            assert_eq!(starts.pick(s, StartDraw::anywhere(0.0)), None);
+            if let Some(start) = starts.pick(s, StartDraw::anywhere(0.3)) {
                 from_demo += 1;
                 let len = if start.seed == 7 { 5 } else { 3 };
                 assert!(start.seed != 8 && start.prefix.len() < len - 1 + 1);
                 assert!(start.prefix.len() <= len - 2);
             }
             // The same seed, the same start.
-            assert_eq!(starts.pick(s, 0.3), starts.pick(s, 0.3));
+            assert_eq!(
+                starts.pick(s, StartDraw::anywhere(0.3)),
+                starts.pick(s, StartDraw::anywhere(0.3))
+            );
         }
         assert!((500..700).contains(&from_demo), "{from_demo}");
         assert!(DemoStarts::new(vec![(1, vec![NO_ACTION])]).is_none());
+    }
+    #[test]
+    fn steps_to_the_next_pickup_count_the_collecting_step() {
+        // Pick-ups by the actions at steps 2 and 5 of an episode with 8 start points.
+        assert_eq!(
+            steps_to_pickup(8, &[5, 2]),
+            vec![3, 2, 1, 3, 2, 1, u32::MAX, u32::MAX]
+        );
+        assert_eq!(steps_to_pickup(2, &[]), vec![u32::MAX; 2]);
+    }
+
+    #[test]
+    fn the_window_before_a_pickup_widens_on_its_clock_then_opens() {
+        let c = DemoStartsConfig {
+            share: 0.5,
+            fade_steps: 0,
+            before_pickup: 10,
+            widen_steps: 1000,
+        };
+        assert_eq!(c.draw_at(0).window, Some((10, 0.0)));
+        assert_eq!(c.draw_at(500).window, Some((10, 0.5)));
+        assert_eq!(c.draw_at(1000).window, None);
+        assert_eq!(c.draw_at(1000).share, 0.5);
+        let fixed = DemoStartsConfig {
+            widen_steps: 0,
+            ..c
+        };
+        assert_eq!(fixed.draw_at(1_000_000).window, Some((10, 0.0)));
+        let off = DemoStartsConfig {
+            before_pickup: 0,
+            ..c
+        };
+        assert_eq!(off.draw_at(0).window, None);
+    }
+
+    #[test]
+    fn starts_in_a_window_lie_that_close_before_a_pickup() {
+        // Episode 7: 40 steps, pick-ups at steps 9 and 29; episode 8: 20 steps, none.
+        let starts = DemoStarts::with_pickups(vec![
+            (7, vec![NO_ACTION; 40], vec![9, 29]),
+            (8, vec![NO_ACTION; 20], vec![]),
+        ])
+        .expect("start points");
+        assert_eq!(starts.longest_stretch, 20);
+        let mut seen = std::collections::BTreeSet::new();
+        for s in 0..3000 {
+            let draw = StartDraw {
+                share: 1.0,
+                window: Some((3, 0.0)),
+            };
+            let start = starts.pick(s, draw).expect("share 1");
+            assert_eq!(start.seed, 7);
+            let k = start.prefix.len() as u32;
+            assert!((7..=9).contains(&k) || (27..=29).contains(&k), "{k}");
+            seen.insert(k);
+            // Widened halfway: 3 + (20 - 3) / 2 = 11 steps before a pick-up.
+            let half = StartDraw {
+                window: Some((3, 0.5)),
+                ..draw
+            };
+            let k = starts.pick(s, half).unwrap().prefix.len() as u32;
+            assert!(k <= 9 || (19..=29).contains(&k), "{k}");
+        }
+        assert_eq!(seen.len(), 6, "every admitted point is drawn: {seen:?}");
+        // Without pick-ups a window admits nothing, so every state is drawn from.
+        let none = DemoStarts::new(vec![(8, vec![NO_ACTION; 20])]).unwrap();
+        let draw = StartDraw {
+            share: 1.0,
+            window: Some((3, 0.0)),
+        };
+        assert_eq!(none.pick(5, draw), none.pick(5, StartDraw::anywhere(1.0)));
     }
 }

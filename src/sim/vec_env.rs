@@ -13,7 +13,7 @@
 use super::Action;
 use super::env::{Env, Transition};
 use super::obs::ObsLayout;
-use super::starts::DemoStarts;
+use super::starts::{DemoStarts, StartDraw};
 use crate::rng::derive_seed;
 use crate::scene::Scene;
 use rayon::prelude::*;
@@ -31,7 +31,7 @@ pub struct VecEnv {
     /// Steps each instance took in the last [`VecEnv::step_repeated`].
     taken: Vec<u32>,
     /// Demo states episodes may start from, and the share that does ([`VecEnv::set_demo_starts`]).
-    starts: Option<(Arc<DemoStarts>, f32)>,
+    starts: Option<(Arc<DemoStarts>, StartDraw)>,
 }
 
 struct Slot {
@@ -47,6 +47,8 @@ struct Slot {
     /// The seed the episode under way was reset with, when it started from a demo state
     /// (else it is the slot's own episode seed).
     demo_seed: Option<u64>,
+    /// Whether the episode that ended last had started from a demo state.
+    ended_from_demo: bool,
     /// The transitions of the step that ended the last episode, kept when the reset that
     /// followed stepped the env (a demo start's replay); else they are the env's own.
     ended: Option<Vec<Transition>>,
@@ -73,10 +75,10 @@ impl Slot {
 
     /// Resets for the next episode: a fresh layout from the slot's seed stream, or, for the
     /// share `starts` picks, a demo state (the demo episode's reset and its actions).
-    fn begin_episode(&mut self, starts: Option<(&DemoStarts, f32)>) {
+    fn begin_episode(&mut self, starts: Option<(&DemoStarts, StartDraw)>) {
         let seed = self.next_episode_seed();
         self.actions.clear();
-        match starts.and_then(|(s, share)| s.pick(seed, share)) {
+        match starts.and_then(|(s, draw)| s.pick(seed, draw)) {
             Some(start) => {
                 if !start.prefix.is_empty() {
                     self.ended = Some(self.env.transitions().to_vec());
@@ -102,7 +104,7 @@ impl Slot {
         &mut self,
         actions: &[Action],
         period: u32,
-        starts: Option<(&DemoStarts, f32)>,
+        starts: Option<(&DemoStarts, StartDraw)>,
         out: &mut [f32],
     ) -> u32 {
         let taken = self.env.step_held_all(actions, period);
@@ -112,6 +114,7 @@ impl Slot {
             // The reset leaves the transitions of the step that ended the episode alone; a
             // demo start's replay keeps a copy in `ended`.
             self.ended = None;
+            self.ended_from_demo = self.demo_seed.is_some();
             self.begin_episode(starts);
         } else {
             self.ended = None;
@@ -126,11 +129,11 @@ impl Slot {
 }
 
 /// The demo starts as [`Slot::begin_episode`] takes them: `None` when unset or at share 0.
-fn active(starts: &Option<(Arc<DemoStarts>, f32)>) -> Option<(&DemoStarts, f32)> {
+fn active(starts: &Option<(Arc<DemoStarts>, StartDraw)>) -> Option<(&DemoStarts, StartDraw)> {
     starts
         .as_ref()
-        .filter(|(_, share)| *share > 0.0)
-        .map(|(s, share)| (&**s, *share))
+        .filter(|(_, draw)| draw.share > 0.0)
+        .map(|(s, draw)| (&**s, *draw))
 }
 
 impl VecEnv {
@@ -146,6 +149,7 @@ impl VecEnv {
                 final_obs: None,
                 actions: Vec::new(),
                 demo_seed: None,
+                ended_from_demo: false,
                 ended: None,
             })
             .collect();
@@ -171,14 +175,14 @@ impl VecEnv {
             starts.is_none() || self.coalitions == 1,
             "demo starts drive one coalition"
         );
-        self.starts = starts.map(|s| (s, share));
+        self.starts = starts.map(|s| (s, StartDraw::anywhere(share)));
     }
 
-    /// The share of new episodes that starts from the demo states set by
-    /// [`VecEnv::set_demo_starts`] (no effect without them).
-    pub fn set_demo_share(&mut self, share: f32) {
-        if let Some((_, s)) = self.starts.as_mut() {
-            *s = share;
+    /// How new episodes start from the demo states set by [`VecEnv::set_demo_starts`]: the
+    /// share and the window before a pick-up (no effect without them).
+    pub fn set_demo_draw(&mut self, draw: StartDraw) {
+        if let Some((_, d)) = self.starts.as_mut() {
+            *d = draw;
         }
     }
 
@@ -332,6 +336,12 @@ impl VecEnv {
     }
 
     /// The observation that ended agent `a`'s episode in the last step, if one ended.
+    /// Whether the last episode that ended in agent `a`'s instance had started from a demo
+    /// state ([`VecEnv::set_demo_starts`]).
+    pub fn ended_from_demo(&self, a: usize) -> bool {
+        self.envs[a / self.coalitions].ended_from_demo
+    }
+
     pub fn final_observation(&self, a: usize) -> Option<&[f32]> {
         let (e, c) = (a / self.coalitions, a % self.coalitions);
         let len = self.obs_len;

@@ -66,8 +66,9 @@ fn load_expert_steps(
 }
 
 /// The demo episodes new episodes may start in (`demo_starts`): each episode of the
-/// demonstrated files (not DAgger demos) with its seed and every step's executed action,
-/// within the first `limit` env steps of the files in the order given.
+/// demonstrated files (not DAgger demos) with its seed, every step's executed action and
+/// the steps that collected a target, within the first `limit` env steps of the files in
+/// the order given.
 pub fn load_demo_starts(
     paths: &[PathBuf],
     layout: &ObsLayout,
@@ -96,16 +97,15 @@ pub fn load_demo_starts(
         demo.steps.truncate(left);
         left -= demo.steps.len();
         for &(index, seed) in &demo.episodes {
-            let actions: Vec<Action> = demo
-                .steps
-                .iter()
-                .filter(|s| s.episode == index)
-                .map(|s| s.action)
+            let steps: Vec<_> = demo.steps.iter().filter(|s| s.episode == index).collect();
+            let actions: Vec<Action> = steps.iter().map(|s| s.action).collect();
+            let pickups: Vec<u32> = (0..steps.len() as u32)
+                .filter(|&i| steps[i as usize].terms.new_targets > 0)
                 .collect();
-            episodes.push((seed, actions));
+            episodes.push((seed, actions, pickups));
         }
     }
-    DemoStarts::new(episodes).ok_or_else(|| {
+    DemoStarts::with_pickups(episodes).ok_or_else(|| {
         "demo_starts needs a demo episode of at least two steps; the demos hold none".to_string()
     })
 }

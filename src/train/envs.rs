@@ -92,8 +92,8 @@ impl WarehouseEnvs {
         env_steps: u64,
     ) {
         self.env_steps = env_steps;
-        self.vec_env
-            .set_demo_starts(Some(starts), schedule.share_at(env_steps));
+        self.vec_env.set_demo_starts(Some(starts), 0.0);
+        self.vec_env.set_demo_draw(schedule.draw_at(env_steps));
         self.start_schedule = Some(schedule);
     }
 
@@ -228,8 +228,7 @@ impl Envs for WarehouseEnvs {
             before.uav_position.to_array(),
         ]);
         if let Some(schedule) = &self.start_schedule {
-            self.vec_env
-                .set_demo_share(schedule.share_at(self.env_steps));
+            self.vec_env.set_demo_draw(schedule.draw_at(self.env_steps));
         }
         let transitions = self
             .vec_env
@@ -274,6 +273,7 @@ impl Envs for WarehouseEnvs {
                         collisions: t.episode.collisions,
                         completion: team_collected[i / c] as f32 / self.targets.max(1) as f32,
                         path: (i == 0).then(|| std::mem::take(&mut self.path)),
+                        from_demo: self.vec_env.ended_from_demo(i),
                     }),
                 }
             })

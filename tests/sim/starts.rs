@@ -117,3 +117,29 @@ fn the_shaping_of_a_finished_episode_adds_up_to_its_first_potential() {
         "{closer} of {decisions} decisions gained"
     );
 }
+
+#[test]
+fn an_episode_that_ends_says_whether_it_started_from_a_demo_state() {
+    use agvuav::sim::starts::DemoStarts;
+    let (_, episodes) = keyboard_episodes(1400);
+    let starts = Arc::new(DemoStarts::new(episodes).unwrap());
+    let s = Arc::new(scene("small.ron"));
+    for share in [1.0, 0.0] {
+        let mut vec_env = VecEnv::new(s.clone(), 2, 9);
+        vec_env.set_demo_starts(Some(starts.clone()), share);
+        vec_env.reset();
+        let actions = vec![[0.0; 5]; 2];
+        let mut ended = 0;
+        while ended < 2 {
+            let done: Vec<bool> = vec_env
+                .step_repeated(&actions, 20)
+                .iter()
+                .map(|(t, _)| t.terminated || t.truncated)
+                .collect();
+            for (i, _) in done.iter().enumerate().filter(|(_, d)| **d) {
+                assert_eq!(vec_env.ended_from_demo(i), share == 1.0);
+                ended += 1;
+            }
+        }
+    }
+}
