@@ -272,8 +272,8 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         assert!(completion >= 0.9, "{report}");
     }
     // The paper scene (docs/training.md): trained/warehouse-ppo-cma-gail, the paper's model
-    // from the 10,000-step keyboard demo (configs/warehouse/ppo-cma-gail-iadrl-levers.ron,
-    // seed 102), 0.990 over 100 unseen episodes from seed 1000; with target_directions,
+    // from the 10,000-step keyboard demo (the default, configs/warehouse/ppo-cma-gail.ron,
+    // seed 103), 1.000 in 1,681 steps over 100 unseen episodes from seed 1000; with target_directions,
     // trained/warehouse-bc, BC on 2,000 noise-injected planner episodes
     // (configs/warehouse/bc-directions.ron), 0.973, and
     // trained/warehouse-ppo-cma-gail-layouts, the paper's model started from such a clone,
