@@ -30,6 +30,12 @@ def _spaces(raw: RawEnv | RawVectorEnv) -> tuple[list[str], spaces.Box, spaces.B
     return names, observation, action
 
 
+def _paths(demo_starts: str | list[str] | None) -> list[str] | None:
+    if demo_starts is None:
+        return None
+    return [str(demo_starts)] if isinstance(demo_starts, (str, bytes)) or hasattr(demo_starts, "__fspath__") else [str(p) for p in demo_starts]
+
+
 def _info(values: list[float]) -> dict[str, Any]:
     info: dict[str, Any] = {}
     for key, value in zip(INFO_KEYS, values):
@@ -46,6 +52,16 @@ class Env(gymnasium.Env):
             the reward is summed over them and ``info["steps"]`` says how many were taken.
         render_mode: ``None`` or ``"rgb_array"`` (a top-down picture drawn with NumPy; the 3D
             view needs the window build, ``agvuav replay``).
+        demo_starts: demo files (``.ron``, recorded every step, e.g. ``demos/keyboard-small.ron``)
+            whose states a ``demo_share`` of episodes starts from, as ``agvuav train``'s
+            ``demo_starts`` does: the demo episode's layout, its actions replayed up to a
+            state drawn by the episode's seed (``info["demo_start"]`` says which episodes
+            did). ``set_demo_share(x)`` changes the share from the next reset (to fade it).
+        shaping: the potential-based path shaping's reward per metre (0: off), ``F = γΦ(s′) −
+            Φ(s)`` with ``Φ`` minus the path length to the nearest uncollected target (and
+            the UAV's height error), added to the reward; ``info["shaping"]`` holds ``F``,
+            ``info["episode_return"]`` stays the paper's reward. ``gamma`` is the learner's
+            discount per decision; with it the optimal policies are unchanged.
 
     Observations are the scene's layout (``env.obs_names``, bounds per entry); actions are
     ``(agv_accel_x, agv_accel_y, uav_accel_z)`` in [-1, 1], and on a scene whose UAV flies
@@ -58,10 +74,21 @@ class Env(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, scene: str = "warehouse", decision_period: int = 1, render_mode: str | None = None):
+    def __init__(
+        self,
+        scene: str = "warehouse",
+        decision_period: int = 1,
+        render_mode: str | None = None,
+        *,
+        demo_starts: str | list[str] | None = None,
+        demo_share: float = 0.5,
+        shaping: float = 0.0,
+        gamma: float = 0.99,
+    ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self._raw = RawEnv(scene, int(decision_period))
+        self._raw = RawEnv(scene, int(decision_period), _paths(demo_starts), float(demo_share), float(shaping), float(gamma))
+        self._shaping = float(shaping) != 0.0
         self.obs_names, self.observation_space, self.action_space = _spaces(self._raw)
         self.action_names = self._raw.action_names
         self.render_mode = render_mode
@@ -88,15 +115,27 @@ class Env(gymnasium.Env):
                 self._stream, self._episodes = int(self.np_random.integers(0, 2**63)), 0
             episode_seed = derive_seed(self._stream, self._episodes)
             self._episodes += 1
-        obs = self._raw.reset(episode_seed)
-        return obs, {"episode_seed": np.uint64(episode_seed)}
+        obs, demo_seed = self._raw.reset(episode_seed)
+        info: dict[str, Any] = {"episode_seed": np.uint64(episode_seed)}
+        if self._raw.demo_share is not None:
+            info["demo_start"] = demo_seed is not None
+            if demo_seed is not None:
+                info["demo_episode_seed"] = np.uint64(demo_seed)
+        return obs, info
+
+    def set_demo_share(self, share: float) -> None:
+        """From the next reset on, a ``share`` of episodes starts from the demo states."""
+        self._raw.set_demo_share(float(share))
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float32)
         if action.shape != self.action_space.shape:
             raise ValueError(f"the action must have shape {self.action_space.shape}, got {action.shape}")
-        obs, reward, terminated, truncated, values = self._raw.step(np.ascontiguousarray(action))
-        return obs, float(reward), terminated, truncated, _info(values)
+        obs, reward, terminated, truncated, values, shaped = self._raw.step(np.ascontiguousarray(action))
+        info = _info(values)
+        if self._shaping:
+            info["shaping"] = float(shaped)
+        return obs, float(reward), terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -151,7 +190,9 @@ class VectorEnv(gymnasium.vector.VectorEnv):
     next call (no copy at all); ``copy=True`` (default, as gymnasium's) returns copies.
     ``reset(seed=s)`` gives env ``i`` the stream ``derive_seed(s, i)`` (as the trainer's
     vector env); ``reset(seed=[s0, s1, …])`` gives env ``i`` the stream ``s_i``, which is
-    what a single ``Env`` reset with ``seed=s_i`` uses.
+    what a single ``Env`` reset with ``seed=s_i`` uses. ``demo_starts``, ``demo_share``,
+    ``shaping`` and ``gamma`` as ``Env``'s: an env that reset from a demo state has
+    ``info["demo_start"]`` True, and ``info["shaping"]`` holds each step's ``F``.
     """
 
     def __init__(
@@ -161,12 +202,21 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         decision_period: int = 1,
         autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
         copy: bool = True,
+        *,
+        demo_starts: str | list[str] | None = None,
+        demo_share: float = 0.5,
+        shaping: float = 0.0,
+        gamma: float = 0.99,
     ):
         mode = AutoresetMode(autoreset_mode) if not isinstance(autoreset_mode, AutoresetMode) else autoreset_mode
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode DISABLED is not offered: use NEXT_STEP or SAME_STEP")
         raw_mode = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
-        self._raw = RawVectorEnv(scene, int(num_envs), int(decision_period), raw_mode)
+        self._raw = RawVectorEnv(
+            scene, int(num_envs), int(decision_period), raw_mode, _paths(demo_starts), float(demo_share), float(shaping), float(gamma)
+        )
+        self._starts = self._raw.demo_share is not None
+        self._shaping = float(shaping) != 0.0
         self.num_envs = self._raw.num_envs
         self.obs_names, self.single_observation_space, self.single_action_space = _spaces(self._raw)
         self.action_names = self._raw.action_names
@@ -187,6 +237,8 @@ class VectorEnv(gymnasium.vector.VectorEnv):
             "final_obs": np.zeros((n, obs_len), np.float32),
             "reset_mask": np.zeros(n, np.bool_),
             "episode_seeds": np.zeros(n, np.uint64),
+            "demo_start": np.zeros(n, np.bool_),
+            "shaping": np.zeros(n, np.float64),
         }
         self._seeded = False
 
@@ -197,14 +249,21 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         if seed is None and not self._seeded:
             seed = int(np.random.SeedSequence().entropy % 2**63)
         if isinstance(seed, (list, tuple, np.ndarray)):
-            self._raw.reset(obs, seeds, seeds=[int(s) for s in seed])
+            from_demo = self._raw.reset(obs, seeds, seeds=[int(s) for s in seed])
         elif seed is not None:
-            self._raw.reset(obs, seeds, seed=int(seed))
+            from_demo = self._raw.reset(obs, seeds, seed=int(seed))
         else:
-            self._raw.reset(obs, seeds)
+            from_demo = self._raw.reset(obs, seeds)
         self._seeded = True
         everyone = np.ones(self.num_envs, np.bool_)
-        return self._out(obs), {"episode_seed": seeds.copy(), "_episode_seed": everyone}
+        info: dict[str, Any] = {"episode_seed": seeds.copy(), "_episode_seed": everyone}
+        if self._starts:
+            info["demo_start"], info["_demo_start"] = np.array(from_demo, np.bool_), everyone.copy()
+        return self._out(obs), info
+
+    def set_demo_share(self, share: float) -> None:
+        """From the next episode on, a ``share`` of each env's episodes starts from the demo states."""
+        self._raw.set_demo_share(float(share))
 
     def step(self, actions):
         actions = np.ascontiguousarray(actions, dtype=np.float32)
@@ -215,12 +274,18 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         reset = b["reset_mask"].copy()
         stepped = ~reset if self.autoreset_mode == AutoresetMode.NEXT_STEP else np.ones(self.num_envs, np.bool_)
         step_info = self._step_info(b["info"], stepped)
+        if self._shaping and stepped.any():
+            step_info["shaping"], step_info["_shaping"] = np.where(stepped, b["shaping"], 0.0), stepped.copy()
         info = step_info
         if reset.any():
             # An env that reset reports its reset's info, as gymnasium's SyncVectorEnv does.
             info = self._step_info(b["info"], ~reset)
+            if self._shaping and (~reset).any():
+                info["shaping"], info["_shaping"] = np.where(~reset, b["shaping"], 0.0), ~reset
             info["episode_seed"] = np.where(reset, b["episode_seeds"], 0).astype(np.uint64)
             info["_episode_seed"] = reset
+            if self._starts:
+                info["demo_start"], info["_demo_start"] = b["demo_start"] & reset, reset.copy()
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 for i in np.flatnonzero(reset):
@@ -244,20 +309,5 @@ class VectorEnv(gymnasium.vector.VectorEnv):
         for j, key in enumerate(INFO_KEYS):
             column = columns[:, j]
             info[key] = column.astype(_DTYPES[key]) if key in _DTYPES else column
-            info[f"_{key}"] = mask.copy()
-        return info
-        columns = values if mask.all() else np.where(mask[:, None], values, 0.0)
-        for j, key in enumerate(INFO_KEYS):
-            column = columns[:, j]
-            info[key] = (
-                column.astype(np.int64) if key in _INT_KEYS else column.astype(np.bool_) if key in _BOOL_KEYS else column.copy()
-            )
-            info[f"_{key}"] = mask.copy()
-        return info
-        for j, key in enumerate(INFO_KEYS):
-            column = np.where(mask, values[:, j], 0.0)
-            info[key] = (
-                column.astype(np.int64) if key in _INT_KEYS else column.astype(np.bool_) if key in _BOOL_KEYS else column
-            )
             info[f"_{key}"] = mask.copy()
         return info

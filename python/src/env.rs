@@ -1,9 +1,12 @@
 //! `RawEnv`: one simulation instance with a decision period, the core of `agvuav.Env`.
 //! Actions are checked here (shape, finite values) so a bad call raises instead of
-//! silently acting as zeros, which is what the simulation itself does with NaN.
+//! silently acting as zeros, which is what the simulation itself does with NaN. Optionally
+//! with the trainer's demo starts and path shaping (`crate::options`).
 
+use crate::options::{DemoStartOption, path_shaping, reset_env};
 use crate::scene::{layout_lists, resolve};
 use agvuav::scene::Scene;
+use agvuav::shaping::PathShaping;
 use agvuav::sim::env::{Env, Transition};
 use agvuav::sim::{Action, action_from};
 use numpy::{PyArray1, PyReadonlyArray1};
@@ -77,7 +80,7 @@ pub fn checked_period(decision_period: u32) -> PyResult<u32> {
 }
 
 /// `step`'s answer: observation, reward, terminated, truncated, `INFO_KEYS`' values.
-type StepAnswer<'py> = (Bound<'py, PyArray1<f32>>, f32, bool, bool, Vec<f64>);
+type StepAnswer<'py> = (Bound<'py, PyArray1<f32>>, f32, bool, bool, Vec<f64>, f32);
 
 type FloorPlan = (
     (f32, f32),
@@ -96,23 +99,58 @@ pub struct RawEnv {
     period: u32,
     /// Whether an episode is under way (stepping before `reset` or after an end raises).
     running: bool,
+    starts: Option<DemoStartOption>,
+    shaping: Option<PathShaping>,
 }
 
 #[pymethods]
 impl RawEnv {
+    /// `demo_starts`: demo files a `demo_share` of episodes starts in; `shaping`: the path
+    /// shaping's reward per metre (0: off) with discount `gamma` per decision.
     #[new]
-    #[pyo3(signature = (scene, decision_period = 1))]
-    fn new(py: Python<'_>, scene: &str, decision_period: u32) -> PyResult<Self> {
+    #[pyo3(signature = (scene, decision_period = 1, demo_starts = None, demo_share = 0.5, shaping = 0.0, gamma = 0.99))]
+    fn new(
+        py: Python<'_>,
+        scene: &str,
+        decision_period: u32,
+        demo_starts: Option<Vec<String>>,
+        demo_share: f32,
+        shaping: f32,
+        gamma: f32,
+    ) -> PyResult<Self> {
         let period = checked_period(decision_period)?;
         let scene = resolve(scene)?;
         crate::scene::single_coalition(&scene)?;
         let env = py.detach(|| Env::new(scene.clone()));
+        let starts = demo_starts
+            .map(|paths| DemoStartOption::load(&paths, demo_share, env.layout()))
+            .transpose()?;
+        let shaping = path_shaping(&scene, env.layout(), shaping, gamma, 1)?;
         Ok(RawEnv {
             env,
             scene,
             period,
             running: false,
+            starts,
+            shaping,
         })
+    }
+
+    /// The share of new episodes that starts from the demo states (`None` without them).
+    #[getter]
+    fn demo_share(&self) -> Option<f32> {
+        self.starts.as_ref().map(DemoStartOption::share)
+    }
+
+    /// From the next reset on, a `share` of episodes starts from the demo states (to fade
+    /// it as the trainer's `fade_steps` does).
+    fn set_demo_share(&mut self, share: f32) -> PyResult<()> {
+        match self.starts.as_mut() {
+            Some(starts) => starts.set_share(share),
+            None => Err(PyRuntimeError::new_err(
+                "this env has no demo starts: make it with demo_starts=[...]",
+            )),
+        }
     }
 
     /// Observation names, lows and highs, in layout order.
@@ -154,12 +192,17 @@ impl RawEnv {
         self.period
     }
 
-    /// Starts an episode drawn from `seed` (the episode seed itself, not a stream).
-    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f32>> {
-        let env = &mut self.env;
-        py.detach(|| env.reset_in_place(seed));
+    /// Starts an episode drawn from `seed` (the episode seed itself, not a stream):
+    /// `(obs, demo episode seed)`, the latter when it starts from a demo state.
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: u64,
+    ) -> (Bound<'py, PyArray1<f32>>, Option<u64>) {
+        let (env, starts) = (&mut self.env, self.starts.as_ref());
+        let demo = py.detach(|| reset_env(starts, env, seed));
         self.running = true;
-        PyArray1::from_slice(py, self.env.observation())
+        (PyArray1::from_slice(py, self.env.observation()), demo)
     }
 
     /// `(obs, reward, terminated, truncated, info values)`; see `INFO_KEYS`.
@@ -175,15 +218,26 @@ impl RawEnv {
                 "no episode under way: call reset() first (and again after an episode ends)",
             ));
         }
+        let before = self
+            .shaping
+            .is_some()
+            .then(|| self.env.observation().to_vec());
         let (env, period) = (&mut self.env, self.period);
         let (t, taken) = py.detach(|| env.step_held(action, period));
         self.running = !(t.terminated || t.truncated);
+        // F = γΦ(s′) − Φ(s), Φ = 0 once every target is collected (a terminated episode).
+        let after = (!t.terminated).then(|| self.env.observation());
+        let shaped = match (self.shaping.as_mut(), before) {
+            (Some(shaping), Some(before)) => shaping.reward(0, &before, after),
+            _ => 0.0,
+        };
         Ok((
             PyArray1::from_slice(py, self.env.observation()),
-            t.reward,
+            t.reward + shaped,
             t.terminated,
             t.truncated,
             info_values(&t, taken).to_vec(),
+            shaped,
         ))
     }
 

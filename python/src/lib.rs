@@ -5,6 +5,7 @@
 
 mod demo;
 mod env;
+mod options;
 mod scene;
 mod team;
 mod vector;

@@ -10,11 +10,16 @@
 //! episode's seed in `episode_seeds`; its info is the reset's, as in gymnasium.
 //!
 //! Env `i` draws its episodes from the stream `derive_seed(seed, i)`, episode `k` from
-//! `derive_seed(derive_seed(seed, i), k)`, as the trainer's `VecEnv` does.
+//! `derive_seed(derive_seed(seed, i), k)`, as the trainer's `VecEnv` does; with demo starts,
+//! the episode seed also picks whether and where in the demos the episode starts, as there.
+//! The path shaping is added after the parallel step, serially (its cost fields are one
+//! cache for the whole vector).
 
 use crate::env::{INFO_KEYS, checked_action, checked_period, info_values};
+use crate::options::{DemoStartOption, path_shaping, reset_env};
 use crate::scene::{layout_lists, resolve};
 use agvuav::rng::derive_seed;
+use agvuav::shaping::PathShaping;
 use agvuav::sim::env::Env;
 use agvuav::sim::{Action, action_from};
 use numpy::prelude::*;
@@ -32,13 +37,14 @@ struct Slot {
 }
 
 impl Slot {
-    /// Resets into the stream's next episode; its seed.
-    fn start_next_episode(&mut self) -> u64 {
+    /// Resets into the stream's next episode (from a demo state for the share `starts`
+    /// picks); its seed, and whether it started from the demo.
+    fn start_next_episode(&mut self, starts: Option<&DemoStartOption>) -> (u64, bool) {
         let seed = derive_seed(self.stream, self.episodes);
         self.episodes += 1;
-        self.env.reset_in_place(seed);
+        let demo = reset_env(starts, &mut self.env, seed);
         self.needs_reset = false;
-        seed
+        (seed, demo.is_some())
     }
 }
 
@@ -48,9 +54,11 @@ struct Outcome {
     reward: f32,
     terminated: bool,
     truncated: bool,
-    /// The env started a new episode in this call (from `episode_seed`).
+    /// The env started a new episode in this call (from `episode_seed`), from a demo state
+    /// when `from_demo`.
     reset: bool,
     episode_seed: u64,
+    from_demo: bool,
     info: [f64; INFO_KEYS.len()],
 }
 
@@ -66,6 +74,8 @@ pub struct Buffers<'py> {
     final_obs: PyReadwriteArray2<'py, f32>,
     reset_mask: PyReadwriteArray1<'py, bool>,
     episode_seeds: PyReadwriteArray1<'py, u64>,
+    demo_start: PyReadwriteArray1<'py, bool>,
+    shaping: PyReadwriteArray1<'py, f64>,
 }
 
 #[pyclass(module = "agvuav._agvuav")]
@@ -75,6 +85,10 @@ pub struct RawVectorEnv {
     period: u32,
     same_step: bool,
     started: bool,
+    starts: Option<DemoStartOption>,
+    shaping: Option<PathShaping>,
+    /// The observations the last call returned, which the shaping's potential reads.
+    last_obs: Vec<f32>,
 }
 
 fn shape_error(name: &str, want: &[usize], got: &[usize]) -> PyErr {
@@ -90,14 +104,20 @@ fn contiguous<'a, T>(
 
 #[pymethods]
 impl RawVectorEnv {
+    /// `demo_starts`, `demo_share`, `shaping` and `gamma` as `RawEnv`'s.
     #[new]
-    #[pyo3(signature = (scene, num_envs, decision_period = 1, autoreset = "next_step"))]
+    #[pyo3(signature = (scene, num_envs, decision_period = 1, autoreset = "next_step", demo_starts = None, demo_share = 0.5, shaping = 0.0, gamma = 0.99))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         scene: &str,
         num_envs: usize,
         decision_period: u32,
         autoreset: &str,
+        demo_starts: Option<Vec<String>>,
+        demo_share: f32,
+        shaping: f32,
+        gamma: f32,
     ) -> PyResult<Self> {
         let period = checked_period(decision_period)?;
         if num_envs == 0 || num_envs > 4096 {
@@ -123,6 +143,10 @@ impl RawVectorEnv {
                 .collect()
         });
         let obs_len = envs[0].layout().len();
+        let starts = demo_starts
+            .map(|paths| DemoStartOption::load(&paths, demo_share, envs[0].layout()))
+            .transpose()?;
+        let shaping = path_shaping(&scene, envs[0].layout(), shaping, gamma, num_envs)?;
         let slots = envs
             .into_iter()
             .map(|env| Slot {
@@ -138,7 +162,26 @@ impl RawVectorEnv {
             period,
             same_step,
             started: false,
+            starts,
+            shaping,
+            last_obs: vec![0.0; num_envs * obs_len],
         })
+    }
+
+    /// The share of new episodes that starts from the demo states (`None` without them).
+    #[getter]
+    fn demo_share(&self) -> Option<f32> {
+        self.starts.as_ref().map(DemoStartOption::share)
+    }
+
+    /// From the next episode on, a `share` of episodes starts from the demo states.
+    fn set_demo_share(&mut self, share: f32) -> PyResult<()> {
+        match self.starts.as_mut() {
+            Some(starts) => starts.set_share(share),
+            None => Err(PyRuntimeError::new_err(
+                "this vector has no demo starts: make it with demo_starts=[...]",
+            )),
+        }
     }
 
     fn layout(&self) -> (Vec<String>, Vec<f32>, Vec<f32>) {
@@ -169,7 +212,8 @@ impl RawVectorEnv {
 
     /// Starts an episode in every env. With `seed`, env `i`'s stream restarts from
     /// `derive_seed(seed, i)`; with `seeds` (one per env), from `seeds[i]` itself; with
-    /// neither, every env goes on with its stream.
+    /// neither, every env goes on with its stream. Returns, per env, whether its episode
+    /// starts from a demo state.
     #[pyo3(signature = (obs, episode_seeds, seed = None, seeds = None))]
     fn reset(
         &mut self,
@@ -178,7 +222,7 @@ impl RawVectorEnv {
         mut episode_seeds: PyReadwriteArray1<'_, u64>,
         seed: Option<u64>,
         seeds: Option<Vec<u64>>,
-    ) -> PyResult<()> {
+    ) -> PyResult<Vec<bool>> {
         let (n, len) = (self.slots.len(), self.obs_len);
         if obs.shape() != [n, len] {
             return Err(shape_error("obs", &[n, len], obs.shape()));
@@ -207,19 +251,22 @@ impl RawVectorEnv {
                 slot.episodes = 0;
             }
         }
-        let slots = &mut self.slots;
+        let (slots, starts) = (&mut self.slots, self.starts.as_ref());
+        let mut from_demo = vec![false; n];
         py.detach(|| {
             slots
                 .par_iter_mut()
                 .zip(out.par_chunks_mut(len))
                 .zip(seeds_out.par_iter_mut())
-                .for_each(|((slot, row), seed_out)| {
-                    *seed_out = slot.start_next_episode();
+                .zip(from_demo.par_iter_mut())
+                .for_each(|(((slot, row), seed_out), demo)| {
+                    (*seed_out, *demo) = slot.start_next_episode(starts);
                     row.copy_from_slice(slot.env.observation());
                 })
         });
+        self.last_obs.copy_from_slice(out);
         self.started = true;
-        Ok(())
+        Ok(from_demo)
     }
 
     /// Steps env `i` with row `i` of `actions` (shape `(num_envs, 3)`), in parallel,
@@ -252,6 +299,7 @@ impl RawVectorEnv {
         let final_obs = contiguous(buffers.final_obs.as_slice_mut(), "final_obs")?;
         let (slots, period, same_step) = (&mut self.slots, self.period, self.same_step);
         let mut outcomes = vec![Outcome::default(); n];
+        let starts = self.starts.as_ref();
         py.detach(|| {
             let work = Work {
                 slots,
@@ -259,10 +307,17 @@ impl RawVectorEnv {
                 final_obs,
                 actions: &actions,
                 outcomes: &mut outcomes,
+                starts,
             };
             work.run(len, period, same_step)
         });
-        scatter(&outcomes, &mut buffers)
+        let shaped = match self.shaping.as_mut() {
+            Some(shaping) => py
+                .detach(|| shaped_rewards(shaping, &self.last_obs, obs, final_obs, &outcomes, len)),
+            None => vec![0.0; n],
+        };
+        self.last_obs.copy_from_slice(obs);
+        scatter(&outcomes, &shaped, &mut buffers)
     }
 }
 
@@ -285,6 +340,8 @@ fn check_buffers(b: &Buffers<'_>, n: usize, len: usize) -> PyResult<()> {
         ("truncated", b.truncated.shape()),
         ("reset_mask", b.reset_mask.shape()),
         ("episode_seeds", b.episode_seeds.shape()),
+        ("demo_start", b.demo_start.shape()),
+        ("shaping", b.shaping.shape()),
     ];
     for (name, shape) in want1 {
         if shape != [n] {
@@ -301,6 +358,7 @@ struct Work<'a> {
     final_obs: &'a mut [f32],
     actions: &'a [Action],
     outcomes: &'a mut [Outcome],
+    starts: Option<&'a DemoStartOption>,
 }
 
 impl Work<'_> {
@@ -308,6 +366,7 @@ impl Work<'_> {
     /// steps the first share itself while [`helpers`] (one thread per other core) step the
     /// rest: one hand-off per call, and never more busy threads than cores.
     fn run(self, len: usize, period: u32, same_step: bool) {
+        let starts = self.starts;
         let pool = helpers();
         let shares = (pool.current_num_threads() + 1).clamp(1, self.slots.len());
         let per = self.slots.len().div_ceil(shares);
@@ -323,9 +382,12 @@ impl Work<'_> {
                 let rows = i * len..(i + 1) * len;
                 outcomes[i] = step_slot(
                     slot,
-                    actions[i],
-                    period,
-                    same_step,
+                    Step {
+                        action: actions[i],
+                        period,
+                        same_step,
+                        starts,
+                    },
                     &mut obs[rows.clone()],
                     &mut final_obs[rows],
                 );
@@ -364,22 +426,31 @@ type Share<'a> = (
     &'a mut [Outcome],
 );
 
-/// One env's step under the vector's autoreset mode.
-fn step_slot(
-    slot: &mut Slot,
+/// What one env's step is asked to do.
+#[derive(Clone, Copy)]
+struct Step<'a> {
     action: Action,
     period: u32,
     same_step: bool,
-    row: &mut [f32],
-    final_row: &mut [f32],
-) -> Outcome {
+    starts: Option<&'a DemoStartOption>,
+}
+
+/// One env's step under the vector's autoreset mode.
+fn step_slot(slot: &mut Slot, step: Step<'_>, row: &mut [f32], final_row: &mut [f32]) -> Outcome {
+    let Step {
+        action,
+        period,
+        same_step,
+        starts,
+    } = step;
     if slot.needs_reset {
-        let episode_seed = slot.start_next_episode();
+        let (episode_seed, from_demo) = slot.start_next_episode(starts);
         row.copy_from_slice(slot.env.observation());
         // Reward 0, not done, and the step's info is the reset's.
         return Outcome {
             reset: true,
             episode_seed,
+            from_demo,
             ..Outcome::default()
         };
     }
@@ -394,7 +465,7 @@ fn step_slot(
     };
     if done && same_step {
         final_row.copy_from_slice(slot.env.observation());
-        outcome.episode_seed = slot.start_next_episode();
+        (outcome.episode_seed, outcome.from_demo) = slot.start_next_episode(starts);
         outcome.reset = true;
     } else if done {
         slot.needs_reset = true;
@@ -403,11 +474,53 @@ fn step_slot(
     outcome
 }
 
-/// Writes the per-env scalars and info rows of `outcomes` into the buffers.
-fn scatter(outcomes: &[Outcome], b: &mut Buffers<'_>) -> PyResult<()> {
+/// The path shaping of each env's step, `F = γΦ(s′) − Φ(s)` from the observations the
+/// last call returned (`before`) to this step's: 0 for an env whose call was its reset
+/// (next-step mode), `Φ(s′) = 0` for a terminated episode, and a truncated one's last
+/// observation (in `final_obs` in same-step mode, else in `obs`).
+fn shaped_rewards(
+    shaping: &mut PathShaping,
+    before: &[f32],
+    obs: &[f32],
+    final_obs: &[f32],
+    outcomes: &[Outcome],
+    len: usize,
+) -> Vec<f32> {
+    outcomes
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let rows = i * len..(i + 1) * len;
+            let done = o.terminated || o.truncated;
+            if o.reset && !done {
+                return 0.0;
+            }
+            let after = if o.terminated {
+                None
+            } else if done && o.reset {
+                Some(&final_obs[rows.clone()])
+            } else {
+                Some(&obs[rows.clone()])
+            };
+            shaping.reward(i, &before[rows], after)
+        })
+        .collect()
+}
+
+/// Writes the per-env scalars and info rows of `outcomes` (their rewards plus `shaped`)
+/// into the buffers.
+fn scatter(outcomes: &[Outcome], shaped: &[f32], b: &mut Buffers<'_>) -> PyResult<()> {
     let rewards = contiguous(b.rewards.as_slice_mut(), "rewards")?;
-    for (r, o) in rewards.iter_mut().zip(outcomes) {
-        *r = f64::from(o.reward);
+    for ((r, o), f) in rewards.iter_mut().zip(outcomes).zip(shaped) {
+        *r = f64::from(o.reward + f);
+    }
+    let shaping = contiguous(b.shaping.as_slice_mut(), "shaping")?;
+    for (r, f) in shaping.iter_mut().zip(shaped) {
+        *r = f64::from(*f);
+    }
+    let demo_start = contiguous(b.demo_start.as_slice_mut(), "demo_start")?;
+    for (r, o) in demo_start.iter_mut().zip(outcomes) {
+        *r = o.from_demo;
     }
     let terminated = contiguous(b.terminated.as_slice_mut(), "terminated")?;
     for (r, o) in terminated.iter_mut().zip(outcomes) {
