@@ -145,12 +145,7 @@ impl RawEnv {
     /// From the next reset on, a `share` of episodes starts from the demo states (to fade
     /// it as the trainer's `fade_steps` does).
     fn set_demo_share(&mut self, share: f32) -> PyResult<()> {
-        match self.starts.as_mut() {
-            Some(starts) => starts.set_share(share),
-            None => Err(PyRuntimeError::new_err(
-                "this env has no demo starts: make it with demo_starts=[...]",
-            )),
-        }
+        DemoStartOption::set_share_of(self.starts.as_mut(), share, "env")
     }
 
     /// Observation names, lows and highs, in layout order.

@@ -8,7 +8,7 @@ use agvuav::shaping::{PathShaping, ShapingConfig};
 use agvuav::sim::env::Env;
 use agvuav::sim::obs::ObsLayout;
 use agvuav::sim::starts::{DemoStarts, StartDraw};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -49,8 +49,19 @@ impl DemoStartOption {
         })
     }
 
-    pub fn set_share(&mut self, share: f32) -> PyResult<()> {
-        self.share = checked_share(share)?;
+    /// Sets the share of `starts`, an env's demo starts (`what` names the env in the error
+    /// when it has none).
+    pub fn set_share_of(
+        starts: Option<&mut DemoStartOption>,
+        share: f32,
+        what: &str,
+    ) -> PyResult<()> {
+        let starts = starts.ok_or_else(|| {
+            PyRuntimeError::new_err(format!(
+                "this {what} has no demo starts: make it with demo_starts=[...]"
+            ))
+        })?;
+        starts.share = checked_share(share)?;
         Ok(())
     }
 
@@ -67,10 +78,7 @@ pub fn reset_env(starts: Option<&DemoStartOption>, env: &mut Env, seed: u64) -> 
     let picked = starts.and_then(|s| s.starts.pick(seed, StartDraw::anywhere(s.share)));
     match picked {
         Some(start) => {
-            env.reset_in_place(start.seed);
-            for action in start.prefix {
-                env.step_all_in_place(std::slice::from_ref(action));
-            }
+            start.replay(env);
             Some(start.seed)
         }
         None => {

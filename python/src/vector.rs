@@ -176,12 +176,7 @@ impl RawVectorEnv {
 
     /// From the next episode on, a `share` of episodes starts from the demo states.
     fn set_demo_share(&mut self, share: f32) -> PyResult<()> {
-        match self.starts.as_mut() {
-            Some(starts) => starts.set_share(share),
-            None => Err(PyRuntimeError::new_err(
-                "this vector has no demo starts: make it with demo_starts=[...]",
-            )),
-        }
+        DemoStartOption::set_share_of(self.starts.as_mut(), share, "vector")
     }
 
     fn layout(&self) -> (Vec<String>, Vec<f32>, Vec<f32>) {

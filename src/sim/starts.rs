@@ -126,6 +126,17 @@ pub struct DemoStart<'a> {
     pub prefix: &'a [Action],
 }
 
+impl DemoStart<'_> {
+    /// Puts `env` in this state: a reset with the demo episode's seed, then its prefix of
+    /// recorded actions replayed.
+    pub fn replay(&self, env: &mut super::env::Env) {
+        env.reset_in_place(self.seed);
+        for action in self.prefix {
+            env.step_all_in_place(std::slice::from_ref(action));
+        }
+    }
+}
+
 impl DemoStarts {
     /// Start points over `episodes` (seed, actions per env step): every step of an episode
     /// but its last (whose replay would end the episode). Episodes of fewer than two

@@ -83,10 +83,7 @@ impl Slot {
                 if !start.prefix.is_empty() {
                     self.ended = Some(self.env.transitions().to_vec());
                 }
-                self.env.reset_in_place(start.seed);
-                for action in start.prefix {
-                    self.env.step_all_in_place(std::slice::from_ref(action));
-                }
+                start.replay(&mut self.env);
                 self.actions.extend_from_slice(start.prefix);
                 self.demo_seed = Some(start.seed);
             }
