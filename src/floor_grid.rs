@@ -217,6 +217,23 @@ impl FloorGrid {
         })
     }
 
+    /// Where the footprint goes to be below `p`: `p` itself where [`FloorGrid::plan`] can
+    /// end there (its cell, or one a move from it, is free), else the centre of the free
+    /// cell nearest to it (a target on a rack's top: the AGV stops beside the rack, and
+    /// only a flying UAV goes on). `None` on a grid without a free cell.
+    pub fn ground_goal(&self, p: Vec2) -> Option<Vec2> {
+        let cell = self.cell_of(p);
+        if self.free(cell) || self.cells_within(cell, CELL_M).any(|c| self.free(c)) {
+            return Some(p);
+        }
+        (0..self.nz)
+            .flat_map(|j| (0..self.nx).map(move |i| (i, j)))
+            .filter(|&c| self.free(c))
+            .map(|c| (self.center(c).distance_squared(p), c))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, c)| self.center(c))
+    }
+
     /// Cells of the grid (the length of every field [`FloorGrid::costs_to`] answers).
     pub fn cells(&self) -> usize {
         self.nx * self.nz
@@ -256,9 +273,10 @@ impl FloorGrid {
     }
 
     /// Dijkstra from `to`'s cell over the free cells, in metres, each move weighted
-    /// by the cost of the cell it leaves when `weigh_clearance`.
+    /// by the cost of the cell it leaves when `weigh_clearance`. A `to` no footprint can
+    /// stand below (on a rack's top) counts from its [`FloorGrid::ground_goal`].
     fn dijkstra_from(&self, to: Vec2, limit: f32, weigh_clearance: bool) -> Vec<f32> {
-        let start = self.cell_of(to);
+        let start = self.cell_of(self.ground_goal(to).unwrap_or(to));
         let index = |c: (usize, usize)| c.1 * self.nx + c.0;
         let mut best = vec![f32::INFINITY; self.nx * self.nz];
         let mut open = BinaryHeap::new();

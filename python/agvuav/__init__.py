@@ -8,8 +8,9 @@
 - ``agvuav.load_demo(path)``: a recorded demo as NumPy arrays; ``agvuav.to_minari`` writes
   one as a Farama Minari dataset.
 
-Registered ids: ``agvuav/Small-v0``, ``agvuav/Warehouse-v0`` and ``agvuav/WarehouseFree-v0``
-(the paper's floor with a UAV that flies free: five action entries; decision period 1, as
+Registered ids: ``agvuav/Small-v0``, ``agvuav/Warehouse-v0``, ``agvuav/WarehouseFree-v0``
+(the paper's floor with a UAV that flies free: five action entries) and
+``agvuav/WarehouseShelves-v0`` (the same with cargo on rack tops); decision period 1, as
 the simulation steps; pass ``decision_period=5`` to ``gymnasium.make`` for the trainer's).
 """
 
@@ -45,6 +46,7 @@ def _register() -> None:
         ("agvuav/Small-v0", "small"),
         ("agvuav/Warehouse-v0", "warehouse"),
         ("agvuav/WarehouseFree-v0", "warehouse-free"),
+        ("agvuav/WarehouseShelves-v0", "warehouse-shelves"),
     ]:
         if env_id not in gymnasium.registry:
             gymnasium.register(

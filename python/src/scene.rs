@@ -1,5 +1,5 @@
 //! Scenes by bundled name (`"small"`, `"warehouse"`, `"warehouse-free"`, `"warehouse-2x"`,
-//! compiled in, so registered envs work from any folder) or by path to a `.ron` file; errors become Python exceptions.
+//! `"warehouse-shelves"`, compiled in, so registered envs work from any folder) or by path to a `.ron` file; errors become Python exceptions.
 
 use agvuav::scene::Scene;
 use agvuav::sim::obs::ObsLayout;
@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use std::path::Path;
 use std::sync::Arc;
 
-const BUNDLED: [(&str, &str, &str); 4] = [
+const BUNDLED: [(&str, &str, &str); 5] = [
     (
         "small",
         "scenes/small.ron",
@@ -28,6 +28,11 @@ const BUNDLED: [(&str, &str, &str); 4] = [
         "warehouse-2x",
         "scenes/warehouse-2x.ron",
         include_str!("../../scenes/warehouse-2x.ron"),
+    ),
+    (
+        "warehouse-shelves",
+        "scenes/warehouse-shelves.ron",
+        include_str!("../../scenes/warehouse-shelves.ron"),
     ),
 ];
 

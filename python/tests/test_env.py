@@ -16,7 +16,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.parametrize("env_id", ["agvuav/Small-v0", "agvuav/Warehouse-v0", "agvuav/WarehouseFree-v0"])
+@pytest.mark.parametrize(
+    "env_id", ["agvuav/Small-v0", "agvuav/Warehouse-v0", "agvuav/WarehouseFree-v0", "agvuav/WarehouseShelves-v0"]
+)
 def test_gymnasiums_env_checker_passes(env_id):
     for render_mode in [None, "rgb_array"]:
         env = gym.make(env_id, decision_period=5, render_mode=render_mode).unwrapped

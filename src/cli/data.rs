@@ -141,6 +141,9 @@ impl ExpertArgs {
                 return Err(format!("error: --beta is a share of decisions, in [0, 1]; got {beta}"));
             }
             let dagger = policy.as_ref().map(|policy| crate::planner::Dagger { policy, beta });
+            if let Some(why) = crate::planner::Planner::cannot_finish(&scene) {
+                return Err(format!("error: {why}"));
+            }
             let stats = crate::planner::run_expert(scene, run, seed, out.as_deref(), force, dagger)
                 .map_err(|e| format!("error: cannot write the demo file: {e}"))?;
             print_report(json, &stats, || {

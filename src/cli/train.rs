@@ -327,7 +327,12 @@ impl EvalArgs {
                 },
                 p.trainer.config.decision_period,
             ),
-            None if planner => (Driver::Planner(flights), default_period),
+            None if planner => {
+                if let Some(why) = crate::planner::Planner::cannot_finish(&scene) {
+                    return Err(format!("error: {why}"));
+                }
+                (Driver::Planner(flights), default_period)
+            }
             None => (Driver::Random, default_period),
         };
         let period = decision_period.unwrap_or(period);

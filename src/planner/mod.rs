@@ -14,7 +14,7 @@ pub use run::{ExpertRun, ExpertStats, KEYBOARD_PLANNER_SOURCE, run_expert};
 use crate::floor_grid::FloorGrid;
 use crate::scene::Scene;
 use crate::sim::Action;
-use crate::sim::coalition::RELEASE_ACTION;
+use crate::sim::coalition::{RELEASE_ACTION, dock_tolerance_m};
 use crate::sim::env::{CoalitionState, Env, TargetView};
 use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
@@ -70,6 +70,13 @@ pub struct Planner {
     pub flight_objective: FlightObjective,
     /// Flights flown (taken off for a target), for reports.
     pub flights: u64,
+    /// Its choices go through a person's keys ([`crate::keyboard_hands::KeyboardHands`]:
+    /// −1 / 0 / +1, each held ≥ 0.2 s), which cannot trim the UAV's speed below 0.6 m/s
+    /// (3 m/s² for 0.2 s) to the [`LAND_ALIGN_MPS`] a landing otherwise waits for. Set,
+    /// the UAV comes down once within half the dock tolerance of its AGV, whatever its
+    /// speed, and keeps coming down while it aligns; it docks when it passes within the
+    /// tolerance at the docked height.
+    pub coarse_hands: bool,
 }
 
 /// A flight leg: the AGV waits at `staging`, the UAV flies `path` to the target at its
@@ -84,6 +91,8 @@ struct FlightPlan {
     lift_m: f32,
     /// Whether the UAV has set off.
     launched: bool,
+    /// With [`Planner::coarse_hands`]: whether it has begun to come down over the AGV.
+    landing: bool,
 }
 
 /// What the planner weighs a flight leg by, in a `Free` scene.
@@ -124,6 +133,7 @@ impl Planner {
             flight: None,
             flight_objective: FlightObjective::default(),
             flights: 0,
+            coarse_hands: false,
         }
     }
 
@@ -158,10 +168,11 @@ impl Planner {
             .collect();
         let mut shares = vec![Vec::new(); team.len()];
         for (t, target) in targets.iter().enumerate() {
+            let below = team[0].ground_goal(target);
             let cost = |start: Vec2| {
                 team[0]
                     .grid
-                    .plan(start, xz(target.center))
+                    .plan(start, below)
                     .map_or(f32::INFINITY, |p| p.1)
             };
             let best = (0..team.len())
@@ -190,7 +201,10 @@ impl Planner {
             .filter(|&i| !targets[i].collected)
             .filter(mine)
             .collect();
-        let points: Vec<Vec2> = left.iter().map(|&i| xz(targets[i].center)).collect();
+        let points: Vec<Vec2> = left
+            .iter()
+            .map(|&i| self.ground_goal(&targets[i]))
+            .collect();
         let n = points.len();
         if n == 0 {
             self.order.clear();
@@ -230,6 +244,31 @@ impl Planner {
         self.flight = None;
     }
 
+    /// Where the AGV goes to be below `target`: its floor point, or for one on a rack's
+    /// top the free floor nearest to it ([`FloorGrid::ground_goal`]).
+    fn ground_goal(&self, target: &TargetView) -> Vec2 {
+        let at = xz(target.center);
+        self.grid.ground_goal(at).unwrap_or(at)
+    }
+
+    /// Why the planner cannot finish an episode of `scene`, if it cannot: a target on a
+    /// rack's top (no AGV stands below it) in a scene whose UAV is tethered.
+    pub fn cannot_finish(scene: &Scene) -> Option<String> {
+        if !scene.uav.mode.is_tethered() {
+            return None;
+        }
+        let target = scene
+            .targets
+            .iter()
+            .find(|t| t.placement.rack().is_some())?;
+        Some(format!(
+            "the planner cannot finish {:?}: target {:?} stands on rack {:?}, where no AGV can stand below it, and a tethered UAV only lifts straight up from its AGV (uav.mode: Free(range_m: …) lets it fly there)",
+            scene.name,
+            target.name,
+            target.placement.rack().unwrap_or_default()
+        ))
+    }
+
     /// Distance from `pos` to the nearest point of the current path (infinite without one).
     fn off_path(&self, pos: Vec2) -> f32 {
         self.path
@@ -264,11 +303,12 @@ impl Planner {
         };
         let target = targets[next];
         let needs_uav = target.center.y - target.radius_m >= self.scene.agv_top_m();
+        let below = self.ground_goal(&target);
         if self.path_target != Some(next) {
             self.path = self
                 .grid
-                .plan(pos, xz(target.center))
-                .map_or_else(|| vec![pos, xz(target.center)], |p| p.0);
+                .plan(pos, below)
+                .map_or_else(|| vec![pos, below], |p| p.0);
             self.path_target = Some(next);
             self.flight = if needs_uav {
                 self.plan_flight(next, &target)
@@ -277,10 +317,7 @@ impl Planner {
             };
         }
         // With a flight planned the AGV drives to its staging point, else below the target.
-        let goal = self
-            .flight
-            .as_ref()
-            .map_or(xz(target.center), |f| f.staging);
+        let goal = self.flight.as_ref().map_or(below, |f| f.staging);
         let settled = pos.distance(goal) < SETTLE_M && vel.length() < SETTLE_MPS;
         if needs_uav && settled {
             // Below the target: hold the AGV, lift the UAV's centre to the target's height.
@@ -322,9 +359,11 @@ impl Planner {
                 path: vec![xz(state.uav_position)],
                 lift_m: state.uav_lift_m,
                 launched: true,
+                landing: false,
             });
         }
-        let flight = self.flight.as_ref()?;
+        let coarse = self.coarse_hands;
+        let flight = self.flight.as_mut()?;
         let scene = &self.scene;
         let (agv, agv_vel) = (xz(state.agv_position), xz(state.agv_velocity));
         let (uav, uav_vel) = (xz(state.uav_position), state.uav_horizontal_velocity_mps);
@@ -343,6 +382,7 @@ impl Planner {
                 self.flight = None;
                 return None;
             }
+            let flight = self.flight.as_ref()?;
             let at_staging =
                 agv.distance(flight.staging) < SETTLE_M && agv_vel.length() < SETTLE_MPS;
             if !at_staging {
@@ -373,7 +413,12 @@ impl Planner {
         let home: Vec<Vec2>;
         let (path, goal, lift_goal): (&[Vec2], Vec2, f32) = if collected {
             home = flight.path.iter().rev().copied().chain([agv]).collect();
-            let over_agv = uav.distance(agv) < LAND_ALIGN_M && uav_vel.length() < LAND_ALIGN_MPS;
+            let over_agv = if coarse {
+                flight.landing |= uav.distance(agv) < 0.5 * dock_tolerance_m(scene);
+                flight.landing
+            } else {
+                uav.distance(agv) < LAND_ALIGN_M && uav_vel.length() < LAND_ALIGN_MPS
+            };
             (&home, agv, if over_agv { 0.0 } else { flight.lift_m })
         } else {
             let goal = *flight.path.last().unwrap_or(&uav);
@@ -387,8 +432,9 @@ impl Planner {
 
     /// In a `Free` scene, the cheapest way to a high target: a flight from a point of the
     /// AGV's path (the AGV drives there, the UAV flies the rest and back), when its
-    /// expected cost beats driving all the way below the target. Costs are the scene's
-    /// step penalties over the time each leg takes at cruise speed.
+    /// expected cost beats driving all the way below the target, and always for a target
+    /// on a rack's top. Costs are the scene's step penalties over the time each leg takes
+    /// at cruise speed.
     fn plan_flight(&mut self, index: usize, target: &TargetView) -> Option<FlightPlan> {
         let range = self.scene.uav.mode.range_m()?;
         let scene = self.scene.clone();
@@ -398,6 +444,8 @@ impl Planner {
             (scene.rewards.agv_step.abs() + scene.rewards.uav_airborne_step.abs()) * hz;
         let fly_speed = FLY_SHARE * scene.uav.max_speed_mps;
         let goal = xz(target.center);
+        // No AGV stands below a target on a rack's top: fly, whatever it costs.
+        let must_fly = self.ground_goal(target) != goal;
         let bottom = target.center.y - scene.uav.half_extents_m[1];
         let level = self.flight_grid(bottom);
         let grid = &self.flight_grids[level].1;
@@ -419,7 +467,7 @@ impl Planner {
                 // The earliest point in range gains most.
                 FlightObjective::Always => f32::MAX - k as f32,
             };
-            if gain > 0.0 && best.is_none_or(|(best_gain, _)| gain > best_gain) {
+            if (gain > 0.0 || must_fly) && best.is_none_or(|(best_gain, _)| gain > best_gain) {
                 best = Some((gain, k));
             }
         }
@@ -433,6 +481,7 @@ impl Planner {
             path,
             lift_m: target.center.y - scene.uav_docked_center_m(),
             launched: false,
+            landing: false,
         })
     }
 

@@ -80,9 +80,13 @@ pub fn run_expert(
     let period = run.decision_period.max(1);
     let mut env = Env::new(scene.clone());
     let coalitions = env.coalitions();
+    if let Some(why) = Planner::cannot_finish(&scene) {
+        return Err(std::io::Error::other(why));
+    }
     let mut team = Planner::team(scene.clone());
     for expert in &mut team {
         expert.flight_objective = run.flights;
+        expert.coarse_hands = run.keyboard;
     }
     if run.keyboard && (period != 1 || run.noise > 0.0 || dagger.is_some() || coalitions != 1) {
         return Err(std::io::Error::other(

@@ -217,8 +217,32 @@ pub struct Target {
     pub height_m: f32,
     /// Sphere radius, metres.
     pub radius_m: f32,
-    /// Floor position below it.
-    pub placement: Placement,
+    /// Where it stands: below it on the floor (`Random`, `Fixed(x, z)`), or on top of a
+    /// rack (`OnRack("B2")`).
+    pub placement: TargetPlacement,
+}
+
+/// Where a target appears each episode ([`Target::placement`]).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub enum TargetPlacement {
+    /// Uniform over the free floor (the AGV can stand below it), from the episode's seeded RNG.
+    Random,
+    /// Fixed floor position (X, Z) below it, metres.
+    Fixed(f32, f32),
+    /// Uniform over the top of the named rack (its footprint inset by the target's
+    /// radius), at the target's `height_m`, which must clear the rack's top. No AGV can
+    /// stand below it: only a UAV that flies (`uav.mode: Free`) reaches it.
+    OnRack(String),
+}
+
+impl TargetPlacement {
+    /// The rack it stands on, for `OnRack`.
+    pub fn rack(&self) -> Option<&str> {
+        match self {
+            TargetPlacement::OnRack(name) => Some(name),
+            _ => None,
+        }
+    }
 }
 
 fn one_coalition() -> u32 {
@@ -263,6 +287,12 @@ impl Scene {
     /// The names of this scene's action entries, in order.
     pub fn action_names(&self) -> &'static [&'static str] {
         &action::ACTION_NAMES[..self.action_len()]
+    }
+
+    /// The rack a target stands on (`OnRack`), when it names one of the scene's.
+    pub fn rack_below(&self, target: &Target) -> Option<&Rack> {
+        let name = target.placement.rack()?;
+        self.racks.iter().find(|r| r.name == name)
     }
 
     /// Seconds per environment step.

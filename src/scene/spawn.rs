@@ -1,9 +1,10 @@
-//! Seeded start layouts: where each coalition's AGV and each target appear in an episode. Random
-//! placements are drawn by rejection, never inside or against a rack or a wall, and every
-//! target stands where the AGV can drive below it. Pure functions, no Bevy.
+//! Seeded start layouts: where each coalition's AGV and each target appear in an episode.
+//! Random placements are drawn by rejection, never inside or against a rack or a wall;
+//! every floor target stands where the AGV can drive below it, a rack's target anywhere
+//! on its top. Pure functions, no Bevy.
 
 use super::geometry::{footprint_hits_rack, sphere_hits_rack};
-use super::{Placement, Scene};
+use super::{Placement, Scene, TargetPlacement};
 use crate::rng::Rng;
 use std::fmt;
 
@@ -61,9 +62,9 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
 
     let mut targets_xz: Vec<[f32; 2]> = Vec::with_capacity(scene.targets.len());
     for (i, target) in scene.targets.iter().enumerate() {
-        let xz = match target.placement {
-            Placement::Fixed(x, z) => [x, z],
-            Placement::Random => {
+        let xz = match &target.placement {
+            TargetPlacement::Fixed(x, z) => [*x, *z],
+            TargetPlacement::Random => {
                 let inset_x = agv_half[0].max(target.radius_m) + clearance;
                 let inset_z = agv_half[1].max(target.radius_m) + clearance;
                 let (mx, mz) = (room_x - inset_x, room_z - inset_z);
@@ -71,22 +72,29 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
                 draw(rng, scene.spawn.max_tries, &what, |rng| {
                     let xz = [rng.range_f32(-mx, mx), rng.range_f32(-mz, mz)];
                     let centre = [xz[0], target.height_m, xz[1]];
-                    let far_from_agv = agvs_xz
-                        .iter()
-                        .all(|agv| dist2(xz, *agv) >= scene.spawn.min_target_distance_m);
                     let in_rack = scene
                         .racks
                         .iter()
                         .any(|r| sphere_hits_rack(centre, target.radius_m + clearance, r));
-                    let apart = scene.targets[..i]
-                        .iter()
-                        .zip(&targets_xz)
-                        .all(|(other, oxz)| {
-                            let dy = other.height_m - target.height_m;
-                            let d2 = dist2(xz, *oxz).powi(2) + dy * dy;
-                            d2.sqrt() >= other.radius_m + target.radius_m + clearance
-                        });
-                    (far_from_agv && !in_rack && apart && agv_free(xz)).then_some(xz)
+                    let fits = target_fits(scene, i, xz, &agvs_xz, &targets_xz);
+                    (fits && !in_rack && agv_free(xz)).then_some(xz)
+                })?
+            }
+            TargetPlacement::OnRack(_) => {
+                let what = format!("target {:?}", target.name);
+                let rack = scene.rack_below(target).ok_or_else(|| SpawnError {
+                    what: what.clone(),
+                    tries: 0,
+                })?;
+                // Anywhere on the rack's top, the sphere within its footprint. No distance
+                // from the AGVs is kept: none stands below it, and an AGV beside a short
+                // rack may be within `min_target_distance_m` of all of its top.
+                let (cx, cz) = rack.center_m;
+                let mx = (rack.size_m[0] / 2.0 - target.radius_m).max(0.0);
+                let mz = (rack.size_m[2] / 2.0 - target.radius_m).max(0.0);
+                draw(rng, scene.spawn.max_tries, &what, |rng| {
+                    let xz = [cx + rng.range_f32(-mx, mx), cz + rng.range_f32(-mz, mz)];
+                    target_fits(scene, i, xz, &[], &targets_xz).then_some(xz)
                 })?
             }
         };
@@ -96,6 +104,30 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
         agvs_xz,
         targets_xz,
     })
+}
+
+/// Whether target `i` at `xz` keeps `min_target_distance_m` from every AGV of `agvs_xz`
+/// and its clearance from the targets placed before it.
+fn target_fits(
+    scene: &Scene,
+    i: usize,
+    xz: [f32; 2],
+    agvs_xz: &[[f32; 2]],
+    targets_xz: &[[f32; 2]],
+) -> bool {
+    let target = &scene.targets[i];
+    let far_from_agv = agvs_xz
+        .iter()
+        .all(|agv| dist2(xz, *agv) >= scene.spawn.min_target_distance_m);
+    let apart = scene.targets[..i]
+        .iter()
+        .zip(targets_xz)
+        .all(|(other, oxz)| {
+            let dy = other.height_m - target.height_m;
+            let d2 = dist2(xz, *oxz).powi(2) + dy * dy;
+            d2.sqrt() >= other.radius_m + target.radius_m + scene.spawn.clearance_m
+        });
+    far_from_agv && apart
 }
 
 /// A random AGV place clear of every rack and of the footprints in `others` (by the

@@ -3,7 +3,7 @@
 
 use super::geometry::{footprint_hits_rack, sphere_hits_rack};
 use super::spawn::sample_layout;
-use super::{Placement, Scene};
+use super::{Placement, Scene, Target, TargetPlacement};
 
 /// The most coalitions a scene may hold.
 pub const MAX_COALITIONS: u32 = 16;
@@ -257,7 +257,10 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
                 ),
             ));
         }
-        if let Placement::Fixed(x, z) = target.placement {
+        if let TargetPlacement::OnRack(name) = &target.placement {
+            check_on_rack(scene, target, name).map_err(|m| (here("placement"), m))?;
+        }
+        if let TargetPlacement::Fixed(x, z) = target.placement {
             let centre = [x, target.height_m, z];
             if let Some(rack) = scene
                 .racks
@@ -313,6 +316,41 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
     for seed in 0..8 {
         if let Err(e) = sample_layout(scene, &mut crate::rng::Rng::new(seed)) {
             return fail(&["spawn"], e.to_string());
+        }
+    }
+    Ok(())
+}
+
+/// A target on a rack's top (`OnRack(name)`): the rack exists, its top holds the sphere,
+/// the sphere clears it, and a free UAV's range reaches the middle of the top from the
+/// nearest floor an AGV can stand on. A tethered scene may hold one (its planner says it
+/// cannot finish, with the reason), since the scene is the same with either rule.
+fn check_on_rack(scene: &Scene, target: &Target, name: &str) -> Result<(), String> {
+    let who = &target.name;
+    let rack = scene.racks.iter().find(|r| r.name == name).ok_or_else(|| {
+        format!("target {who:?} stands on rack {name:?}, which the scene does not have")
+    })?;
+    let diameter = 2.0 * target.radius_m;
+    if rack.size_m[0] < diameter || rack.size_m[2] < diameter {
+        return Err(format!(
+            "target {who:?} is wider than the top of rack {name:?}"
+        ));
+    }
+    if target.height_m - target.radius_m < rack.size_m[1] {
+        return Err(format!(
+            "target {who:?} is sunk into rack {name:?}: its lowest point is {:.2} m, the rack's top {:.2} m (height_m ≥ {:.2})",
+            target.height_m - target.radius_m,
+            rack.size_m[1],
+            rack.size_m[1] + target.radius_m
+        ));
+    }
+    if let Some(range) = scene.uav.mode.range_m() {
+        let agv = scene.agv.half_extents_m;
+        let reach = rack.size_m[0].min(rack.size_m[2]) / 2.0 + agv[0].max(agv[2]);
+        if reach > range {
+            return Err(format!(
+                "target {who:?} is beyond the UAV's range on rack {name:?}: the middle of its top is {reach:.2} m from where an AGV can stand, the range is {range:.2} m"
+            ));
         }
     }
     Ok(())

@@ -2,14 +2,15 @@
 //! spawns, determinism, the observation layout, scene validation and the CLI contract
 //! ([`environment`]); demo files and the planner ([`demos`]); the gymnasium ports against
 //! golden trajectories and the toy's Rerun file ([`gym`]); several coalitions
-//! ([`coalitions`]); free flight ([`free_flight`]); demo starts and the path-distance
-//! shaping ([`starts`]). One test binary; the helpers all share are here.
+//! ([`coalitions`]); free flight ([`free_flight`]); cargo on rack tops ([`shelves`]); demo
+//! starts and the path-distance shaping ([`starts`]). One test binary; the helpers all share are here.
 
 mod coalitions;
 mod demos;
 mod environment;
 mod free_flight;
 mod gym;
+mod shelves;
 mod starts;
 
 use agvuav::demo::{Demo, DemoHeader, DemoStep, DemoWriter};
@@ -17,7 +18,7 @@ use agvuav::planner::{ExpertRun, FlightObjective, Planner, run_expert};
 use agvuav::rng::Rng;
 use agvuav::rollout::{Policy, rollout};
 use agvuav::scene::geometry::{box_distance_sq, rack_box};
-use agvuav::scene::{Placement, Scene, UavMode};
+use agvuav::scene::{Placement, Scene, TargetPlacement, UavMode};
 use agvuav::sim::env::Env;
 use agvuav::sim::episode::StepInfo;
 use agvuav::sim::obs::{OBS_LAYOUT_VERSION, OBS_LAYOUT_VERSION_FREE, ObsLayout};
@@ -46,7 +47,7 @@ fn fixed_small(agv: (f32, f32), targets: &[(f32, f32)]) -> Scene {
 fn place(s: &mut Scene, agv: (f32, f32), targets: &[(f32, f32)]) {
     s.spawn.agv = Placement::Fixed(agv.0, agv.1);
     for (t, xz) in s.targets.iter_mut().zip(targets) {
-        t.placement = Placement::Fixed(xz.0, xz.1);
+        t.placement = TargetPlacement::Fixed(xz.0, xz.1);
     }
 }
 
