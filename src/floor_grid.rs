@@ -37,6 +37,10 @@ pub struct FloorPlan {
     /// The AGV's half extents over the floor (X, Z), metres.
     pub agv_half_m: (f32, f32),
     pub racks: Vec<Rack>,
+    /// The UAV's flight range on a `Free` scene (absent on a tethered one), which scales
+    /// its offset entries for `flight_guide`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uav_range_m: Option<f32>,
 }
 
 impl FloorPlan {
@@ -47,6 +51,7 @@ impl FloorPlan {
             size_z_m: scene.room.size_z_m,
             agv_half_m: (scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]),
             racks: scene.racks.clone(),
+            uav_range_m: scene.uav.mode.range_m(),
         }
     }
 }

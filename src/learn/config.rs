@@ -156,6 +156,13 @@ pub struct TrainConfig {
     /// ([`super::path_guide`]). Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub path_guide_far: bool,
+    /// With `next_target`, on a scene whose UAV flies (`Free`): six features more, the
+    /// direction and log distance of the next target and of the UAV's own AGV, both seen
+    /// from the UAV ([`super::norm::FlightEntries`]), which the observation gives only as
+    /// offsets from the AGV over the floor's size and the UAV's offset over its range.
+    /// Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub flight_guide: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -209,6 +216,7 @@ impl TrainConfig {
             path_guide: false,
             obstacle_guide: false,
             path_guide_far: false,
+            flight_guide: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

@@ -20,6 +20,70 @@ pub struct TargetEntries {
     pub dy: Option<usize>,
 }
 
+/// Where the free UAV's offset from its AGV sits in the observation, and what turns it
+/// into the targets' floor units, for `flight_guide`: after the other features come the
+/// unit direction and `ln(r + 10⁻³)` of the next target seen from the UAV, then the same
+/// of the UAV's AGV (home). The pick-up and docking windows (0.4 m, 0.25 m) are 0.008 and
+/// 0.005 of the paper floor's 50 m; on the log scale they read −4.8 and −5.3 beside −1 a
+/// few metres off.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlightEntries {
+    pub uav_dx: usize,
+    pub uav_dz: usize,
+    /// `range_m / size_x_m`, `range_m / size_z_m`; `None` in a trainer built to load a
+    /// checkpoint, which brings its own.
+    pub scale: Option<[f32; 2]>,
+}
+
+impl FlightEntries {
+    /// Features it adds.
+    pub const LEN: usize = 6;
+
+    /// The UAV's `uav/dx`, `uav/dz` among `names`, scaled by `floor`'s range and size
+    /// (`None`: a trainer built to load a checkpoint).
+    pub fn for_names(names: &[String], floor: Option<&FloorPlan>) -> Result<Self, String> {
+        let find = |name: &str| {
+            names.iter().position(|n| n == name).ok_or_else(|| {
+                format!("flight_guide needs a scene whose UAV flies (uav.mode: Free): the observation has no entry {name:?}")
+            })
+        };
+        let scale = match floor {
+            Some(plan) => {
+                let range = plan.uav_range_m.ok_or(
+                    "flight_guide needs a scene whose UAV flies (uav.mode: Free); this one's is tethered",
+                )?;
+                Some([range / plan.size_x_m, range / plan.size_z_m])
+            }
+            None => None,
+        };
+        Ok(FlightEntries {
+            uav_dx: find("uav/dx")?,
+            uav_dz: find("uav/dz")?,
+            scale,
+        })
+    }
+
+    /// The next target's features (`next`: its floor offset from the AGV, `None` when
+    /// none is left), then the AGV's, both from the UAV.
+    fn append(&self, raw: &[f32], next: Option<[f32; 2]>, out: &mut Vec<f32>) {
+        let [sx, sz] = self.scale.unwrap_or([0.0, 0.0]);
+        let uav = [raw[self.uav_dx] * sx, raw[self.uav_dz] * sz];
+        let seen = |d: [f32; 2]| {
+            let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            if !r.is_finite() {
+                [0.0; 3]
+            } else if r < 1e-6 {
+                [0.0, 0.0, (r + 1e-3).ln()]
+            } else {
+                [d[0] / r, d[1] / r, (r + 1e-3).ln()]
+            }
+        };
+        let target = next.map_or([0.0; 3], |t| seen([t[0] - uav[0], t[1] - uav[1]]));
+        out.extend_from_slice(&target);
+        out.extend_from_slice(&seen([-uav[0], -uav[1]]));
+    }
+}
+
 /// Features derived from the observation's target entries (`target_directions`).
 ///
 /// The observation gives a target's offset over the floor's size, so on the 50 m paper
@@ -51,6 +115,9 @@ pub struct TargetFeatures {
     pub fine_height: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathGuide>,
+    /// With `flight_guide`: the next target and the AGV seen from the free UAV.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight: Option<FlightEntries>,
 }
 
 impl TargetFeatures {
@@ -67,8 +134,13 @@ impl TargetFeatures {
         names: &[String],
         floor: Option<FloorPlan>,
     ) -> Result<TargetFeatures, String> {
-        if config.fine_height && !config.next_target {
-            return Err("fine_height adds to next_target: set both".into());
+        for (on, name) in [
+            (config.fine_height, "fine_height"),
+            (config.flight_guide, "flight_guide"),
+        ] {
+            if on && !config.next_target {
+                return Err(format!("{name} adds to next_target: set both"));
+            }
         }
         for (on, name) in [
             (config.next_target, "next_target"),
@@ -91,6 +163,9 @@ impl TargetFeatures {
             if config.next_target {
                 features.read_heights(names);
                 features.fine_height = config.fine_height;
+            }
+            if config.flight_guide {
+                features.flight = Some(FlightEntries::for_names(names, floor.as_ref())?);
             }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
@@ -134,6 +209,7 @@ impl TargetFeatures {
             next_target: false,
             fine_height: false,
             path: None,
+            flight: None,
         })
     }
 
@@ -153,6 +229,7 @@ impl TargetFeatures {
             + usize::from(self.next_target) * Self::NEXT_TARGET
             + usize::from(self.fine_height)
             + self.path.as_ref().map_or(0, PathGuide::feature_count)
+            + self.flight.as_ref().map_or(0, |_| FlightEntries::LEN)
     }
 
     /// Takes the floor plan of `loaded` (a checkpoint's features) where the path guide
@@ -160,6 +237,9 @@ impl TargetFeatures {
     pub fn adopt_plan(&mut self, loaded: &TargetFeatures) {
         if let (Some(mine), Some(theirs)) = (self.path.as_mut(), loaded.path.as_ref()) {
             mine.adopt_plan(theirs);
+        }
+        if let (Some(mine), Some(theirs)) = (self.flight.as_mut(), loaded.flight.as_ref()) {
+            mine.scale = mine.scale.or(theirs.scale);
         }
     }
 
@@ -170,6 +250,7 @@ impl TargetFeatures {
     /// Appends the features of the raw observation `raw` to `out`.
     pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
         let mut nearest: Option<([f32; 3], &TargetEntries)> = None;
+        let features_before = out.len();
         for t in &self.targets {
             let features = Self::direction_and_distance(raw, t);
             if let Some(f) = features
@@ -204,6 +285,11 @@ impl TargetFeatures {
                 .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
             guide.append(raw, uncollected, out);
         }
+        if let Some(flight) = &self.flight {
+            let next = nearest.map(|(_, t)| [raw[t.dx], raw[t.dz]]);
+            flight.append(raw, next, out);
+        }
+        debug_assert_eq!(out.len() - features_before, self.len());
     }
 
     /// `sign(dy) · ln(1 + |dy| / 0.01)` of a height offset `dy` over the room's height: in
@@ -377,6 +463,65 @@ impl RunningNorm {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_flight_guide_sees_the_next_target_and_the_agv_from_the_uav() {
+        let names: Vec<String> = [
+            "uav/dx",
+            "uav/dz",
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/dy",
+            "target/red/collected",
+        ]
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            flight_guide: true,
+            ..TrainConfig::default()
+        };
+        let plan = FloorPlan {
+            size_x_m: 50.0,
+            size_z_m: 40.0,
+            agv_half_m: (0.6, 0.6),
+            racks: Vec::new(),
+            uav_range_m: Some(12.0),
+        };
+        let features = TargetFeatures::for_config(&config, &names, Some(plan.clone())).unwrap();
+        assert_eq!(features.len(), 3 + 4 + 6);
+        // The UAV 6 m along +X of its AGV (0.5 of its 12 m range); the target 10 m along
+        // +X and 4 m along −Z of the AGV: from the UAV 4 m along +X, 4 m along −Z.
+        let raw = [0.5, 0.0, 10.0 / 50.0, -4.0 / 40.0, 0.1, 0.0];
+        let mut out = Vec::new();
+        features.append(&raw, &mut out);
+        let r = (0.08f32 * 0.08 + 0.1 * 0.1).sqrt();
+        let target = [0.08 / r, -0.1 / r, (r + 1e-3).ln()];
+        let home = [-1.0, 0.0, (0.12f32 + 1e-3).ln()];
+        for (got, want) in out[7..].iter().zip(target.iter().chain(&home)) {
+            assert!((got - want).abs() < 1e-5, "{:?}", &out[7..]);
+        }
+        // A trainer built to load it takes the scale from the checkpoint.
+        let mut acting = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert_ne!(acting, features);
+        acting.adopt_plan(&features);
+        assert_eq!(acting, features);
+        // Tethered, or without next_target, it is refused with the reason.
+        let tethered = FloorPlan {
+            uav_range_m: None,
+            ..plan
+        };
+        let err = TargetFeatures::for_config(&config, &names, Some(tethered)).unwrap_err();
+        assert!(err.contains("tethered"), "{err}");
+        let alone = TrainConfig {
+            next_target: false,
+            ..config
+        };
+        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
+        assert_eq!(err, "flight_guide adds to next_target: set both");
+    }
 
     #[test]
     fn target_features_are_the_offsets_direction_and_log_distance() {
