@@ -163,6 +163,12 @@ pub struct TrainConfig {
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub flight_guide: bool,
+    /// With `target_directions`, on a scene of several coalitions: three features more per
+    /// other coalition, the unit direction and log distance of its AGV from this one's,
+    /// which the observation gives over the floor's size (an AGV's 1.2 m is 0.024 of the
+    /// paper floor's unit). Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub coalition_directions: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -217,6 +223,7 @@ impl TrainConfig {
             obstacle_guide: false,
             path_guide_far: false,
             flight_guide: false,
+            coalition_directions: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

@@ -68,19 +68,43 @@ impl FlightEntries {
     fn append(&self, raw: &[f32], next: Option<[f32; 2]>, out: &mut Vec<f32>) {
         let [sx, sz] = self.scale.unwrap_or([0.0, 0.0]);
         let uav = [raw[self.uav_dx] * sx, raw[self.uav_dz] * sz];
-        let seen = |d: [f32; 2]| {
-            let r = (d[0] * d[0] + d[1] * d[1]).sqrt();
-            if !r.is_finite() {
-                [0.0; 3]
-            } else if r < 1e-6 {
-                [0.0, 0.0, (r + 1e-3).ln()]
-            } else {
-                [d[0] / r, d[1] / r, (r + 1e-3).ln()]
-            }
-        };
+        let seen = |d: [f32; 2]| direction_and_log_distance(d[0], d[1]);
         let target = next.map_or([0.0; 3], |t| seen([t[0] - uav[0], t[1] - uav[1]]));
         out.extend_from_slice(&target);
         out.extend_from_slice(&seen([-uav[0], -uav[1]]));
+    }
+}
+
+/// The `coalition/+k/dx`, `dz` entries of every other coalition among `names`.
+fn other_coalitions(names: &[String]) -> Result<Vec<(usize, usize)>, String> {
+    let mut others = Vec::new();
+    for (dx, name) in names.iter().enumerate() {
+        if let Some(k) = name
+            .strip_prefix("coalition/")
+            .and_then(|rest| rest.strip_suffix("/dx"))
+        {
+            let dz = format!("coalition/{k}/dz");
+            let dz = names.iter().position(|n| *n == dz).ok_or_else(|| {
+                format!("coalition_directions: the observation has no entry {dz:?}")
+            })?;
+            others.push((dx, dz));
+        }
+    }
+    if others.is_empty() {
+        return Err("coalition_directions needs a scene of several coalitions: the observation has no coalition/+k/dx entry".into());
+    }
+    Ok(others)
+}
+
+/// `[dir_x, dir_z, ln(r + 10⁻³)]` of the offset `(dx, dz)` (zeros but the log at 0).
+fn direction_and_log_distance(dx: f32, dz: f32) -> [f32; 3] {
+    let r = (dx * dx + dz * dz).sqrt();
+    if !r.is_finite() {
+        [0.0; 3]
+    } else if r < 1e-6 {
+        [0.0, 0.0, (r + 1e-3).ln()]
+    } else {
+        [dx / r, dz / r, (r + 1e-3).ln()]
     }
 }
 
@@ -118,6 +142,10 @@ pub struct TargetFeatures {
     /// With `flight_guide`: the next target and the AGV seen from the free UAV.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub flight: Option<FlightEntries>,
+    /// With `coalition_directions`: each other coalition's `coalition/+k/dx`, `dz` entries,
+    /// whose direction and log distance close the row.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub others: Vec<(usize, usize)>,
 }
 
 impl TargetFeatures {
@@ -145,6 +173,7 @@ impl TargetFeatures {
         for (on, name) in [
             (config.next_target, "next_target"),
             (config.path_guide, "path_guide"),
+            (config.coalition_directions, "coalition_directions"),
         ] {
             if on && !config.target_directions {
                 return Err(format!("{name} adds to target_directions: set both"));
@@ -166,6 +195,9 @@ impl TargetFeatures {
             }
             if config.flight_guide {
                 features.flight = Some(FlightEntries::for_names(names, floor.as_ref())?);
+            }
+            if config.coalition_directions {
+                features.others = other_coalitions(names)?;
             }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
@@ -210,6 +242,7 @@ impl TargetFeatures {
             fine_height: false,
             path: None,
             flight: None,
+            others: Vec::new(),
         })
     }
 
@@ -230,6 +263,7 @@ impl TargetFeatures {
             + usize::from(self.fine_height)
             + self.path.as_ref().map_or(0, PathGuide::feature_count)
             + self.flight.as_ref().map_or(0, |_| FlightEntries::LEN)
+            + self.others.len() * Self::PER_TARGET
     }
 
     /// Takes the floor plan of `loaded` (a checkpoint's features) where the path guide
@@ -288,6 +322,9 @@ impl TargetFeatures {
         if let Some(flight) = &self.flight {
             let next = nearest.map(|(_, t)| [raw[t.dx], raw[t.dz]]);
             flight.append(raw, next, out);
+        }
+        for &(dx, dz) in &self.others {
+            out.extend_from_slice(&direction_and_log_distance(raw[dx], raw[dz]));
         }
         debug_assert_eq!(out.len() - features_before, self.len());
     }
@@ -463,6 +500,37 @@ impl RunningNorm {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn coalition_directions_are_the_other_agvs_direction_and_log_distance() {
+        let names: Vec<String> = [
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/collected",
+            "coalition/+1/dx",
+            "coalition/+1/dz",
+        ]
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+        let config = TrainConfig {
+            target_directions: true,
+            coalition_directions: true,
+            ..TrainConfig::default()
+        };
+        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert_eq!(features.others, [(3, 4)]);
+        assert_eq!(features.len(), 6);
+        let mut out = Vec::new();
+        features.append(&[0.0, 0.0, 1.0, -0.03, 0.04], &mut out);
+        let want = [0.0, 0.0, 0.0, -0.6, 0.8, (0.05f32 + 1e-3).ln()];
+        for (got, want) in out.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{out:?}");
+        }
+        let one: Vec<String> = names[..3].to_vec();
+        let err = TargetFeatures::for_config(&config, &one, None).unwrap_err();
+        assert!(err.contains("several coalitions"), "{err}");
+    }
 
     #[test]
     fn the_flight_guide_sees_the_next_target_and_the_agv_from_the_uav() {

@@ -34,6 +34,9 @@ pub struct EvalReport {
     /// In a `Free` scene only: how much the UAV flew.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub free_flight: Option<FreeFlightFigures>,
+    /// With several coalitions only: how the work and the contacts split between them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub team: Option<TeamFigures>,
     /// The episodes that did not collect every target, to look at (`watch` them, or
     /// `play --seed`): what they missed and where they ended.
     pub unfinished: Vec<UnfinishedEpisode>,
@@ -47,6 +50,17 @@ pub struct FreeFlightFigures {
     /// Steps its UAV flew free of (was not carried by) its AGV, per episode.
     pub mean_free_steps: f64,
     pub flights_per_episode: f64,
+}
+
+/// What an evaluation with several coalitions adds, per episode: each coalition's mean
+/// targets collected and contacts (a contact between two coalitions counts for both, as
+/// it is charged), and the contacts that began between two coalitions' AGVs (their boxes
+/// within the contact tolerance; each pair once), which tell those from racks and walls.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct TeamFigures {
+    pub targets_by_coalition: Vec<f64>,
+    pub collisions_by_coalition: Vec<f64>,
+    pub agv_contacts_between_coalitions: f64,
 }
 
 /// One evaluation episode that did not collect every target.
@@ -75,6 +89,9 @@ struct EpisodeFigures {
     free_steps: f64,
     /// Flight legs the planner flew (all coalitions).
     flights: f64,
+    /// Each coalition's targets and contacts, and the AGV–AGV contacts that began.
+    by_coalition: Vec<(f64, f64)>,
+    agv_contacts: f64,
     unfinished: Option<UnfinishedEpisode>,
 }
 
@@ -153,6 +170,19 @@ pub fn evaluate(
         mean_free_steps: stats(&|r| r.free_steps).0,
         flights_per_episode: stats(&|r| r.flights).0,
     });
+    let coalitions = scene.coalition_count();
+    let team = (coalitions > 1).then(|| {
+        let mean_of = |f: &dyn Fn(&EpisodeFigures) -> f64| stats(f).0;
+        TeamFigures {
+            targets_by_coalition: (0..coalitions)
+                .map(|c| mean_of(&|r| r.by_coalition[c].0))
+                .collect(),
+            collisions_by_coalition: (0..coalitions)
+                .map(|c| mean_of(&|r| r.by_coalition[c].1))
+                .collect(),
+            agv_contacts_between_coalitions: mean_of(&|r| r.agv_contacts),
+        }
+    });
     EvalReport {
         policy: driver.name(),
         stochastic: matches!(
@@ -175,6 +205,7 @@ pub fn evaluate(
         mean_return,
         std_return,
         free_flight,
+        team,
         unfinished: results.into_iter().filter_map(|r| r.unfinished).collect(),
     }
 }
@@ -204,6 +235,7 @@ fn eval_episode(
     let free_flight = !scene.uav.mode.is_tethered();
     let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
     let mut actions = vec![crate::sim::NO_ACTION; env.coalitions()];
+    let mut agv_contacts = AgvContacts::default();
     for step in 0.. {
         if step % period == 0 {
             if let Some(team) = planners.as_mut() {
@@ -216,6 +248,7 @@ fn eval_episode(
         }
         let t = env.step_all_in_place(&actions)[0];
         airborne_steps += u32::from(t.info.airborne);
+        agv_contacts.after_step(&env, scene);
         if free_flight {
             free_steps += u32::from(!env.state().uav_carried);
         }
@@ -227,6 +260,7 @@ fn eval_episode(
             figures.airborne_steps = f64::from(airborne_steps);
             figures.free_steps = f64::from(free_steps);
             figures.flights = flights as f64;
+            figures.agv_contacts = f64::from(agv_contacts.begun);
             return figures;
         }
     }
@@ -243,6 +277,10 @@ fn ended_episode(
     seed: u64,
 ) -> EpisodeFigures {
     let team = env.episodes();
+    let by_coalition: Vec<(f64, f64)> = team
+        .iter()
+        .map(|e| (f64::from(e.targets_collected), f64::from(e.collisions)))
+        .collect();
     let collected: u32 = team.iter().map(|e| e.targets_collected).sum();
     let collisions: u32 = team.iter().map(|e| e.collisions).sum();
     let episode_return: f64 = team.iter().map(|e| e.episode_return).sum();
@@ -273,6 +311,42 @@ fn ended_episode(
         airborne_steps: 0.0,
         free_steps: 0.0,
         flights: 0.0,
+        by_coalition,
+        agv_contacts: 0.0,
         unfinished,
+    }
+}
+
+/// The pairs of coalitions whose AGVs touch (their boxes closer than the contact
+/// tolerance), and how many such contacts began in an episode.
+#[derive(Default)]
+struct AgvContacts {
+    touching: Vec<(usize, usize)>,
+    begun: u32,
+}
+
+impl AgvContacts {
+    fn after_step(&mut self, env: &Env, scene: &Scene) {
+        let n = env.coalitions();
+        if n < 2 {
+            return;
+        }
+        let reach =
+            |k: usize| 2.0 * scene.agv.half_extents_m[k] + scene.physics.contact_tolerance_m;
+        let at: Vec<_> = (0..n).map(|c| env.state_of(c).agv_position).collect();
+        let mut touching = Vec::new();
+        for a in 0..n {
+            for b in a + 1..n {
+                let d = at[a] - at[b];
+                if d.x.abs() < reach(0) && d.z.abs() < reach(2) {
+                    touching.push((a, b));
+                }
+            }
+        }
+        self.begun += touching
+            .iter()
+            .filter(|p| !self.touching.contains(p))
+            .count() as u32;
+        self.touching = touching;
     }
 }
