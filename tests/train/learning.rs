@@ -249,6 +249,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "trained/warehouse-ppo-cma-gail-layouts",
         "trained/warehouse-iadrl",
         "trained/warehouse-free-ppo-cma-gail",
+        "trained/warehouse-2x-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
         assert!(meta.contains("fnv1a64"), "{dir} ships without checksums");
@@ -321,6 +322,27 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         report["completion_rate"].as_f64().unwrap() >= 0.9,
         "{report}"
     );
+    // trained/warehouse-2x-ppo-cma-gail: one policy for both coalitions of the two-coalition
+    // scene (configs/warehouse-2x/ppo-cma-gail.ron, seed 0), 1.000 in 1,190 team steps over
+    // 100 unseen episodes; 1.00 on these 3, the work split between the coalitions.
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        "trained/warehouse-2x-ppo-cma-gail",
+        "--episodes",
+        "3",
+        "--seed",
+        "1000",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "warehouse-2x");
+    assert!(
+        report["completion_rate"].as_f64().unwrap() >= 0.9,
+        "{report}"
+    );
+    let split = report["team"]["targets_by_coalition"].as_array().unwrap();
+    assert_eq!(split.len(), 2);
+    assert!(split.iter().all(|t| t.as_f64().unwrap() > 0.0), "{report}");
 }
 
 #[test]
