@@ -10,6 +10,7 @@ fn every_config_for_the_small_scene_and_the_warehouse_parses_and_is_sane() {
         "configs/warehouse",
         "configs/warehouse-2x",
         "configs/warehouse-free",
+        "configs/warehouse-shelves",
     ] {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(folder);
         for entry in std::fs::read_dir(&dir).unwrap() {
