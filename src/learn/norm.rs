@@ -339,13 +339,11 @@ impl TargetFeatures {
     /// A target's direction and log distance; `None` once collected (or unreadable).
     fn direction_and_distance(raw: &[f32], t: &TargetEntries) -> Option<[f32; 3]> {
         let (dx, dz) = (raw[t.dx], raw[t.dz]);
-        let r = (dx * dx + dz * dz).sqrt();
-        if raw[t.collected] > 0.5 || !r.is_finite() {
+        let readable = (dx * dx + dz * dz).sqrt().is_finite();
+        if raw[t.collected] > 0.5 || !readable {
             None
-        } else if r < 1e-6 {
-            Some([0.0, 0.0, (r + 1e-3).ln()])
         } else {
-            Some([dx / r, dz / r, (r + 1e-3).ln()])
+            Some(direction_and_log_distance(dx, dz))
         }
     }
 }

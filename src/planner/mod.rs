@@ -70,6 +70,9 @@ pub struct Planner {
     pub flight_objective: FlightObjective,
     /// Flights flown (taken off for a target), for reports.
     pub flights: u64,
+    /// Each target floor point seen lately with its [`FloorGrid::ground_goal`], which for
+    /// a target on a rack's top scans the grid: asked at every decision, found once.
+    grounds: Vec<(Vec2, Vec2)>,
     /// Its choices go through a person's keys ([`crate::keyboard_hands::KeyboardHands`]:
     /// −1 / 0 / +1, each held ≥ 0.2 s), which cannot trim the UAV's speed below 0.6 m/s
     /// (3 m/s² for 0.2 s) to the [`LAND_ALIGN_MPS`] a landing otherwise waits for. Set,
@@ -133,6 +136,7 @@ impl Planner {
             flight: None,
             flight_objective: FlightObjective::default(),
             flights: 0,
+            grounds: Vec::new(),
             coarse_hands: false,
         }
     }
@@ -246,9 +250,17 @@ impl Planner {
 
     /// Where the AGV goes to be below `target`: its floor point, or for one on a rack's
     /// top the free floor nearest to it ([`FloorGrid::ground_goal`]).
-    fn ground_goal(&self, target: &TargetView) -> Vec2 {
+    fn ground_goal(&mut self, target: &TargetView) -> Vec2 {
         let at = xz(target.center);
-        self.grid.ground_goal(at).unwrap_or(at)
+        if let Some(&(_, below)) = self.grounds.iter().find(|(p, _)| *p == at) {
+            return below;
+        }
+        if self.grounds.len() >= 16 {
+            self.grounds.clear();
+        }
+        let below = self.grid.ground_goal(at).unwrap_or(at);
+        self.grounds.push((at, below));
+        below
     }
 
     /// Why the planner cannot finish an episode of `scene`, if it cannot: a target on a

@@ -327,7 +327,7 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
 /// cannot finish, with the reason), since the scene is the same with either rule.
 fn check_on_rack(scene: &Scene, target: &Target, name: &str) -> Result<(), String> {
     let who = &target.name;
-    let rack = scene.racks.iter().find(|r| r.name == name).ok_or_else(|| {
+    let rack = scene.rack_below(target).ok_or_else(|| {
         format!("target {who:?} stands on rack {name:?}, which the scene does not have")
     })?;
     let diameter = 2.0 * target.radius_m;
