@@ -6,6 +6,15 @@
 //! optimal policies of the shaped task are those of the paper's (the theorem's guarantee);
 //! what changes is how soon a learner hears that it is getting closer.
 //!
+//! On a scene whose UAV flies (`uav.mode: Free`) the path also counts the flights. For a
+//! target on a rack's top (`OnRack`): the AGV's path to the floor beside it, then the
+//! UAV's flight out (from above that floor point, at the UAV's height, to the target) and
+//! back (to the AGV's top); once the UAV flies free, its straight distance to the target
+//! plus the one back. A free UAV and a target on the floor: the UAV's distance back to its
+//! AGV, then the AGV's path. So each stretch of the lift, flight, pick-up, return and
+//! docking gets nearer by the metres it covers, and releasing the UAV at the rack leaves
+//! the potential where it was.
+//!
 //! Φ is read off the observation itself (the AGV's position, each target's offset, height
 //! error and collected flag), so a final observation after an env reset shapes like any
 //! other and every front end (the trainer, the Python env) gets the same numbers. Path
@@ -44,6 +53,19 @@ struct TargetEntries {
     dy: usize,
     collected: usize,
     needs_uav: bool,
+    /// Stands on a rack's top (`OnRack`): reached by a flight.
+    on_rack: bool,
+}
+
+/// Where the UAV's own entries sit on a `Free` scene, and their scales.
+#[derive(Clone, Debug)]
+struct UavEntries {
+    lift: usize,
+    dx: usize,
+    dz: usize,
+    carried: usize,
+    range_m: f32,
+    max_lift_m: f32,
 }
 
 /// The path-distance potential over a scene's observations.
@@ -57,8 +79,11 @@ pub struct PathShaping {
     agv_x: usize,
     agv_z: usize,
     targets: Vec<TargetEntries>,
-    /// Per agent and target: the target cell the lengths were computed for, and them.
-    fields: Vec<Vec<Option<((i32, i32), Vec<f32>)>>>,
+    /// On a `Free` scene: the UAV's entries, which count the flights.
+    uav: Option<UavEntries>,
+    /// Per agent and target: the target cell the lengths were computed for, and them, and
+    /// the floor point the AGV goes to for it (its ground goal).
+    fields: Vec<Vec<Option<((i32, i32), Vec<f32>, Vec2)>>>,
 }
 
 impl PathShaping {
@@ -89,9 +114,21 @@ impl PathShaping {
                     dy: entry("dy")?,
                     collected: entry("collected")?,
                     needs_uav: t.height_m - t.radius_m >= scene.agv_top_m(),
+                    on_rack: t.placement.rack().is_some(),
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
+        let uav = match scene.uav.mode.range_m() {
+            Some(range_m) => Some(UavEntries {
+                lift: find("uav/lift".into())?,
+                dx: find("uav/dx".into())?,
+                dz: find("uav/dz".into())?,
+                carried: find("uav/carried".into())?,
+                range_m,
+                max_lift_m: scene.uav.max_lift_m,
+            }),
+            None => None,
+        };
         Ok(PathShaping {
             per_m: config.per_m,
             gamma,
@@ -102,6 +139,7 @@ impl PathShaping {
             agv_z: find("agv/z".into())?,
             fields: vec![vec![None; targets.len()]; agents],
             targets,
+            uav,
         })
     }
 
@@ -126,18 +164,61 @@ impl PathShaping {
                 continue;
             }
             let below = agv + Vec2::new(obs[e.dx], obs[e.dz]) * self.floor;
-            let height = if e.needs_uav {
-                obs[e.dy].abs() * self.height_m
-            } else {
-                0.0
+            let to_go = match self.uav.clone() {
+                Some(uav) => self.to_go_with_flights(agent, t, obs, agv, below, &uav),
+                None => {
+                    let height = if e.needs_uav {
+                        obs[e.dy].abs() * self.height_m
+                    } else {
+                        0.0
+                    };
+                    self.path_length(agent, t, agv, below) + height
+                }
             };
-            let path = self.path_length(agent, t, agv, below);
-            nearest = nearest.min(path + height);
+            nearest = nearest.min(to_go);
         }
         if nearest.is_finite() {
             -self.per_m * nearest
         } else {
             0.0
+        }
+    }
+
+    /// The metres left to target `t` on a `Free` scene (see the module's doc): `below` is
+    /// the target's floor point, `agv` the AGV's.
+    fn to_go_with_flights(
+        &mut self,
+        agent: usize,
+        t: usize,
+        obs: &[f32],
+        agv: Vec2,
+        below: Vec2,
+        uav: &UavEntries,
+    ) -> f32 {
+        let e = &self.targets[t];
+        let lift = obs[uav.lift] * uav.max_lift_m;
+        // The target's height above the UAV's centre, and above a docked UAV's.
+        let up = obs[e.dy] * self.height_m;
+        let up_from_dock = up + lift;
+        let carried = obs[uav.carried] > 0.5;
+        let offset = Vec2::new(obs[uav.dx], obs[uav.dz]) * uav.range_m;
+        let length = |h: Vec2, v: f32| h.extend(v).length();
+        if !carried {
+            let back = length(offset, lift);
+            return if e.on_rack {
+                length(below - (agv + offset), up) + length(below - agv, up_from_dock)
+            } else {
+                let height = if e.needs_uav { up_from_dock.abs() } else { 0.0 };
+                back + self.path_length(agent, t, agv, below) + height
+            };
+        }
+        if e.on_rack {
+            let path = self.path_length(agent, t, agv, below);
+            let goal = self.ground_goal(agent, t);
+            path + length(below - goal, up) + length(below - goal, up_from_dock)
+        } else {
+            let height = if e.needs_uav { up.abs() } else { 0.0 };
+            self.path_length(agent, t, agv, below) + height
         }
     }
 
@@ -150,11 +231,18 @@ impl PathShaping {
             (below.y / CELL_M).floor() as i32,
         );
         let field = &mut self.fields[agent][t];
-        if field.as_ref().is_none_or(|(c, _)| *c != cell) {
-            *field = Some((cell, self.grid.lengths_to(below)));
+        if field.as_ref().is_none_or(|(c, _, _)| *c != cell) {
+            let goal = self.grid.ground_goal(below).unwrap_or(below);
+            *field = Some((cell, self.grid.lengths_to(below), goal));
         }
         let lengths = &field.as_ref().expect("just set").1;
         self.grid.length_at(lengths, agv, below)
+    }
+
+    /// The floor point the AGV goes to for target `t` (after [`PathShaping::path_length`]
+    /// cached it for the target's place).
+    fn ground_goal(&self, agent: usize, t: usize) -> Vec2 {
+        self.fields[agent][t].as_ref().expect("path_length first").2
     }
 }
 
@@ -193,6 +281,102 @@ mod tests {
         // Standing still costs (1 − γ)·|Φ|: the shaping's whole effect on a held state.
         let still = shaping.reward(0, &obs, Some(&obs));
         assert!((still - (0.99 * phi - phi)).abs() < 1e-5);
+    }
+
+    /// The shelves scene's observation at a reset with every target but red collected,
+    /// and a setter for its entries by name.
+    fn shelves_obs_with_only_red_left() -> (Arc<Scene>, ObsLayout, Vec<f32>) {
+        let scene = Arc::new(
+            Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron")).expect("shelves"),
+        );
+        let mut env = Env::new(scene.clone());
+        env.reset_in_place(5);
+        let layout = ObsLayout::for_scene(&scene);
+        let mut obs = env.observations().to_vec();
+        for name in ["green", "purple"] {
+            set(&layout, &mut obs, &format!("target/{name}/collected"), 1.0);
+        }
+        (scene, layout, obs)
+    }
+
+    fn set(layout: &ObsLayout, obs: &mut [f32], name: &str, v: f32) {
+        let i = layout.names().iter().position(|n| n == name).expect(name);
+        obs[i] = v;
+    }
+
+    #[test]
+    fn a_free_uav_counts_its_straight_flight_to_a_rack_target_and_back_to_its_agv() {
+        let (scene, layout, mut obs) = shelves_obs_with_only_red_left();
+        let config = ShapingConfig { per_m: 2.0 };
+        let mut shaping = PathShaping::new(&scene, &layout, config, 0.99, 1).expect("shaping");
+        // The target 9 m along X and 12 m along Z of the AGV (15 m), the UAV flying 9 m
+        // and 8 m off it at 5 m of lift, 3 m below the target: 5 m to fly there (0, 4, 3),
+        // then 17 m back down to the AGV's top (15, 8).
+        for (name, v) in [
+            ("target/red/dx", 9.0 / 50.0),
+            ("target/red/dz", 12.0 / 50.0),
+            ("target/red/dy", 3.0 / 10.0),
+            ("uav/carried", 0.0),
+            ("uav/dx", 9.0 / 12.0),
+            ("uav/dz", 8.0 / 12.0),
+            ("uav/lift", 5.0 / 8.5),
+        ] {
+            set(&layout, &mut obs, name, v);
+        }
+        let phi = shaping.potential(0, &obs);
+        assert!((phi - -2.0 * (5.0 + 17.0)).abs() < 1e-3, "{phi}");
+    }
+
+    #[test]
+    fn releasing_the_uav_where_the_agv_stops_for_a_rack_target_keeps_the_potential() {
+        let (scene, layout, mut obs) = shelves_obs_with_only_red_left();
+        let grid = FloorGrid::new(&scene);
+        let red = scene.targets.iter().position(|t| t.name == "red").unwrap();
+        let mut env = Env::new(scene.clone());
+        env.reset_in_place(5);
+        let p = env.targets()[red].center;
+        let target = Vec2::new(p.x, p.z);
+        let goal = grid.ground_goal(target).expect("a floor beside the rack");
+        assert!(goal.distance(target) > 1.0, "the rack's top is no floor");
+        // The AGV at that floor point, its UAV lifted 2 m, still carried.
+        for (name, v) in [
+            ("agv/x", goal.x / 25.0),
+            ("agv/z", goal.y / 25.0),
+            ("target/red/dx", (target.x - goal.x) / 50.0),
+            ("target/red/dz", (target.y - goal.y) / 50.0),
+            ("uav/lift", 2.0 / 8.5),
+            ("uav/carried", 1.0),
+            ("uav/dx", 0.0),
+            ("uav/dz", 0.0),
+        ] {
+            set(&layout, &mut obs, name, v);
+        }
+        let config = ShapingConfig { per_m: 1.0 };
+        let mut shaping = PathShaping::new(&scene, &layout, config, 0.99, 1).expect("shaping");
+        let carried = shaping.potential(0, &obs);
+        set(&layout, &mut obs, "uav/carried", 0.0);
+        let free = shaping.potential(0, &obs);
+        // Out and back: twice the flight, less the lift already climbed on the way back.
+        let up = obs[layout
+            .names()
+            .iter()
+            .position(|n| n == "target/red/dy")
+            .unwrap()]
+            * 10.0;
+        let h = target.distance(goal);
+        let flights = h.hypot(up) + h.hypot(up + 2.0);
+        assert!((free + flights).abs() < 1e-3, "{free} vs {flights}");
+        assert!((carried - free).abs() < 0.2, "{carried} vs {free}");
+        // Driving away from that floor point lowers it.
+        set(&layout, &mut obs, "uav/carried", 1.0);
+        set(&layout, &mut obs, "agv/x", (goal.x + 6.0) / 25.0);
+        set(
+            &layout,
+            &mut obs,
+            "target/red/dx",
+            (target.x - goal.x - 6.0) / 50.0,
+        );
+        assert!(shaping.potential(0, &obs) < carried - 5.0);
     }
 
     #[test]

@@ -41,8 +41,8 @@ impl DemoStartOption {
             ));
         }
         let paths: Vec<PathBuf> = paths.iter().map(PathBuf::from).collect();
-        let starts =
-            agvuav::train::load_demo_starts(&paths, layout, None).map_err(PyValueError::new_err)?;
+        let starts = agvuav::train::load_demo_starts(&paths, layout, None, false)
+            .map_err(PyValueError::new_err)?;
         Ok(DemoStartOption {
             starts: Arc::new(starts),
             share,

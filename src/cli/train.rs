@@ -289,6 +289,22 @@ pub struct EvalArgs {
     pub seed: u64,
     #[arg(long)]
     pub json: bool,
+    /// Begin each episode at a state of this demo (one coalition, every step) instead of a
+    /// fresh layout: at most `--before-events` env steps before one of its pick-ups, cut
+    /// `--episode-steps` later; the figures count from that state on (completion: the share
+    /// of the targets left there). Which stretch of the task a policy has learnt.
+    #[arg(long, conflicts_with = "planner")]
+    pub from_demo: Option<PathBuf>,
+    /// With `--from-demo`: how far before a pick-up (or docking) the state is drawn.
+    #[arg(long, default_value_t = 200, requires = "from_demo")]
+    pub before_events: u32,
+    /// With `--from-demo`: the dockings of the demo's UAV anchor the states too (a Free
+    /// scene), as `demo_starts.anchor_dockings` in training.
+    #[arg(long, requires = "from_demo")]
+    pub anchor_dockings: bool,
+    /// With `--from-demo`: env steps each episode runs from its state before it is cut.
+    #[arg(long, default_value_t = 1000, requires = "from_demo")]
+    pub episode_steps: u32,
 }
 
 impl EvalArgs {
@@ -304,6 +320,10 @@ impl EvalArgs {
             episodes,
             seed,
             json,
+            from_demo,
+            before_events,
+            anchor_dockings,
+            episode_steps,
         } = self;
         use crate::train::Driver;
         // `--random` is the other side of `--checkpoint` (clap requires one of them).
@@ -339,7 +359,22 @@ impl EvalArgs {
         if period == 0 {
             return Err("error: --decision-period must be at least 1".to_string());
         }
-        let report = crate::train::evaluate(scene, driver, period, episodes, seed);
+        let from_demo = match from_demo {
+            Some(path) => {
+                let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+                let starts =
+                    crate::train::load_demo_starts(&[path], &layout, None, anchor_dockings)
+                        .map_err(|e| format!("error: {e}"))?;
+                Some(crate::train::FromDemo {
+                    starts: std::sync::Arc::new(starts),
+                    before_events,
+                    episode_steps,
+                })
+            }
+            None => None,
+        };
+        let report =
+            crate::train::evaluate_from(scene, driver, period, episodes, seed, from_demo.as_ref());
         print_report(json, &report, || {
             format!(
                 "{}{} (decision period {}) on {}, {} episodes: completion {:.3} ± {:.3} ({:.0} % completed), steps {:.0} ± {:.0}, collisions {:.2} ± {:.2}, return {:.2} ± {:.2}",

@@ -386,6 +386,13 @@ impl TrainConfig {
                 self.demo_starts.share
             ));
         }
+        if self.demo_starts.anchor_dockings && self.demo_starts.before_pickup == 0 {
+            return Err(
+                "demo_starts.anchor_dockings ends the window of before_pickup at the dockings \
+                 too; set before_pickup above 0"
+                    .to_string(),
+            );
+        }
         if !self.demo_starts.is_off() && !self.model.needs_demos() {
             return Err(format!(
                 "demo_starts needs demos, which model {} does not read",
@@ -431,6 +438,8 @@ mod tests {
             fade_steps: 1000,
             before_pickup: 200,
             widen_steps: 500,
+            anchor_dockings: true,
+            episode_steps: 1000,
         };
         on.validate().unwrap();
         let back: TrainConfig = ron::from_str(&on.to_ron()).unwrap();
@@ -445,6 +454,19 @@ mod tests {
             ..TrainConfig::for_model(Model::PpoCma)
         };
         assert!(no_demos.validate().unwrap_err().contains("demo_starts"));
+        let unanchored = TrainConfig {
+            demo_starts: DemoStartsConfig {
+                before_pickup: 0,
+                ..on.demo_starts
+            },
+            ..plain.clone()
+        };
+        assert!(
+            unanchored
+                .validate()
+                .unwrap_err()
+                .contains("anchor_dockings")
+        );
         let too_many = TrainConfig {
             demo_starts: DemoStartsConfig {
                 share: 1.5,

@@ -12,7 +12,9 @@
 //! training. Anchored on every pick-up rather than the demo's end (three short stretches
 //! per demo episode instead of one), and widened on a clock of env steps rather than on
 //! the success rate, so the schedule, like the share's fade, is a function of the step
-//! count alone and a resumed run draws the same starts.
+//! count alone and a resumed run draws the same starts. On a Free scene the dockings of the
+//! demo's UAV may anchor the window too (`anchor_dockings`), so the flight back and the
+//! landing after a pick-up are learnt from their end as the pick-ups are.
 
 use super::Action;
 use crate::rng::{Rng, derive_seed};
@@ -38,6 +40,17 @@ pub struct DemoStartsConfig {
     /// demos' longest stretch between pick-ups, then to every state; 0: it stays.
     #[serde(default, skip_serializing_if = "is_zero_u64")]
     pub widen_steps: u64,
+    /// On a Free scene, the window of `before_pickup` also ends at each docking of the
+    /// demo's UAV back on its AGV, not only at its pick-ups: the flight back and the landing
+    /// come after a pick-up, where a window before the pick-ups never starts an episode.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub anchor_dockings: bool,
+    /// When above 0, an episode that starts from a demo state is cut (truncated: the value
+    /// bootstrapped) this many env steps after its start, so that the states near the
+    /// demo's events start episodes many times over instead of once per full episode;
+    /// 0: it runs to the scene's step limit. Fresh episodes always run to the limit.
+    #[serde(default, skip_serializing_if = "is_zero_u32")]
+    pub episode_steps: u32,
 }
 
 fn is_zero_u32(v: &u32) -> bool {
@@ -181,6 +194,12 @@ impl DemoStarts {
         self.points
     }
 
+    /// The events the window before a pick-up ends at, over the episodes: the pick-ups (and
+    /// the dockings, where they anchor it too) but those of an episode's last step.
+    pub fn anchors(&self) -> usize {
+        self.to_pickup.iter().flatten().filter(|&&g| g == 1).count()
+    }
+
     /// The steps before a pick-up that `window` admits (see [`StartDraw::window`]).
     fn window_steps(&self, (steps, widened): (u32, f32)) -> u32 {
         let longest = self.longest_stretch.max(steps);
@@ -317,6 +336,7 @@ mod tests {
             fade_steps: 0,
             before_pickup: 10,
             widen_steps: 1000,
+            ..DemoStartsConfig::default()
         };
         assert_eq!(c.draw_at(0).window, Some((10, 0.0)));
         assert_eq!(c.draw_at(500).window, Some((10, 0.5)));

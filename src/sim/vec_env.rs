@@ -32,6 +32,9 @@ pub struct VecEnv {
     taken: Vec<u32>,
     /// Demo states episodes may start from, and the share that does ([`VecEnv::set_demo_starts`]).
     starts: Option<(Arc<DemoStarts>, StartDraw)>,
+    /// When set, an episode that started from a demo state is cut (truncated, the value
+    /// bootstrapped) this many env steps after its start ([`VecEnv::set_demo_episode_steps`]).
+    demo_episode_steps: Option<u32>,
 }
 
 struct Slot {
@@ -47,6 +50,8 @@ struct Slot {
     /// The seed the episode under way was reset with, when it started from a demo state
     /// (else it is the slot's own episode seed).
     demo_seed: Option<u64>,
+    /// The demo actions replayed to reach that episode's start (0 for a fresh layout).
+    demo_prefix: u32,
     /// Whether the episode that ended last had started from a demo state.
     ended_from_demo: bool,
     /// The transitions of the step that ended the last episode, kept when the reset that
@@ -64,6 +69,10 @@ pub struct VecEnvSnapshot {
     /// started from a demo state (its `actions` then begin with the demo's); empty when no
     /// episode did (as in snapshots written before demo starts existed).
     pub demo_seeds: Vec<Option<u64>>,
+    /// Per instance, the steps of its `actions` that replayed the demo (0 for a fresh
+    /// layout); empty when none did, or in snapshots written before demo episodes were
+    /// cut (`VecEnv::set_demo_episode_steps`).
+    pub demo_prefixes: Vec<u32>,
 }
 
 impl Slot {
@@ -86,33 +95,52 @@ impl Slot {
                 start.replay(&mut self.env);
                 self.actions.extend_from_slice(start.prefix);
                 self.demo_seed = Some(start.seed);
+                self.demo_prefix = start.prefix.len() as u32;
             }
             None => {
                 self.env.reset_in_place(seed);
                 self.demo_seed = None;
+                self.demo_prefix = 0;
             }
         }
     }
 
     /// Holds `actions` (one per coalition) for up to `period` steps
     /// ([`Env::step_held_all`]), resets a finished env, writes the observations to `out`;
-    /// the steps taken. The transitions are in the env's [`Env::transitions`].
+    /// the steps taken. The transitions are in the env's [`Env::transitions`], or in `ended`.
+    /// An episode from a demo state that has run `demo_episode_steps` since its start is
+    /// cut there: its transitions read truncated.
     fn step_held(
         &mut self,
         actions: &[Action],
         period: u32,
         starts: Option<(&DemoStarts, StartDraw)>,
+        demo_episode_steps: Option<u32>,
         out: &mut [f32],
     ) -> u32 {
         let taken = self.env.step_held_all(actions, period);
         let t = self.env.transitions()[0];
-        if t.terminated || t.truncated {
+        let cut = !(t.terminated || t.truncated)
+            && self.demo_seed.is_some()
+            && demo_episode_steps.is_some_and(|n| t.episode.step >= self.demo_prefix + n);
+        if t.terminated || t.truncated || cut {
             self.final_obs = Some(self.env.observations().to_vec());
+            let cut_transitions = cut.then(|| {
+                let mut ts = self.env.transitions().to_vec();
+                for t in &mut ts {
+                    t.truncated = true;
+                    t.episode.truncated = true;
+                }
+                ts
+            });
             // The reset leaves the transitions of the step that ended the episode alone; a
-            // demo start's replay keeps a copy in `ended`.
+            // demo start's replay keeps a copy in `ended`, as does a cut.
             self.ended = None;
             self.ended_from_demo = self.demo_seed.is_some();
             self.begin_episode(starts);
+            if cut_transitions.is_some() {
+                self.ended = cut_transitions;
+            }
         } else {
             self.ended = None;
             self.final_obs = None;
@@ -146,6 +174,7 @@ impl VecEnv {
                 final_obs: None,
                 actions: Vec::new(),
                 demo_seed: None,
+                demo_prefix: 0,
                 ended_from_demo: false,
                 ended: None,
             })
@@ -161,6 +190,7 @@ impl VecEnv {
             repeated: Vec::with_capacity(n * coalitions),
             taken: Vec::with_capacity(n),
             starts: None,
+            demo_episode_steps: None,
         }
     }
 
@@ -181,6 +211,14 @@ impl VecEnv {
         if let Some((_, d)) = self.starts.as_mut() {
             *d = draw;
         }
+    }
+
+    /// From now on, an episode that started from a demo state is cut after `steps` env
+    /// steps from its start (truncated: the learner bootstraps there), so the starts near
+    /// the demo's events are drawn more often than its full episodes allow; `None`: they
+    /// run to the scene's step limit, as every other episode.
+    pub fn set_demo_episode_steps(&mut self, steps: Option<u32>) {
+        self.demo_episode_steps = steps;
     }
 
     /// The number of instances (worlds).
@@ -229,9 +267,15 @@ impl VecEnv {
     /// Every instance's place, for [`VecEnv::restore`].
     pub fn snapshot(&self) -> VecEnvSnapshot {
         let demo_seeds: Vec<Option<u64>> = self.envs.iter().map(|s| s.demo_seed).collect();
+        let demo_prefixes: Vec<u32> = self.envs.iter().map(|s| s.demo_prefix).collect();
         VecEnvSnapshot {
             episodes_started: self.envs.iter().map(|s| s.episodes).collect(),
             actions: self.envs.iter().map(|s| s.actions.clone()).collect(),
+            demo_prefixes: if demo_prefixes.iter().any(|&p| p > 0) {
+                demo_prefixes
+            } else {
+                Vec::new()
+            },
             demo_seeds: if demo_seeds.iter().any(Option::is_some) {
                 demo_seeds
             } else {
@@ -268,6 +312,7 @@ impl VecEnv {
                 slot.episodes = started - 1;
                 let seed = slot.next_episode_seed();
                 slot.demo_seed = snapshot.demo_seeds.get(i).copied().flatten();
+                slot.demo_prefix = snapshot.demo_prefixes.get(i).copied().unwrap_or(0);
                 slot.env.reset_in_place(slot.demo_seed.unwrap_or(seed));
                 if !snapshot.actions[i].len().is_multiple_of(coalitions) {
                     return Err(format!(
@@ -312,11 +357,12 @@ impl VecEnv {
         let row = self.obs_len * c;
         let period = period.max(1);
         let starts = active(&self.starts);
+        let cut = self.demo_episode_steps;
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
             .zip(actions.par_chunks(c))
-            .map(|((slot, out), actions)| slot.step_held(actions, period, starts, out))
+            .map(|((slot, out), actions)| slot.step_held(actions, period, starts, cut, out))
             .collect_into_vec(&mut self.taken);
         self.repeated.clear();
         for (slot, &taken) in self.envs.iter().zip(&self.taken) {

@@ -67,13 +67,25 @@ fn load_expert_steps(
 
 /// The demo episodes new episodes may start in (`demo_starts`): each episode of the
 /// demonstrated files (not DAgger demos) with its seed, every step's executed action and
-/// the steps that collected a target, within the first `limit` env steps of the files in
-/// the order given.
+/// the steps that collected a target (with `anchor_dockings`, also those whose action
+/// docked the UAV on its AGV), within the first `limit` env steps of the files in the order
+/// given.
 pub fn load_demo_starts(
     paths: &[PathBuf],
     layout: &ObsLayout,
     limit: Option<usize>,
+    anchor_dockings: bool,
 ) -> Result<DemoStarts, String> {
+    let carried =
+        anchor_dockings
+            .then(|| {
+                layout.names().iter().position(|n| n == "uav/carried").ok_or_else(|| {
+                "demo_starts.anchor_dockings needs a scene whose UAV flies (uav.mode: Free); \
+                 this one's UAV never leaves its AGV"
+                    .to_string()
+            })
+            })
+            .transpose()?;
     let mut left = limit.unwrap_or(usize::MAX);
     let mut episodes = Vec::new();
     for path in paths {
@@ -99,8 +111,13 @@ pub fn load_demo_starts(
         for &(index, seed) in &demo.episodes {
             let steps: Vec<_> = demo.steps.iter().filter(|s| s.episode == index).collect();
             let actions: Vec<Action> = steps.iter().map(|s| s.action).collect();
+            let docked = |i: usize| {
+                carried.is_some_and(|c| {
+                    i + 1 < steps.len() && steps[i].obs[c] < 0.5 && steps[i + 1].obs[c] > 0.5
+                })
+            };
             let pickups: Vec<u32> = (0..steps.len() as u32)
-                .filter(|&i| steps[i as usize].terms.new_targets > 0)
+                .filter(|&i| steps[i as usize].terms.new_targets > 0 || docked(i as usize))
                 .collect();
             episodes.push((seed, actions, pickups));
         }

@@ -94,6 +94,8 @@ impl WarehouseEnvs {
         self.env_steps = env_steps;
         self.vec_env.set_demo_starts(Some(starts), 0.0);
         self.vec_env.set_demo_draw(schedule.draw_at(env_steps));
+        self.vec_env
+            .set_demo_episode_steps((schedule.episode_steps > 0).then_some(schedule.episode_steps));
         self.start_schedule = Some(schedule);
     }
 
@@ -133,6 +135,10 @@ impl WarehouseEnvs {
                     })
                     .collect(),
             );
+            // And the steps of each one's actions that replayed the demo, where any did.
+            if !snapshot.demo_prefixes.is_empty() {
+                arrays.push(snapshot.demo_prefixes.iter().map(|&p| p as f32).collect());
+            }
         }
         let refs: Vec<&[f32]> = arrays.iter().map(|a| &a[..]).collect();
         write_arrays(path, &refs)
@@ -174,7 +180,7 @@ impl WarehouseEnvs {
             .map(|c| ((c[0] as u64) << 24) | c[1] as u64)
             .collect();
         let n = episodes_started.len();
-        if arrays.len() != n + 1 && arrays.len() != n + 2 {
+        if !(n + 1..=n + 3).contains(&arrays.len()) {
             return Err(garbled());
         }
         let actions: Vec<Vec<Action>> = arrays[1..=n]
@@ -191,10 +197,16 @@ impl WarehouseEnvs {
             Some(_) => return Err(garbled()),
             None => Vec::new(),
         };
+        let demo_prefixes: Vec<u32> = match arrays.get(n + 2) {
+            Some(prefixes) if prefixes.len() == n => prefixes.iter().map(|&p| p as u32).collect(),
+            Some(_) => return Err(garbled()),
+            None => Vec::new(),
+        };
         Ok(VecEnvSnapshot {
             episodes_started,
             actions,
             demo_seeds,
+            demo_prefixes,
         })
     }
 }

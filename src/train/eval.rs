@@ -50,6 +50,14 @@ pub struct FreeFlightFigures {
     /// Steps its UAV flew free of (was not carried by) its AGV, per episode.
     pub mean_free_steps: f64,
     pub flights_per_episode: f64,
+    /// Per episode, coalition 0's UAV flying off its AGV, docking back on it, and the
+    /// targets it collected while flying free: what a policy's flights achieve.
+    #[serde(default)]
+    pub releases_per_episode: f64,
+    #[serde(default)]
+    pub dockings_per_episode: f64,
+    #[serde(default)]
+    pub targets_flown_to_per_episode: f64,
 }
 
 /// What an evaluation with several coalitions adds, per episode: each coalition's mean
@@ -89,6 +97,10 @@ struct EpisodeFigures {
     free_steps: f64,
     /// Flight legs the planner flew (all coalitions).
     flights: f64,
+    /// Coalition 0's UAV: flights off its AGV, dockings, targets collected flying free.
+    releases: f64,
+    dockings: f64,
+    targets_flown_to: f64,
     /// Each coalition's targets and contacts, and the AGV–AGV contacts that began.
     by_coalition: Vec<(f64, f64)>,
     agv_contacts: f64,
@@ -140,6 +152,19 @@ impl Driver<'_> {
     }
 }
 
+/// Episodes begun at a demo's states rather than fresh layouts (`eval --from-demo`): each
+/// at a state drawn at most `before_events` env steps before one of the demo's pick-ups
+/// (and dockings, with `anchor_dockings`), as training's backward demo starts draw them,
+/// and cut `episode_steps` env steps later. What the driver does from there (targets,
+/// dockings) says which stretch of the task it has learnt, as Salimans & Chen measure
+/// their backward curriculum's success per start point.
+#[derive(Clone, Debug)]
+pub struct FromDemo {
+    pub starts: Arc<crate::sim::starts::DemoStarts>,
+    pub before_events: u32,
+    pub episode_steps: u32,
+}
+
 /// Runs `episodes` episodes of `scene` (episode i from seed `derive_seed(seed, i)`) with
 /// `driver` deciding every `decision_period` env steps and the action held in between.
 pub fn evaluate(
@@ -149,11 +174,27 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> EvalReport {
+    evaluate_from(scene, driver, decision_period, episodes, seed, None)
+}
+
+/// [`evaluate`], each episode begun at a demo state when `from_demo` is set: its figures
+/// then count from that state on (completion: the share of the targets left there).
+pub fn evaluate_from(
+    scene: Arc<Scene>,
+    driver: Driver,
+    decision_period: u32,
+    episodes: usize,
+    seed: u64,
+    from_demo: Option<&FromDemo>,
+) -> EvalReport {
     let period = decision_period.max(1);
     let free_flight = !scene.uav.mode.is_tethered();
     let results: Vec<EpisodeFigures> = (0..episodes)
         .into_par_iter()
-        .map(|i| eval_episode(&scene, driver, period, i, derive_seed(seed, i as u64)))
+        .map(|i| {
+            let episode_seed = derive_seed(seed, i as u64);
+            eval_episode(&scene, driver, period, i, episode_seed, from_demo)
+        })
         .collect();
     let stats = |f: &dyn Fn(&EpisodeFigures) -> f64| {
         let n = results.len().max(1) as f64;
@@ -169,6 +210,9 @@ pub fn evaluate(
         mean_airborne_steps: stats(&|r| r.airborne_steps).0,
         mean_free_steps: stats(&|r| r.free_steps).0,
         flights_per_episode: stats(&|r| r.flights).0,
+        releases_per_episode: stats(&|r| r.releases).0,
+        dockings_per_episode: stats(&|r| r.dockings).0,
+        targets_flown_to_per_episode: stats(&|r| r.targets_flown_to).0,
     });
     let coalitions = scene.coalition_count();
     let team = (coalitions > 1).then(|| {
@@ -210,16 +254,32 @@ pub fn evaluate(
     }
 }
 
-/// Episode `index` of an evaluation, from `episode_seed`, driven to its end.
+/// Episode `index` of an evaluation, from `episode_seed` (or at the demo state it draws),
+/// driven to its end (or its cut).
 fn eval_episode(
     scene: &Arc<Scene>,
     driver: Driver,
     period: u32,
     index: usize,
     episode_seed: u64,
+    from_demo: Option<&FromDemo>,
 ) -> EpisodeFigures {
     let mut env = Env::new(scene.clone());
     env.reset_in_place(episode_seed);
+    let mut cut_at = u32::MAX;
+    if let Some(from) = from_demo {
+        let draw = crate::sim::starts::StartDraw {
+            share: 1.0,
+            window: Some((from.before_events, 0.0)),
+        };
+        let start = from
+            .starts
+            .pick(episode_seed, draw)
+            .expect("a share of 1 always starts");
+        start.replay(&mut env);
+        cut_at = env.episode().step.saturating_add(from.episode_steps);
+    }
+    let at_start = env.episodes().to_vec();
     let mut rng = Rng::new(episode_seed ^ 0x5eed);
     let mut planners = match driver {
         Driver::Planner(objective) => {
@@ -234,6 +294,7 @@ fn eval_episode(
     };
     let free_flight = !scene.uav.mode.is_tethered();
     let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
+    let mut flying = FlightCounts::starting(env.state().uav_carried);
     let mut actions = vec![crate::sim::NO_ACTION; env.coalitions()];
     let mut agv_contacts = AgvContacts::default();
     for step in 0.. {
@@ -246,20 +307,28 @@ fn eval_episode(
                     driver.decide(env.observation_of(c), *action, scene.action_len(), &mut rng);
             }
         }
-        let t = env.step_all_in_place(&actions)[0];
+        let mut t = env.step_all_in_place(&actions)[0];
+        t.truncated |= !t.terminated && t.episode.step >= cut_at;
         airborne_steps += u32::from(t.info.airborne);
         agv_contacts.after_step(&env, scene);
         if free_flight {
-            free_steps += u32::from(!env.state().uav_carried);
+            let carried = env.state().uav_carried;
+            free_steps += u32::from(!carried);
+            flying.after_step(carried, t.info.new_targets);
         }
         if t.terminated || t.truncated {
             let flights = planners
                 .as_ref()
                 .map_or(0, |team| team.iter().map(|e| e.flights).sum::<u64>());
-            let mut figures = ended_episode(&mut env, scene, t, index, episode_seed);
+            let mut figures = ended_episode(&mut env, scene, t, index, episode_seed, &at_start);
             figures.airborne_steps = f64::from(airborne_steps);
             figures.free_steps = f64::from(free_steps);
             figures.flights = flights as f64;
+            (figures.releases, figures.dockings, figures.targets_flown_to) = (
+                f64::from(flying.releases),
+                f64::from(flying.dockings),
+                f64::from(flying.targets_flown_to),
+            );
             figures.agv_contacts = f64::from(agv_contacts.begun);
             return figures;
         }
@@ -267,16 +336,35 @@ fn eval_episode(
     unreachable!("an episode ends at its step limit")
 }
 
-/// The figures of the episode `env` just ended. With several coalitions they are the
-/// team's: targets, contacts and returns summed over the coalitions.
+/// The figures of the episode `env` just ended, counted from `at_start` (the episode's
+/// totals where the driver took over: zero, unless it began at a demo state). With several
+/// coalitions they are the team's: targets, contacts and returns summed over the
+/// coalitions.
 fn ended_episode(
     env: &mut Env,
     scene: &Scene,
     last: Transition,
     index: usize,
     seed: u64,
+    at_start: &[crate::sim::episode::EpisodeState],
 ) -> EpisodeFigures {
-    let team = env.episodes();
+    let team: Vec<_> = env
+        .episodes()
+        .iter()
+        .zip(at_start)
+        .map(|(e, s)| crate::sim::episode::EpisodeState {
+            step: e.step - s.step,
+            targets_collected: e.targets_collected - s.targets_collected,
+            collisions: e.collisions - s.collisions,
+            episode_return: e.episode_return - s.episode_return,
+            ..*e
+        })
+        .collect();
+    let left_at_start = scene.targets.len()
+        - at_start
+            .iter()
+            .map(|e| e.targets_collected as usize)
+            .sum::<usize>();
     let by_coalition: Vec<(f64, f64)> = team
         .iter()
         .map(|e| (f64::from(e.targets_collected), f64::from(e.collisions)))
@@ -284,7 +372,7 @@ fn ended_episode(
     let collected: u32 = team.iter().map(|e| e.targets_collected).sum();
     let collisions: u32 = team.iter().map(|e| e.collisions).sum();
     let episode_return: f64 = team.iter().map(|e| e.episode_return).sum();
-    let steps = last.episode.step;
+    let steps = team[0].step;
     let unfinished = (!last.terminated).then(|| {
         let state = env.state();
         UnfinishedEpisode {
@@ -304,16 +392,50 @@ fn ended_episode(
         }
     });
     EpisodeFigures {
-        completion: f64::from(collected) / scene.targets.len().max(1) as f64,
+        completion: f64::from(collected) / left_at_start.max(1) as f64,
         steps: f64::from(steps),
         collisions: f64::from(collisions),
         episode_return,
         airborne_steps: 0.0,
         free_steps: 0.0,
         flights: 0.0,
+        releases: 0.0,
+        dockings: 0.0,
+        targets_flown_to: 0.0,
         by_coalition,
         agv_contacts: 0.0,
         unfinished,
+    }
+}
+
+/// Coalition 0's UAV over an episode: its flights off the AGV, its dockings, and the
+/// targets it collected while free.
+struct FlightCounts {
+    carried: bool,
+    releases: u32,
+    dockings: u32,
+    targets_flown_to: u32,
+}
+
+impl FlightCounts {
+    /// The counts from a state whose UAV is `carried` (or not).
+    fn starting(carried: bool) -> Self {
+        FlightCounts {
+            carried,
+            releases: 0,
+            dockings: 0,
+            targets_flown_to: 0,
+        }
+    }
+
+    /// After a step that left the UAV `carried` (or not) and collected `new_targets`.
+    fn after_step(&mut self, carried: bool, new_targets: u32) {
+        self.releases += u32::from(self.carried && !carried);
+        self.dockings += u32::from(!self.carried && carried);
+        if !carried {
+            self.targets_flown_to += new_targets;
+        }
+        self.carried = carried;
     }
 }
 

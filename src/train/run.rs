@@ -477,7 +477,12 @@ fn set_up_envs(
     let config = &options.config;
     envs.live = options.live.clone();
     if !config.demo_starts.is_off() {
-        let starts = load_demo_starts(&options.demos, layout, options.demo_steps)?;
+        let starts = load_demo_starts(
+            &options.demos,
+            layout,
+            options.demo_steps,
+            config.demo_starts.anchor_dockings,
+        )?;
         envs.start_from_demos(Arc::new(starts), config.demo_starts, env_steps);
     }
     if config.shaping.is_on() {

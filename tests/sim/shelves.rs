@@ -158,3 +158,31 @@ fn the_planner_at_the_keys_flies_to_the_rack_tops_and_docks_again() {
     assert_eq!(stats.completed_episodes, stats.finished_episodes);
     assert_eq!(stats.collisions, 0);
 }
+
+#[test]
+fn demo_starts_may_end_their_window_at_the_demos_dockings_too() {
+    let shelves = scene("warehouse-shelves.ron");
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("demos/keyboard-warehouse-shelves.ron");
+    let layout = ObsLayout::for_scene(&shelves);
+    let load = |dockings| {
+        agvuav::train::load_demo_starts(std::slice::from_ref(&demo), &layout, None, dockings)
+            .unwrap()
+    };
+    let (pickups, events) = (load(false), load(true));
+    assert_eq!(pickups.points(), events.points());
+    // Each finished layout flies twice and ends on its last pick-up: at least one flight
+    // of the four finished ones docks before the next target.
+    assert!(
+        events.anchors() >= pickups.anchors() + 4,
+        "{} vs {}",
+        events.anchors(),
+        pickups.anchors()
+    );
+    let tethered = ObsLayout::for_scene(&scene("warehouse.ron"));
+    let kb = Path::new(env!("CARGO_MANIFEST_DIR")).join("demos/keyboard-warehouse.ron");
+    let err = agvuav::train::load_demo_starts(&[kb], &tethered, None, true).unwrap_err();
+    assert!(
+        err.contains("anchor_dockings") && err.contains("Free"),
+        "{err}"
+    );
+}

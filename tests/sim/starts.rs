@@ -143,3 +143,62 @@ fn an_episode_that_ends_says_whether_it_started_from_a_demo_state() {
         }
     }
 }
+
+#[test]
+fn an_episode_from_a_demo_state_is_cut_after_its_steps_and_the_cut_survives_a_snapshot() {
+    use agvuav::sim::starts::DemoStarts;
+    let (_, episodes) = keyboard_episodes(1600);
+    let starts = Arc::new(DemoStarts::new(episodes).unwrap());
+    let s = Arc::new(scene("small.ron"));
+    let build = || {
+        let mut v = VecEnv::new(s.clone(), 4, 7);
+        v.set_demo_starts(Some(starts.clone()), 1.0);
+        v.set_demo_episode_steps(Some(60));
+        v
+    };
+    let mut vec_env = build();
+    vec_env.reset();
+    // Held still, no episode of the small room ends by itself within 60 steps of its start.
+    let still = vec![[0.0; 5]; 4];
+    let started: Vec<u32> = (0..4).map(|i| vec_env.env(i).episode().step).collect();
+    let mut cuts = vec![None; 4];
+    for k in 1..=25u32 {
+        let stepped = vec_env.step_repeated(&still, 5).to_vec();
+        for (i, (t, _)) in stepped.iter().enumerate() {
+            if t.truncated && cuts[i].is_none() {
+                assert!(!t.terminated && t.episode.truncated);
+                assert!(vec_env.final_observation(i).is_some() && vec_env.ended_from_demo(i));
+                cuts[i] = Some((k * 5, t.episode.step));
+            }
+        }
+    }
+    for i in 0..4 {
+        // Cut at the first decision that reaches 60 steps past the start, not before.
+        let (after, step) = cuts[i].unwrap_or_else(|| panic!("env {i} was never cut"));
+        assert_eq!(after, 60, "env {i}");
+        assert_eq!(step, started[i] + 60, "env {i}");
+    }
+    // Mid-way through the next demo starts, a snapshot restores the same cuts.
+    for _ in 0..5 {
+        vec_env.step_repeated(&still, 5);
+    }
+    let snapshot = vec_env.snapshot();
+    assert_eq!(snapshot.demo_prefixes.len(), 4);
+    let mut restored = VecEnv::restore(s.clone(), 7, &snapshot).unwrap();
+    restored.set_demo_starts(Some(starts.clone()), 1.0);
+    restored.set_demo_episode_steps(Some(60));
+    for _ in 0..30 {
+        let a: Vec<(bool, f32)> = vec_env
+            .step_repeated(&still, 5)
+            .iter()
+            .map(|t| (t.0.truncated, t.0.reward))
+            .collect();
+        let b: Vec<(bool, f32)> = restored
+            .step_repeated(&still, 5)
+            .iter()
+            .map(|t| (t.0.truncated, t.0.reward))
+            .collect();
+        assert_eq!(a, b);
+        assert_eq!(restored.observations(), vec_env.observations());
+    }
+}
