@@ -174,6 +174,11 @@ pub struct TrainConfig {
     /// reward). Not written when off, so configs without it read and print as before.
     #[serde(skip_serializing_if = "ShapingConfig::is_off")]
     pub shaping: ShapingConfig,
+    /// The weight of the scene's collision reward in what the learner is paid: 1 (the
+    /// default, not written) pays it as the scene sets it; 3 charges each contact three
+    /// times. Not the paper's reward; the curves and `eval` report the scene's.
+    #[serde(skip_serializing_if = "is_one")]
+    pub collision_weight: f32,
     /// A share of episodes starts from states of the demos ([`crate::sim::starts`]),
     /// fading over `fade_steps`; off by default and in `configs/paper/`. Not written when
     /// off.
@@ -183,6 +188,10 @@ pub struct TrainConfig {
     /// driver's `--cpus-per-run`. A local run ignores it. Not written when unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpus: Option<usize>,
+}
+
+fn is_one(v: &f32) -> bool {
+    *v == 1.0
 }
 
 impl Default for TrainConfig {
@@ -227,6 +236,7 @@ impl TrainConfig {
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),
+            collision_weight: 1.0,
             demo_starts: DemoStartsConfig::default(),
             cpus: None,
             cma: CmaConfig::default(),
@@ -379,6 +389,7 @@ impl TrainConfig {
             ("bc.auxiliary_strength", self.bc.auxiliary_strength),
             ("ppo.entropy", self.ppo.entropy),
             ("shaping.per_m", self.shaping.per_m),
+            ("collision_weight", self.collision_weight),
         ];
         if !(0.0..=1.0).contains(&self.demo_starts.share) {
             return Err(format!(

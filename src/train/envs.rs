@@ -44,6 +44,11 @@ pub struct WarehouseEnvs {
     start_schedule: Option<DemoStartsConfig>,
     /// Env steps taken over all instances (the trainer's count; the share's clock).
     env_steps: u64,
+    /// Paid per contact on top of the scene's collision reward (`collision_weight` − 1
+    /// times it; 0: the scene's reward as it is).
+    pub collision_extra: f32,
+    /// Per agent, the contacts of its episode under way so far.
+    collisions_seen: Vec<u32>,
 }
 
 impl WarehouseEnvs {
@@ -66,7 +71,10 @@ impl WarehouseEnvs {
 
     /// `vec_env` as the trainer's envs, with no options set.
     fn around(vec_env: VecEnv, scene: &Scene, decision_period: u32) -> Self {
+        let collisions_seen = Self::collisions_under_way(&vec_env);
         WarehouseEnvs {
+            collision_extra: 0.0,
+            collisions_seen,
             vec_env,
             targets: scene.targets.len(),
             path: Vec::new(),
@@ -81,6 +89,31 @@ impl WarehouseEnvs {
 
     pub fn layout(&self) -> &ObsLayout {
         self.vec_env.layout()
+    }
+
+    /// Per agent, the contacts its episode under way has counted.
+    fn collisions_under_way(vec_env: &VecEnv) -> Vec<u32> {
+        let c = vec_env.coalitions();
+        (0..vec_env.agents())
+            .map(|a| vec_env.env(a / c).episodes()[a % c].collisions)
+            .collect()
+    }
+
+    /// Each agent's extra collision charge for the decision just stepped
+    /// (`collision_weight`), and the contacts of the episodes now under way noted.
+    fn collision_charges(&mut self, transitions: &[(Transition, u32)]) -> Option<Vec<f32>> {
+        if self.collision_extra == 0.0 {
+            return None;
+        }
+        let charges = transitions
+            .iter()
+            .zip(&self.collisions_seen)
+            .map(|((t, _), &seen)| {
+                self.collision_extra * t.episode.collisions.saturating_sub(seen) as f32
+            })
+            .collect();
+        self.collisions_seen = Self::collisions_under_way(&self.vec_env);
+        Some(charges)
     }
 
     /// From now on, new episodes start from `starts` by `schedule`, whose clock stands at
@@ -265,6 +298,7 @@ impl Envs for WarehouseEnvs {
             }
         }
         let shaped = self.shaped_rewards(obs_before, &transitions);
+        let charged = self.collision_charges(&transitions);
         transitions
             .iter()
             .enumerate()
@@ -272,7 +306,9 @@ impl Envs for WarehouseEnvs {
                 let done = t.terminated || t.truncated;
                 EnvOutcome {
                     steps: *steps,
-                    reward: t.reward + shaped.as_ref().map_or(0.0, |f| f[i]),
+                    reward: t.reward
+                        + shaped.as_ref().map_or(0.0, |f| f[i])
+                        + charged.as_ref().map_or(0.0, |c| c[i]),
                     terminated: t.terminated,
                     truncated: t.truncated,
                     final_obs: self.vec_env.final_observation(i).map(<[f32]>::to_vec),
@@ -290,5 +326,43 @@ impl Envs for WarehouseEnvs {
                 }
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The small room, one env, its AGV driven into the wall ahead for 60 decisions: each
+    /// decision's reward, and the contacts it began.
+    fn into_the_wall(collision_extra: f32) -> Vec<(f32, u32)> {
+        let scene = Arc::new(Scene::load(Path::new("scenes/small.ron")).expect("small scene"));
+        let mut envs = WarehouseEnvs::new(scene, 1, 3, 5);
+        envs.collision_extra = collision_extra;
+        let mut before = 0;
+        (0..60)
+            .map(|_| {
+                let outcome = envs.step(&[1.0, 0.3, 0.0]).remove(0);
+                let now = envs.vec_env.env(0).episodes()[0].collisions;
+                let begun = now - before;
+                before = now;
+                (outcome.reward, begun)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_collision_weight_charges_each_contact_again_in_the_decision_it_begins() {
+        let plain = into_the_wall(0.0);
+        let weighted = into_the_wall(-60.0);
+        let contacts: u32 = plain.iter().map(|(_, n)| n).sum();
+        assert!(contacts > 0, "the AGV never reached the wall");
+        for ((r, n), (w, m)) in plain.iter().zip(&weighted) {
+            assert_eq!(n, m, "the same run");
+            assert!(
+                (w - (r - 60.0 * *n as f32)).abs() < 1e-4,
+                "{w} vs {r} with {n} contacts"
+            );
+        }
     }
 }

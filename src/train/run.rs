@@ -485,6 +485,7 @@ fn set_up_envs(
         )?;
         envs.start_from_demos(Arc::new(starts), config.demo_starts, env_steps);
     }
+    envs.collision_extra = (config.collision_weight - 1.0) * options.scene.rewards.collision;
     if config.shaping.is_on() {
         envs.shaping = Some(PathShaping::new(
             &options.scene,
