@@ -169,6 +169,14 @@ pub struct TrainConfig {
     /// paper floor's unit). Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub coalition_directions: bool,
+    /// With `coalition_directions` and `next_target`: the next target and the path guide
+    /// lead only to a target this coalition's AGV stands nearer to (in a straight line) than
+    /// every other coalition's, and read "none" where no target is; the per-target
+    /// features still show every target. So two coalitions do not both drive for the
+    /// last one, the planner team's split as a coalition can tell it from where it stands.
+    /// Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub claimed_targets: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -233,6 +241,7 @@ impl TrainConfig {
             path_guide_far: false,
             flight_guide: false,
             coalition_directions: false,
+            claimed_targets: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

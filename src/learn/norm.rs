@@ -146,6 +146,10 @@ pub struct TargetFeatures {
     /// whose direction and log distance close the row.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub others: Vec<(usize, usize)>,
+    /// With `claimed_targets`: the next target and the path guide count only the targets
+    /// this AGV stands nearest to of all the coalitions' (the `others`' offsets).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub claimed: bool,
 }
 
 impl TargetFeatures {
@@ -165,6 +169,7 @@ impl TargetFeatures {
         for (on, name) in [
             (config.fine_height, "fine_height"),
             (config.flight_guide, "flight_guide"),
+            (config.claimed_targets, "claimed_targets"),
         ] {
             if on && !config.next_target {
                 return Err(format!("{name} adds to next_target: set both"));
@@ -198,6 +203,12 @@ impl TargetFeatures {
             }
             if config.coalition_directions {
                 features.others = other_coalitions(names)?;
+            }
+            if config.claimed_targets {
+                if !config.coalition_directions {
+                    return Err("claimed_targets compares with the other coalitions' AGVs: set coalition_directions too".into());
+                }
+                features.claimed = true;
             }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
@@ -243,6 +254,7 @@ impl TargetFeatures {
             path: None,
             flight: None,
             others: Vec::new(),
+            claimed: false,
         })
     }
 
@@ -288,6 +300,7 @@ impl TargetFeatures {
         for t in &self.targets {
             let features = Self::direction_and_distance(raw, t);
             if let Some(f) = features
+                && self.is_claimed(raw, t)
                 && nearest.is_none_or(|(best, _)| f[2] < best[2])
             {
                 nearest = Some((f, t));
@@ -315,7 +328,7 @@ impl TargetFeatures {
             let uncollected = self
                 .targets
                 .iter()
-                .filter(|t| raw[t.collected] <= 0.5)
+                .filter(|t| raw[t.collected] <= 0.5 && self.is_claimed(raw, t))
                 .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
             guide.append(raw, uncollected, out);
         }
@@ -334,6 +347,20 @@ impl TargetFeatures {
     /// UAV's 1 m pick-up window as ±0.05 beside offsets up to ±0.8.
     pub fn fine_height(dy: f32) -> f32 {
         dy.signum() * (dy.abs() / 0.01).ln_1p()
+    }
+
+    /// Whether target `t` counts for the next target and the path guide: always, but with
+    /// `claimed`, where no other coalition's AGV stands nearer to it than this one.
+    fn is_claimed(&self, raw: &[f32], t: &TargetEntries) -> bool {
+        if !self.claimed {
+            return true;
+        }
+        let (dx, dz) = (raw[t.dx], raw[t.dz]);
+        let mine = dx * dx + dz * dz;
+        self.others.iter().all(|&(ox, oz)| {
+            let (x, z) = (dx - raw[ox], dz - raw[oz]);
+            x * x + z * z >= mine
+        })
     }
 
     /// A target's direction and log distance; `None` once collected (or unreadable).
@@ -528,6 +555,62 @@ mod tests {
         let one: Vec<String> = names[..3].to_vec();
         let err = TargetFeatures::for_config(&config, &one, None).unwrap_err();
         assert!(err.contains("several coalitions"), "{err}");
+    }
+
+    #[test]
+    fn claimed_targets_lead_only_to_a_target_no_other_agv_stands_nearer_to() {
+        let names: Vec<String> = [
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/dy",
+            "target/red/collected",
+            "target/blue/dx",
+            "target/blue/dz",
+            "target/blue/dy",
+            "target/blue/collected",
+            "coalition/+1/dx",
+            "coalition/+1/dz",
+        ]
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            coalition_directions: true,
+            claimed_targets: true,
+            ..TrainConfig::default()
+        };
+        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert!(features.claimed);
+        // Red 0.1 east of this AGV, blue 0.2 west; the other AGV 0.12 east, 0.02 from red.
+        let raw = [0.1, 0.0, 0.3, 0.0, -0.2, 0.0, 0.0, 0.0, 0.12, 0.0];
+        let next = |raw: &[f32]| {
+            let mut out = Vec::new();
+            features.append(raw, &mut out);
+            // After the two targets' three features each: the next target's four.
+            out[6..10].to_vec()
+        };
+        // Blue is the nearer one left to this AGV, though red is nearer in all.
+        let want = [-1.0, 0.0, (0.2f32 + 1e-3).ln(), 0.0];
+        for (got, want) in next(&raw).iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{:?}", next(&raw));
+        }
+        // Blue collected: red is the other AGV's, so no next target at all.
+        let mut only_red = raw;
+        only_red[7] = 1.0;
+        (only_red[4], only_red[5]) = (0.0, 0.0);
+        assert_eq!(next(&only_red), [0.0; 4]);
+        // The other AGV farther from red than this one: red is this one's again.
+        only_red[8] = 0.25;
+        assert_eq!(next(&only_red)[0], 1.0);
+        // Without the other coalitions' directions there is nothing to compare with.
+        let alone = TrainConfig {
+            coalition_directions: false,
+            ..config
+        };
+        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
+        assert!(err.contains("coalition_directions"), "{err}");
     }
 
     #[test]
