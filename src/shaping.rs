@@ -165,7 +165,7 @@ impl PathShaping {
             }
             let below = agv + Vec2::new(obs[e.dx], obs[e.dz]) * self.floor;
             let to_go = match self.uav.clone() {
-                Some(uav) => self.to_go_with_flights(agent, t, obs, agv, below, &uav),
+                Some(uav) => self.metres_left_with_flights(agent, t, obs, agv, below, &uav),
                 None => {
                     let height = if e.needs_uav {
                         obs[e.dy].abs() * self.height_m
@@ -186,7 +186,7 @@ impl PathShaping {
 
     /// The metres left to target `t` on a `Free` scene (see the module's doc): `below` is
     /// the target's floor point, `agv` the AGV's.
-    fn to_go_with_flights(
+    fn metres_left_with_flights(
         &mut self,
         agent: usize,
         t: usize,

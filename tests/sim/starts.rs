@@ -161,7 +161,7 @@ fn an_episode_from_a_demo_state_is_cut_after_its_steps_and_the_cut_survives_a_sn
     // Held still, no episode of the small room ends by itself within 60 steps of its start.
     let still = vec![[0.0; 5]; 4];
     let started: Vec<u32> = (0..4).map(|i| vec_env.env(i).episode().step).collect();
-    let mut cuts = vec![None; 4];
+    let mut cuts = [None; 4];
     for k in 1..=25u32 {
         let stepped = vec_env.step_repeated(&still, 5).to_vec();
         for (i, (t, _)) in stepped.iter().enumerate() {
