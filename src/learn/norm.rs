@@ -526,18 +526,19 @@ impl RunningNorm {
 mod tests {
     use super::*;
 
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|n| n.to_string()).collect()
+    }
+
     #[test]
     fn coalition_directions_are_the_other_agvs_direction_and_log_distance() {
-        let names: Vec<String> = [
+        let names = names(&[
             "target/red/dx",
             "target/red/dz",
             "target/red/collected",
             "coalition/+1/dx",
             "coalition/+1/dz",
-        ]
-        .iter()
-        .map(|n| n.to_string())
-        .collect();
+        ]);
         let config = TrainConfig {
             target_directions: true,
             coalition_directions: true,
@@ -559,21 +560,12 @@ mod tests {
 
     #[test]
     fn claimed_targets_lead_only_to_a_target_no_other_agv_stands_nearer_to() {
-        let names: Vec<String> = [
-            "target/red/dx",
-            "target/red/dz",
-            "target/red/dy",
-            "target/red/collected",
-            "target/blue/dx",
-            "target/blue/dz",
-            "target/blue/dy",
-            "target/blue/collected",
-            "coalition/+1/dx",
-            "coalition/+1/dz",
-        ]
-        .iter()
-        .map(|n| n.to_string())
-        .collect();
+        // Each target's dx, dz, dy and collected, then the other coalition's offset.
+        let mut names: Vec<String> = ["red", "blue"]
+            .iter()
+            .flat_map(|t| ["dx", "dz", "dy", "collected"].map(|e| format!("target/{t}/{e}")))
+            .collect();
+        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
         let config = TrainConfig {
             target_directions: true,
             next_target: true,
@@ -615,17 +607,14 @@ mod tests {
 
     #[test]
     fn the_flight_guide_sees_the_next_target_and_the_agv_from_the_uav() {
-        let names: Vec<String> = [
+        let names = names(&[
             "uav/dx",
             "uav/dz",
             "target/red/dx",
             "target/red/dz",
             "target/red/dy",
             "target/red/collected",
-        ]
-        .iter()
-        .map(|n| n.to_string())
-        .collect();
+        ]);
         let config = TrainConfig {
             target_directions: true,
             next_target: true,
@@ -674,7 +663,7 @@ mod tests {
 
     #[test]
     fn target_features_are_the_offsets_direction_and_log_distance() {
-        let names: Vec<String> = [
+        let names = names(&[
             "agv/x",
             "target/red/dx",
             "target/red/dz",
@@ -684,10 +673,7 @@ mod tests {
             "target/blue/dz",
             "target/blue/dy",
             "target/blue/collected",
-        ]
-        .iter()
-        .map(|n| n.to_string())
-        .collect();
+        ]);
         let features = TargetFeatures::for_names(&names).unwrap();
         assert_eq!(features.len(), 6);
         // red 3-4-5 away over the floor's size; blue collected.
