@@ -58,7 +58,7 @@ struct TargetEntries {
 }
 
 /// Where the UAV's own entries sit on a `Free` scene, and their scales.
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 struct UavEntries {
     lift: usize,
     dx: usize,
@@ -164,16 +164,18 @@ impl PathShaping {
                 continue;
             }
             let below = agv + Vec2::new(obs[e.dx], obs[e.dz]) * self.floor;
-            let to_go = match self.uav.clone() {
-                Some(uav) => self.metres_left_with_flights(agent, t, obs, agv, below, &uav),
-                None => {
-                    let height = if e.needs_uav {
-                        obs[e.dy].abs() * self.height_m
-                    } else {
-                        0.0
-                    };
-                    self.path_length(agent, t, agv, below) + height
-                }
+            let height = if e.needs_uav {
+                obs[e.dy].abs() * self.height_m
+            } else {
+                0.0
+            };
+            let flights = match self.uav {
+                Some(uav) => self.metres_left_with_flights(agent, t, obs, agv, below, uav),
+                None => None,
+            };
+            let to_go = match flights {
+                Some(metres) => metres,
+                None => self.path_length(agent, t, agv, below) + height,
             };
             nearest = nearest.min(to_go);
         }
@@ -184,8 +186,9 @@ impl PathShaping {
         }
     }
 
-    /// The metres left to target `t` on a `Free` scene (see the module's doc): `below` is
-    /// the target's floor point, `agv` the AGV's.
+    /// The metres left to target `t` on a `Free` scene where a flight counts (see the
+    /// module's doc): `below` is the target's floor point, `agv` the AGV's. `None` for a
+    /// floor target while the UAV is carried, which counts as on a tethered scene.
     fn metres_left_with_flights(
         &mut self,
         agent: usize,
@@ -193,9 +196,10 @@ impl PathShaping {
         obs: &[f32],
         agv: Vec2,
         below: Vec2,
-        uav: &UavEntries,
-    ) -> f32 {
+        uav: UavEntries,
+    ) -> Option<f32> {
         let e = &self.targets[t];
+        let (on_rack, needs_uav) = (e.on_rack, e.needs_uav);
         let lift = obs[uav.lift] * uav.max_lift_m;
         // The target's height above the UAV's centre, and above a docked UAV's.
         let up = obs[e.dy] * self.height_m;
@@ -203,23 +207,19 @@ impl PathShaping {
         let carried = obs[uav.carried] > 0.5;
         let offset = Vec2::new(obs[uav.dx], obs[uav.dz]) * uav.range_m;
         let length = |h: Vec2, v: f32| h.extend(v).length();
-        if !carried {
-            let back = length(offset, lift);
-            return if e.on_rack {
-                length(below - (agv + offset), up) + length(below - agv, up_from_dock)
-            } else {
-                let height = if e.needs_uav { up_from_dock.abs() } else { 0.0 };
-                back + self.path_length(agent, t, agv, below) + height
-            };
-        }
-        if e.on_rack {
-            let path = self.path_length(agent, t, agv, below);
-            let goal = self.ground_goal(agent, t);
-            path + length(below - goal, up) + length(below - goal, up_from_dock)
-        } else {
-            let height = if e.needs_uav { up.abs() } else { 0.0 };
-            self.path_length(agent, t, agv, below) + height
-        }
+        Some(match (carried, on_rack) {
+            (false, true) => length(below - (agv + offset), up) + length(below - agv, up_from_dock),
+            (false, false) => {
+                let height = if needs_uav { up_from_dock.abs() } else { 0.0 };
+                length(offset, lift) + self.path_length(agent, t, agv, below) + height
+            }
+            (true, true) => {
+                let path = self.path_length(agent, t, agv, below);
+                let goal = self.ground_goal(agent, t);
+                path + length(below - goal, up) + length(below - goal, up_from_dock)
+            }
+            (true, false) => return None,
+        })
     }
 
     /// The AGV's path length from `agv` to `below` (target `t`'s floor point), from the

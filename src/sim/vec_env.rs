@@ -138,9 +138,7 @@ impl Slot {
             self.ended = None;
             self.ended_from_demo = self.demo_seed.is_some();
             self.begin_episode(starts);
-            if cut_transitions.is_some() {
-                self.ended = cut_transitions;
-            }
+            self.ended = cut_transitions.or(self.ended.take());
         } else {
             self.ended = None;
             self.final_obs = None;

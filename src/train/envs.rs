@@ -47,8 +47,6 @@ pub struct WarehouseEnvs {
     /// Paid per contact on top of the scene's collision reward (`collision_weight` − 1
     /// times it; 0: the scene's reward as it is).
     pub collision_extra: f32,
-    /// Per agent, the contacts of its episode under way so far.
-    collisions_seen: Vec<u32>,
 }
 
 impl WarehouseEnvs {
@@ -71,10 +69,8 @@ impl WarehouseEnvs {
 
     /// `vec_env` as the trainer's envs, with no options set.
     fn around(vec_env: VecEnv, scene: &Scene, decision_period: u32) -> Self {
-        let collisions_seen = Self::collisions_under_way(&vec_env);
         WarehouseEnvs {
             collision_extra: 0.0,
-            collisions_seen,
             vec_env,
             targets: scene.targets.len(),
             path: Vec::new(),
@@ -91,28 +87,33 @@ impl WarehouseEnvs {
         self.vec_env.layout()
     }
 
-    /// Per agent, the contacts its episode under way has counted.
-    fn collisions_under_way(vec_env: &VecEnv) -> Vec<u32> {
-        let c = vec_env.coalitions();
-        (0..vec_env.agents())
-            .map(|a| vec_env.env(a / c).episodes()[a % c].collisions)
-            .collect()
+    /// Per agent, the contacts its episode under way has counted (taken before a step
+    /// when a collision weight is set).
+    fn collisions_under_way(&self) -> Option<Vec<u32>> {
+        (self.collision_extra != 0.0).then(|| {
+            let c = self.vec_env.coalitions();
+            (0..self.vec_env.agents())
+                .map(|a| self.vec_env.env(a / c).episodes()[a % c].collisions)
+                .collect()
+        })
     }
 
-    /// Each agent's extra collision charge for the decision just stepped
-    /// (`collision_weight`), and the contacts of the episodes now under way noted.
-    fn collision_charges(&mut self, transitions: &[(Transition, u32)]) -> Option<Vec<f32>> {
-        if self.collision_extra == 0.0 {
-            return None;
-        }
+    /// Each agent's extra collision charge for the decision just stepped from `before`
+    /// (the contacts counted before it; the transition holds the episode's totals after,
+    /// of the episode that ended where one did).
+    fn collision_charges(
+        &self,
+        before: Option<Vec<u32>>,
+        transitions: &[(Transition, u32)],
+    ) -> Option<Vec<f32>> {
+        let before = before?;
         let charges = transitions
             .iter()
-            .zip(&self.collisions_seen)
-            .map(|((t, _), &seen)| {
+            .zip(before)
+            .map(|((t, _), seen)| {
                 self.collision_extra * t.episode.collisions.saturating_sub(seen) as f32
             })
             .collect();
-        self.collisions_seen = Self::collisions_under_way(&self.vec_env);
         Some(charges)
     }
 
@@ -264,6 +265,7 @@ impl Envs for WarehouseEnvs {
             .collect();
         // The state before the step: after it, a finished env is already reset.
         let before = self.vec_env.env(0).state();
+        let collisions_before = self.collisions_under_way();
         let obs_before = self
             .shaping
             .is_some()
@@ -298,7 +300,7 @@ impl Envs for WarehouseEnvs {
             }
         }
         let shaped = self.shaped_rewards(obs_before, &transitions);
-        let charged = self.collision_charges(&transitions);
+        let charged = self.collision_charges(collisions_before, &transitions);
         transitions
             .iter()
             .enumerate()

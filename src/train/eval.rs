@@ -293,7 +293,7 @@ fn eval_episode(
         _ => None,
     };
     let free_flight = !scene.uav.mode.is_tethered();
-    let (mut airborne_steps, mut free_steps) = (0u32, 0u32);
+    let mut airborne_steps = 0u32;
     let mut flying = FlightCounts::starting(env.state().uav_carried);
     let mut actions = vec![crate::sim::NO_ACTION; env.coalitions()];
     let mut agv_contacts = AgvContacts::default();
@@ -312,9 +312,7 @@ fn eval_episode(
         airborne_steps += u32::from(t.info.airborne);
         agv_contacts.after_step(&env, scene);
         if free_flight {
-            let carried = env.state().uav_carried;
-            free_steps += u32::from(!carried);
-            flying.after_step(carried, t.info.new_targets);
+            flying.after_step(env.state().uav_carried, t.info.new_targets);
         }
         if t.terminated || t.truncated {
             let flights = planners
@@ -322,7 +320,7 @@ fn eval_episode(
                 .map_or(0, |team| team.iter().map(|e| e.flights).sum::<u64>());
             let mut figures = ended_episode(&mut env, scene, t, index, episode_seed, &at_start);
             figures.airborne_steps = f64::from(airborne_steps);
-            figures.free_steps = f64::from(free_steps);
+            figures.free_steps = f64::from(flying.free_steps);
             figures.flights = flights as f64;
             (figures.releases, figures.dockings, figures.targets_flown_to) = (
                 f64::from(flying.releases),
@@ -408,10 +406,11 @@ fn ended_episode(
     }
 }
 
-/// Coalition 0's UAV over an episode: its flights off the AGV, its dockings, and the
-/// targets it collected while free.
+/// Coalition 0's UAV over an episode: its steps flying free, its flights off the AGV, its
+/// dockings, and the targets it collected while free.
 struct FlightCounts {
     carried: bool,
+    free_steps: u32,
     releases: u32,
     dockings: u32,
     targets_flown_to: u32,
@@ -422,6 +421,7 @@ impl FlightCounts {
     fn starting(carried: bool) -> Self {
         FlightCounts {
             carried,
+            free_steps: 0,
             releases: 0,
             dockings: 0,
             targets_flown_to: 0,
@@ -430,6 +430,7 @@ impl FlightCounts {
 
     /// After a step that left the UAV `carried` (or not) and collected `new_targets`.
     fn after_step(&mut self, carried: bool, new_targets: u32) {
+        self.free_steps += u32::from(!carried);
         self.releases += u32::from(self.carried && !carried);
         self.dockings += u32::from(!self.carried && carried);
         if !carried {
