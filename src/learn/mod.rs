@@ -21,6 +21,7 @@ pub mod ppo_cma;
 pub mod report;
 pub mod shards;
 pub mod store;
+pub mod target_features;
 pub mod toy;
 pub mod trainer;
 pub mod weights;

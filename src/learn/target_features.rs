@@ -1,0 +1,579 @@
+//! What the networks see beyond the observation itself, derived from it row by row
+//! ([`TargetFeatures`]): each target's direction and log distance, the next target, the
+//! path guide, the flight guide and the other coalitions' directions.
+
+use super::config::TrainConfig;
+use super::path_guide::PathGuide;
+use crate::floor_grid::FloorPlan;
+use bevy::math::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// Where one target's entries sit in the observation, for [`TargetFeatures`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetEntries {
+    pub dx: usize,
+    pub dz: usize,
+    pub collected: usize,
+    /// `target/<name>/dy`, where [`TargetFeatures::next_target`] reads it (absent in
+    /// checkpoints from before it).
+    #[serde(default)]
+    pub dy: Option<usize>,
+}
+
+/// Where the free UAV's offset from its AGV sits in the observation, and what turns it
+/// into the targets' floor units, for `flight_guide`: after the other features come the
+/// unit direction and `ln(r + 10⁻³)` of the next target seen from the UAV, then the same
+/// of the UAV's AGV (home). The pick-up and docking windows (0.4 m, 0.25 m) are 0.008 and
+/// 0.005 of the paper floor's 50 m; on the log scale they read −4.8 and −5.3 beside −1 a
+/// few metres off.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FlightEntries {
+    pub uav_dx: usize,
+    pub uav_dz: usize,
+    /// `range_m / size_x_m`, `range_m / size_z_m`; `None` in a trainer built to load a
+    /// checkpoint, which brings its own.
+    pub scale: Option<[f32; 2]>,
+}
+
+impl FlightEntries {
+    /// Features it adds.
+    pub const LEN: usize = 6;
+
+    /// The UAV's `uav/dx`, `uav/dz` among `names`, scaled by `floor`'s range and size
+    /// (`None`: a trainer built to load a checkpoint).
+    pub fn for_names(names: &[String], floor: Option<&FloorPlan>) -> Result<Self, String> {
+        let find = |name: &str| {
+            names.iter().position(|n| n == name).ok_or_else(|| {
+                format!("flight_guide needs a scene whose UAV flies (uav.mode: Free): the observation has no entry {name:?}")
+            })
+        };
+        let scale = match floor {
+            Some(plan) => {
+                let range = plan.uav_range_m.ok_or(
+                    "flight_guide needs a scene whose UAV flies (uav.mode: Free); this one's is tethered",
+                )?;
+                Some([range / plan.size_x_m, range / plan.size_z_m])
+            }
+            None => None,
+        };
+        Ok(FlightEntries {
+            uav_dx: find("uav/dx")?,
+            uav_dz: find("uav/dz")?,
+            scale,
+        })
+    }
+
+    /// The next target's features (`next`: its floor offset from the AGV, `None` when
+    /// none is left), then the AGV's, both from the UAV.
+    fn append(&self, raw: &[f32], next: Option<[f32; 2]>, out: &mut Vec<f32>) {
+        let [sx, sz] = self.scale.unwrap_or([0.0, 0.0]);
+        let uav = [raw[self.uav_dx] * sx, raw[self.uav_dz] * sz];
+        let seen = |d: [f32; 2]| direction_and_log_distance(d[0], d[1]);
+        let target = next.map_or([0.0; 3], |t| seen([t[0] - uav[0], t[1] - uav[1]]));
+        out.extend_from_slice(&target);
+        out.extend_from_slice(&seen([-uav[0], -uav[1]]));
+    }
+}
+
+/// The `coalition/+k/dx`, `dz` entries of every other coalition among `names`.
+fn other_coalitions(names: &[String]) -> Result<Vec<(usize, usize)>, String> {
+    let mut others = Vec::new();
+    for (dx, name) in names.iter().enumerate() {
+        if let Some(k) = name
+            .strip_prefix("coalition/")
+            .and_then(|rest| rest.strip_suffix("/dx"))
+        {
+            let dz = format!("coalition/{k}/dz");
+            let dz = names.iter().position(|n| *n == dz).ok_or_else(|| {
+                format!("coalition_directions: the observation has no entry {dz:?}")
+            })?;
+            others.push((dx, dz));
+        }
+    }
+    if others.is_empty() {
+        return Err("coalition_directions needs a scene of several coalitions: the observation has no coalition/+k/dx entry".into());
+    }
+    Ok(others)
+}
+
+/// `[dir_x, dir_z, ln(r + 10⁻³)]` of the offset `(dx, dz)` (zeros but the log at 0).
+fn direction_and_log_distance(dx: f32, dz: f32) -> [f32; 3] {
+    let r = (dx * dx + dz * dz).sqrt();
+    if !r.is_finite() {
+        [0.0; 3]
+    } else if r < 1e-6 {
+        [0.0, 0.0, (r + 1e-3).ln()]
+    } else {
+        [dx / r, dz / r, (r + 1e-3).ln()]
+    }
+}
+
+/// Features derived from the observation's target entries (`target_directions`).
+///
+/// The observation gives a target's offset over the floor's size, so on the 50 m paper
+/// scene the 0.75 m pick-up radius is 0.015 of a unit and a target 5 m away differs from
+/// one under the AGV by 0.1, next to 200 ray entries of order 1: a network fitted to the
+/// planner's labels took "stopped 5 m short of the target" for "cruising with the target
+/// elsewhere" (their nearest demo states, docs/training.md) and stalled there.
+/// Per target these add `dir_x`, `dir_z` (the offset over its length) and `ln(r + 10⁻³)`
+/// of the length `r` in floor units, which resolve every scale from millimetres to the
+/// whole floor. A collected target reads `(0, 0, 0)`: no direction, as far as the floor.
+///
+/// With `next_target` ([`TrainConfig::next_target`]) four more follow: the same three of
+/// the nearest uncollected target and its `dy`, so the networks read "where to go now"
+/// in one place, whichever target that is; with `fine_height` its height offset once
+/// more, on a signed log scale.
+///
+/// With `path_guide` ([`TrainConfig::path_guide`]) three more close the row: which way
+/// the cheapest path to the path-nearest uncollected target leaves, and its cost
+/// ([`PathGuide`]); with `path_guide_far` two more, the direction to a point 6 m along
+/// that path; with `obstacle_guide` three more, where the nearest rack or wall is.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TargetFeatures {
+    pub targets: Vec<TargetEntries>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub next_target: bool,
+    /// With `next_target`, one more: the next target's height offset on a signed log
+    /// scale ([`TargetFeatures::fine_height`]). Absent in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fine_height: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathGuide>,
+    /// With `flight_guide`: the next target and the AGV seen from the free UAV.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight: Option<FlightEntries>,
+    /// With `coalition_directions`: each other coalition's `coalition/+k/dx`, `dz` entries,
+    /// whose direction and log distance close the row.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub others: Vec<(usize, usize)>,
+    /// With `claimed_targets`: the next target and the path guide count only the targets
+    /// this AGV stands nearest to of all the coalitions' (the `others`' offsets).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub claimed: bool,
+}
+
+impl TargetFeatures {
+    /// Features per target.
+    pub const PER_TARGET: usize = 3;
+    /// Features of the nearest uncollected target, with `next_target`.
+    pub const NEXT_TARGET: usize = 4;
+
+    /// The features `config.target_directions`, `next_target` and `path_guide` ask for,
+    /// on entries `names`; the path guide runs over `floor` (`None` in a trainer that
+    /// loads a checkpoint, whose features bring theirs).
+    pub fn for_config(
+        config: &TrainConfig,
+        names: &[String],
+        floor: Option<FloorPlan>,
+    ) -> Result<TargetFeatures, String> {
+        for (on, name) in [
+            (config.fine_height, "fine_height"),
+            (config.flight_guide, "flight_guide"),
+            (config.claimed_targets, "claimed_targets"),
+        ] {
+            if on && !config.next_target {
+                return Err(format!("{name} adds to next_target: set both"));
+            }
+        }
+        for (on, name) in [
+            (config.next_target, "next_target"),
+            (config.path_guide, "path_guide"),
+            (config.coalition_directions, "coalition_directions"),
+        ] {
+            if on && !config.target_directions {
+                return Err(format!("{name} adds to target_directions: set both"));
+            }
+        }
+        for (on, name) in [
+            (config.obstacle_guide, "obstacle_guide"),
+            (config.path_guide_far, "path_guide_far"),
+        ] {
+            if on && !config.path_guide {
+                return Err(format!("{name} adds to path_guide: set both"));
+            }
+        }
+        if config.target_directions {
+            let mut features = TargetFeatures::for_names(names)?;
+            if config.next_target {
+                features.read_heights(names);
+                features.fine_height = config.fine_height;
+            }
+            if config.flight_guide {
+                features.flight = Some(FlightEntries::for_names(names, floor.as_ref())?);
+            }
+            if config.coalition_directions {
+                features.others = other_coalitions(names)?;
+            }
+            if config.claimed_targets {
+                if !config.coalition_directions {
+                    return Err("claimed_targets compares with the other coalitions' AGVs: set coalition_directions too".into());
+                }
+                features.claimed = true;
+            }
+            if config.path_guide {
+                let mut guide = PathGuide::new(floor, names)?;
+                guide.obstacles = config.obstacle_guide;
+                guide.far = config.path_guide_far;
+                features.path = Some(guide);
+            }
+            Ok(features)
+        } else {
+            Ok(TargetFeatures::default())
+        }
+    }
+
+    /// Finds every `target/<name>/dx` with its `dz` and `collected` among `names`.
+    pub fn for_names(names: &[String]) -> Result<TargetFeatures, String> {
+        let find = |name: String| {
+            names
+                .iter()
+                .position(|n| *n == name)
+                .ok_or_else(|| format!("target_directions: the observation has no entry {name:?}"))
+        };
+        let mut targets = Vec::new();
+        for (dx, name) in names.iter().enumerate() {
+            if let Some(target) = name
+                .strip_prefix("target/")
+                .and_then(|rest| rest.strip_suffix("/dx"))
+            {
+                targets.push(TargetEntries {
+                    dx,
+                    dz: find(format!("target/{target}/dz"))?,
+                    collected: find(format!("target/{target}/collected"))?,
+                    dy: None,
+                });
+            }
+        }
+        if targets.is_empty() {
+            return Err("target_directions: the observation has no target/<name>/dx entry".into());
+        }
+        Ok(TargetFeatures {
+            targets,
+            next_target: false,
+            fine_height: false,
+            path: None,
+            flight: None,
+            others: Vec::new(),
+            claimed: false,
+        })
+    }
+
+    /// Turns on the next-target features, reading each target's `dy` from `names`
+    /// (checkpoints without them keep `dy` unset, so they compare equal as before).
+    pub fn read_heights(&mut self, names: &[String]) {
+        self.next_target = true;
+        for t in &mut self.targets {
+            let prefix = names[t.dx].strip_suffix("/dx").unwrap_or_default();
+            t.dy = names.iter().position(|n| *n == format!("{prefix}/dy"));
+        }
+    }
+
+    /// Entries added after the observation.
+    pub fn len(&self) -> usize {
+        self.targets.len() * Self::PER_TARGET
+            + usize::from(self.next_target) * Self::NEXT_TARGET
+            + usize::from(self.fine_height)
+            + self.path.as_ref().map_or(0, PathGuide::feature_count)
+            + self.flight.as_ref().map_or(0, |_| FlightEntries::LEN)
+            + self.others.len() * Self::PER_TARGET
+    }
+
+    /// Takes the floor plan of `loaded` (a checkpoint's features) where the path guide
+    /// has none, so a trainer built for acting compares equal to what it loads.
+    pub fn adopt_plan(&mut self, loaded: &TargetFeatures) {
+        if let (Some(mine), Some(theirs)) = (self.path.as_mut(), loaded.path.as_ref()) {
+            mine.adopt_plan(theirs);
+        }
+        if let (Some(mine), Some(theirs)) = (self.flight.as_mut(), loaded.flight.as_ref()) {
+            mine.scale = mine.scale.or(theirs.scale);
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.targets.is_empty()
+    }
+
+    /// Appends the features of the raw observation `raw` to `out`.
+    pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
+        let mut nearest: Option<([f32; 3], &TargetEntries)> = None;
+        let features_before = out.len();
+        for t in &self.targets {
+            let features = Self::direction_and_distance(raw, t);
+            if let Some(f) = features
+                && self.is_claimed(raw, t)
+                && nearest.is_none_or(|(best, _)| f[2] < best[2])
+            {
+                nearest = Some((f, t));
+            }
+            out.extend_from_slice(&features.unwrap_or([0.0; 3]));
+        }
+        if self.next_target {
+            match nearest {
+                Some((f, t)) => {
+                    let dy = t.dy.map_or(0.0, |i| raw[i]);
+                    out.extend_from_slice(&[f[0], f[1], f[2], dy]);
+                    if self.fine_height {
+                        out.push(Self::fine_height(dy));
+                    }
+                }
+                None => {
+                    out.extend_from_slice(&[0.0; Self::NEXT_TARGET]);
+                    if self.fine_height {
+                        out.push(0.0);
+                    }
+                }
+            }
+        }
+        if let Some(guide) = &self.path {
+            let uncollected = self
+                .targets
+                .iter()
+                .filter(|t| raw[t.collected] <= 0.5 && self.is_claimed(raw, t))
+                .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
+            guide.append(raw, uncollected, out);
+        }
+        if let Some(flight) = &self.flight {
+            let next = nearest.map(|(_, t)| [raw[t.dx], raw[t.dz]]);
+            flight.append(raw, next, out);
+        }
+        for &(dx, dz) in &self.others {
+            out.extend_from_slice(&direction_and_log_distance(raw[dx], raw[dz]));
+        }
+        debug_assert_eq!(out.len() - features_before, self.len());
+    }
+
+    /// `sign(dy) · ln(1 + |dy| / 0.01)` of a height offset `dy` over the room's height: in
+    /// a 10 m room 0.1 m reads 0.69, 1 m 2.4 and 8 m 4.4, where `dy` itself gives the
+    /// UAV's 1 m pick-up window as ±0.05 beside offsets up to ±0.8.
+    pub fn fine_height(dy: f32) -> f32 {
+        dy.signum() * (dy.abs() / 0.01).ln_1p()
+    }
+
+    /// Whether target `t` counts for the next target and the path guide: always, but with
+    /// `claimed`, where no other coalition's AGV stands nearer to it than this one.
+    fn is_claimed(&self, raw: &[f32], t: &TargetEntries) -> bool {
+        if !self.claimed {
+            return true;
+        }
+        let (dx, dz) = (raw[t.dx], raw[t.dz]);
+        let mine = dx * dx + dz * dz;
+        self.others.iter().all(|&(ox, oz)| {
+            let (x, z) = (dx - raw[ox], dz - raw[oz]);
+            x * x + z * z >= mine
+        })
+    }
+
+    /// A target's direction and log distance; `None` once collected (or unreadable).
+    fn direction_and_distance(raw: &[f32], t: &TargetEntries) -> Option<[f32; 3]> {
+        let (dx, dz) = (raw[t.dx], raw[t.dz]);
+        let readable = (dx * dx + dz * dz).sqrt().is_finite();
+        if raw[t.collected] > 0.5 || !readable {
+            None
+        } else {
+            Some(direction_and_log_distance(dx, dz))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(list: &[&str]) -> Vec<String> {
+        list.iter().map(|n| n.to_string()).collect()
+    }
+
+    #[test]
+    fn coalition_directions_are_the_other_agvs_direction_and_log_distance() {
+        let names = names(&[
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/collected",
+            "coalition/+1/dx",
+            "coalition/+1/dz",
+        ]);
+        let config = TrainConfig {
+            target_directions: true,
+            coalition_directions: true,
+            ..TrainConfig::default()
+        };
+        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert_eq!(features.others, [(3, 4)]);
+        assert_eq!(features.len(), 6);
+        let mut out = Vec::new();
+        features.append(&[0.0, 0.0, 1.0, -0.03, 0.04], &mut out);
+        let want = [0.0, 0.0, 0.0, -0.6, 0.8, (0.05f32 + 1e-3).ln()];
+        for (got, want) in out.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{out:?}");
+        }
+        let one: Vec<String> = names[..3].to_vec();
+        let err = TargetFeatures::for_config(&config, &one, None).unwrap_err();
+        assert!(err.contains("several coalitions"), "{err}");
+    }
+
+    #[test]
+    fn claimed_targets_lead_only_to_a_target_no_other_agv_stands_nearer_to() {
+        // Each target's dx, dz, dy and collected, then the other coalition's offset.
+        let mut names: Vec<String> = ["red", "blue"]
+            .iter()
+            .flat_map(|t| ["dx", "dz", "dy", "collected"].map(|e| format!("target/{t}/{e}")))
+            .collect();
+        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            coalition_directions: true,
+            claimed_targets: true,
+            ..TrainConfig::default()
+        };
+        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert!(features.claimed);
+        // Red 0.1 east of this AGV, blue 0.2 west; the other AGV 0.12 east, 0.02 from red.
+        let raw = [0.1, 0.0, 0.3, 0.0, -0.2, 0.0, 0.0, 0.0, 0.12, 0.0];
+        let next = |raw: &[f32]| {
+            let mut out = Vec::new();
+            features.append(raw, &mut out);
+            // After the two targets' three features each: the next target's four.
+            out[6..10].to_vec()
+        };
+        // Blue is the nearer one left to this AGV, though red is nearer in all.
+        let want = [-1.0, 0.0, (0.2f32 + 1e-3).ln(), 0.0];
+        for (got, want) in next(&raw).iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{:?}", next(&raw));
+        }
+        // Blue collected: red is the other AGV's, so no next target at all.
+        let mut only_red = raw;
+        only_red[7] = 1.0;
+        (only_red[4], only_red[5]) = (0.0, 0.0);
+        assert_eq!(next(&only_red), [0.0; 4]);
+        // The other AGV farther from red than this one: red is this one's again.
+        only_red[8] = 0.25;
+        assert_eq!(next(&only_red)[0], 1.0);
+        // Without the other coalitions' directions there is nothing to compare with.
+        let alone = TrainConfig {
+            coalition_directions: false,
+            ..config
+        };
+        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
+        assert!(err.contains("coalition_directions"), "{err}");
+    }
+
+    #[test]
+    fn the_flight_guide_sees_the_next_target_and_the_agv_from_the_uav() {
+        let names = names(&[
+            "uav/dx",
+            "uav/dz",
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/dy",
+            "target/red/collected",
+        ]);
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            flight_guide: true,
+            ..TrainConfig::default()
+        };
+        let plan = FloorPlan {
+            size_x_m: 50.0,
+            size_z_m: 40.0,
+            agv_half_m: (0.6, 0.6),
+            racks: Vec::new(),
+            uav_range_m: Some(12.0),
+        };
+        let features = TargetFeatures::for_config(&config, &names, Some(plan.clone())).unwrap();
+        assert_eq!(features.len(), 3 + 4 + 6);
+        // The UAV 6 m along +X of its AGV (0.5 of its 12 m range); the target 10 m along
+        // +X and 4 m along −Z of the AGV: from the UAV 4 m along +X, 4 m along −Z.
+        let raw = [0.5, 0.0, 10.0 / 50.0, -4.0 / 40.0, 0.1, 0.0];
+        let mut out = Vec::new();
+        features.append(&raw, &mut out);
+        let r = (0.08f32 * 0.08 + 0.1 * 0.1).sqrt();
+        let target = [0.08 / r, -0.1 / r, (r + 1e-3).ln()];
+        let home = [-1.0, 0.0, (0.12f32 + 1e-3).ln()];
+        for (got, want) in out[7..].iter().zip(target.iter().chain(&home)) {
+            assert!((got - want).abs() < 1e-5, "{:?}", &out[7..]);
+        }
+        // A trainer built to load it takes the scale from the checkpoint.
+        let mut acting = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert_ne!(acting, features);
+        acting.adopt_plan(&features);
+        assert_eq!(acting, features);
+        // Tethered, or without next_target, it is refused with the reason.
+        let tethered = FloorPlan {
+            uav_range_m: None,
+            ..plan
+        };
+        let err = TargetFeatures::for_config(&config, &names, Some(tethered)).unwrap_err();
+        assert!(err.contains("tethered"), "{err}");
+        let alone = TrainConfig {
+            next_target: false,
+            ..config
+        };
+        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
+        assert_eq!(err, "flight_guide adds to next_target: set both");
+    }
+
+    #[test]
+    fn target_features_are_the_offsets_direction_and_log_distance() {
+        let names = names(&[
+            "agv/x",
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/dy",
+            "target/red/collected",
+            "target/blue/dx",
+            "target/blue/dz",
+            "target/blue/dy",
+            "target/blue/collected",
+        ]);
+        let features = TargetFeatures::for_names(&names).unwrap();
+        assert_eq!(features.len(), 6);
+        // red 3-4-5 away over the floor's size; blue collected.
+        let raw = [0.5, 0.03, -0.04, 0.2, 0.0, 0.4, 0.1, 0.3, 1.0];
+        let mut out = Vec::new();
+        features.append(&raw, &mut out);
+        let want = [0.6, -0.8, (0.05f32 + 1e-3).ln(), 0.0, 0.0, 0.0];
+        for (got, want) in out.iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{out:?} against {want:?}");
+        }
+        // Right under a target: no direction, the smallest distance.
+        let mut under = Vec::new();
+        features.append(&[0.5, 0.0, 0.0, 0.2, 0.0, 0.4, 0.1, 0.3, 1.0], &mut under);
+        assert_eq!(&under[..3], &[0.0, 0.0, 1e-3f32.ln()]);
+        // With next_target, the nearest uncollected target follows with its dy: red here.
+        let mut next = features.clone();
+        next.read_heights(&names);
+        let mut with_next = Vec::new();
+        next.append(&raw, &mut with_next);
+        assert_eq!(next.len(), 10);
+        assert_eq!(&with_next[..6], &out[..]);
+        let near =
+            |got: &[f32], want: &[f32]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-6);
+        let want_red = [0.6, -0.8, (0.05f32 + 1e-3).ln(), 0.2];
+        assert!(near(&with_next[6..], &want_red), "{with_next:?}");
+        // Both uncollected: blue is nearer.
+        let near_blue = [0.5, 0.03, -0.04, 0.2, 0.0, 0.01, 0.0, 0.3, 0.0];
+        let mut both = Vec::new();
+        next.append(&near_blue, &mut both);
+        let want_blue = [1.0, 0.0, (0.01f32 + 1e-3).ln(), 0.3];
+        assert!(near(&both[6..], &want_blue), "{both:?}");
+        // All collected: zeros.
+        let mut none = Vec::new();
+        next.append(&[0.5, 0.0, 0.0, 0.2, 1.0, 0.0, 0.0, 0.3, 1.0], &mut none);
+        assert_eq!(&none[6..], &[0.0; 4]);
+        // With fine_height, red's dy 0.2 once more as sign · ln(1 + 20) after its four.
+        let mut fine = next.clone();
+        fine.fine_height = true;
+        let mut with_fine = Vec::new();
+        fine.append(&raw, &mut with_fine);
+        assert_eq!(fine.len(), 11);
+        assert!(near(&with_fine[6..10], &want_red), "{with_fine:?}");
+        assert!((with_fine[10] - 21f32.ln()).abs() < 1e-5, "{with_fine:?}");
+        assert!((TargetFeatures::fine_height(-0.01) + 2f32.ln()).abs() < 1e-6);
+        assert_eq!(TargetFeatures::fine_height(0.0), 0.0);
+        // A layout without targets, or with a target's entry missing, is refused.
+        assert!(TargetFeatures::for_names(&names[..1]).is_err());
+        assert!(TargetFeatures::for_names(&names[..3]).is_err());
+    }
+}
