@@ -69,6 +69,11 @@ pub struct TeamFigures {
     pub targets_by_coalition: Vec<f64>,
     pub collisions_by_coalition: Vec<f64>,
     pub agv_contacts_between_coalitions: f64,
+    /// The contacts that began between an AGV and a wall, all coalitions together (each
+    /// AGV's stretch at a wall once, corners included): the team's collisions less these
+    /// and the AGV–AGV ones (twice) are those with racks, and the UAVs'.
+    #[serde(default)]
+    pub agv_wall_contacts: f64,
 }
 
 /// One evaluation episode that did not collect every target.
@@ -104,6 +109,7 @@ struct EpisodeFigures {
     /// Each coalition's targets and contacts, and the AGV–AGV contacts that began.
     by_coalition: Vec<(f64, f64)>,
     agv_contacts: f64,
+    agv_wall_contacts: f64,
     unfinished: Option<UnfinishedEpisode>,
 }
 
@@ -225,6 +231,7 @@ pub fn evaluate_from(
                 .map(|c| mean_of(&|r| r.by_coalition[c].1))
                 .collect(),
             agv_contacts_between_coalitions: mean_of(&|r| r.agv_contacts),
+            agv_wall_contacts: mean_of(&|r| r.agv_wall_contacts),
         }
     });
     EvalReport {
@@ -328,6 +335,7 @@ fn eval_episode(
                 f64::from(flying.targets_flown_to),
             );
             figures.agv_contacts = f64::from(agv_contacts.begun);
+            figures.agv_wall_contacts = f64::from(agv_contacts.wall_begun);
             return figures;
         }
     }
@@ -402,6 +410,7 @@ fn ended_episode(
         targets_flown_to: 0.0,
         by_coalition,
         agv_contacts: 0.0,
+        agv_wall_contacts: 0.0,
         unfinished,
     }
 }
@@ -441,11 +450,15 @@ impl FlightCounts {
 }
 
 /// The pairs of coalitions whose AGVs touch (their boxes closer than the contact
-/// tolerance), and how many such contacts began in an episode.
+/// tolerance), the coalitions whose AGV touches a wall (its box within the tolerance of the
+/// room's inner face), and how many such contacts began in an episode: the instruments
+/// that tell the team's contacts apart (the rest are racks, and UAVs).
 #[derive(Default)]
 struct AgvContacts {
     touching: Vec<(usize, usize)>,
     begun: u32,
+    at_wall: Vec<usize>,
+    wall_begun: u32,
 }
 
 impl AgvContacts {
@@ -471,5 +484,38 @@ impl AgvContacts {
             .filter(|p| !self.touching.contains(p))
             .count() as u32;
         self.touching = touching;
+        let at_wall: Vec<usize> = (0..n).filter(|&c| touches_wall(scene, at[c])).collect();
+        self.wall_begun += at_wall.iter().filter(|c| !self.at_wall.contains(c)).count() as u32;
+        self.at_wall = at_wall;
+    }
+}
+
+/// Whether an AGV centred at `position` touches one of the room's walls: its box reaches
+/// within the contact tolerance of the inner face.
+fn touches_wall(scene: &Scene, position: bevy::math::Vec3) -> bool {
+    let (half, t) = (scene.agv.half_extents_m, scene.physics.contact_tolerance_m);
+    position.x.abs() + half[0] + t >= scene.room.size_x_m / 2.0
+        || position.z.abs() + half[2] + t >= scene.room.size_z_m / 2.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_agv_touches_a_wall_when_its_box_reaches_the_inner_face() {
+        // The paper's room: 50 m square, the AGV's half width 0.6 m, tolerance 0.01 m, so
+        // its centre touches from 25 − 0.61 = 24.39 m off the middle, on either axis.
+        let scene = Scene::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/warehouse-2x.ron"),
+        )
+        .unwrap();
+        let at = |x: f32, z: f32| touches_wall(&scene, bevy::math::Vec3::new(x, 0.25, z));
+        assert!(!at(0.0, 0.0));
+        assert!(!at(24.3, -24.3));
+        assert!(at(24.4, 0.0));
+        assert!(at(-24.4, 3.0));
+        assert!(at(5.0, 24.4));
+        assert!(at(-10.0, -24.5));
     }
 }
