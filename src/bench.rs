@@ -180,7 +180,7 @@ fn learn_iteration(
     let log_var =
         Mlp::new(obs_dim, hidden, k, &mut Rng::new(2), &device).with_activation(activation);
     let mut policy =
-        CmaPolicy::new(mean, log_var, 1.0, config, &device).starting_at(&[0.0; 3], 1.0);
+        CmaPolicy::new(mean, log_var, 1.0, config, &device).starting_at(&[0.0; 3], &[1.0; 3]);
     let mut rng = Rng::new(3);
     let obs: Vec<f32> = (0..samples * obs_dim)
         .map(|_| rng.range_f32(-1.0, 1.0))

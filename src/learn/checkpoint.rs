@@ -180,7 +180,7 @@ mod tests {
             updates_per_iteration: 5,
             ..CmaConfig::default()
         };
-        CmaPolicy::new(mean, var, 1.0, config, &device).starting_at(&[0.0], 1.0)
+        CmaPolicy::new(mean, var, 1.0, config, &device).starting_at(&[0.0], &[1.0])
     }
 
     fn layout() -> ObsLayout {

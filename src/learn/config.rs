@@ -83,6 +83,12 @@ pub struct TrainConfig {
     pub reward_scale: f32,
     /// The policy's initial standard deviation, per action entry.
     pub initial_std: f32,
+    /// When not empty, the initial standard deviation of each action entry in order (as
+    /// many as the scene's action has), in place of `initial_std`: on a Free scene, say,
+    /// wide noise on the UAV's horizontal entries (which fly it off past the release norm)
+    /// and narrow on the others. Not written when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub initial_std_by_entry: Vec<f32>,
     /// Adam learning rate of the value network.
     pub value_learning_rate: f64,
     /// Value minibatch updates per iteration.
@@ -225,6 +231,7 @@ impl TrainConfig {
             gae_lambda: 0.95,
             reward_scale: 0.01,
             initial_std: 1.0,
+            initial_std_by_entry: Vec::new(),
             value_learning_rate: 1e-3,
             value_updates_per_iteration: 200,
             value_rounds: 4,
@@ -379,6 +386,15 @@ impl TrainConfig {
             if !(v > 0.0 && v <= 1.0) {
                 return Err(format!("{name} must be in (0, 1], not {v}"));
             }
+        }
+        if let Some(v) = self
+            .initial_std_by_entry
+            .iter()
+            .find(|v| !(v.is_finite() && **v > 0.0))
+        {
+            return Err(format!(
+                "initial_std_by_entry holds positive numbers, not {v}"
+            ));
         }
         let positive = [
             ("reward_scale", self.reward_scale),

@@ -181,13 +181,16 @@ impl CmaPolicy {
 
     /// Zero output weights and the biases that make every state start at `mean` and
     /// `std` (ppocma pretrains its networks to the same initial Gaussian).
-    pub fn starting_at(mut self, mean: &[f32], std: f32) -> Self {
+    pub fn starting_at(mut self, mean: &[f32], std: &[f32]) -> Self {
         let (lo, hi) = self.log_var_limits();
         let mean_bias: Vec<f32> = mean
             .iter()
             .map(|m| soft_clip_inverse(*m, -self.bound, self.bound))
             .collect();
-        let var_bias = vec![soft_clip_inverse(2.0 * std.ln(), lo, hi); mean.len()];
+        let var_bias: Vec<f32> = std
+            .iter()
+            .map(|s| soft_clip_inverse(2.0 * s.ln(), lo, hi))
+            .collect();
         self.mean = self.mean.with_output(&mean_bias, &self.device);
         self.log_var = self.log_var.with_output(&var_bias, &self.device);
         self
@@ -577,11 +580,12 @@ mod tests {
 
     #[test]
     fn a_fresh_policy_starts_at_the_asked_mean_and_std_inside_the_bounds() {
-        let p = policy(3.0).starting_at(&[1.0, -0.5], 0.2);
+        let p = policy(3.0).starting_at(&[1.0, -0.5], &[0.2, 0.5]);
         let (mean, var) = p.mean_var(&[0.3, -2.0, 1.0, 0.0], 2);
         for row in 0..2 {
             assert!(close(mean[2 * row], 1.0, 1e-5) && close(mean[2 * row + 1], -0.5, 1e-5));
             assert!(close(var[2 * row].sqrt(), 0.2, 1e-4), "{var:?}");
+            assert!(close(var[2 * row + 1].sqrt(), 0.5, 1e-4), "{var:?}");
         }
         // Far from the data the soft clips still hold: |μ| ≤ bound, σ ≤ 2·bound.
         let wild = policy(1.0);
@@ -629,9 +633,9 @@ mod tests {
         };
         let scale = |rows: &[f32]| rows.iter().map(|v| v / 10.0).collect::<Vec<_>>();
         let identity = |rows: &[f32]| rows.to_vec();
-        let mut p = policy(1.0).starting_at(&[0.0, 0.0], 1.0);
+        let mut p = policy(1.0).starting_at(&[0.0, 0.0], &[1.0, 1.0]);
         p.update(&raw, &scale, &mut Rng::new(1));
-        let mut q = policy(1.0).starting_at(&[0.0, 0.0], 1.0);
+        let mut q = policy(1.0).starting_at(&[0.0, 0.0], &[1.0, 1.0]);
         q.update(&scaled, &identity, &mut Rng::new(1));
         assert_eq!(p.mean_var(&[1.0, 2.0], 1), q.mean_var(&[1.0, 2.0], 1));
         assert_eq!(p.history[0].obs, raw.obs, "the history keeps raw states");

@@ -85,7 +85,7 @@ pub fn run_toy(
             };
             Policy::Cma(Box::new(
                 CmaPolicy::new(mean_net, var_net, TOY_ACTION_BOUND, cma, &device)
-                    .starting_at(&config.initial_mean, config.initial_std),
+                    .starting_at(&config.initial_mean, &[config.initial_std; 2]),
             ))
         }
         ToyMethod::Ppo | ToyMethod::PolicyGradient => {

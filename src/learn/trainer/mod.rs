@@ -59,6 +59,18 @@ pub struct Trainer {
     pub state: TrainerState,
 }
 
+/// The policy's initial standard deviation of each of its `k` action entries:
+/// `initial_std_by_entry` where given (one per entry), else `initial_std` for all.
+fn initial_stds(config: &TrainConfig, k: usize) -> Result<Vec<f32>, String> {
+    match config.initial_std_by_entry.len() {
+        0 => Ok(vec![config.initial_std; k]),
+        n if n == k => Ok(config.initial_std_by_entry.clone()),
+        n => Err(format!(
+            "initial_std_by_entry gives {n} standard deviations; this scene's action has {k} entries"
+        )),
+    }
+}
+
 /// The indices of the entries `hidden` names among `names`: a name, or a pattern where
 /// `*` stands for any run of characters (`"uav/ray/*"`: every UAV ray entry;
 /// `"agv/ray/*/rack"`: the AGV rays' rack tags). A pattern that matches nothing is an
@@ -218,21 +230,22 @@ impl Trainer {
         let mean_net = Mlp::new(d, hidden, k, &mut init, &device)
             .with_activation(act)
             .with_output(&vec![0.0; k], &device);
+        let initial_std = initial_stds(&config, k)?;
         let policy = if model.uses_cma() {
             let var_net = Mlp::new(d, hidden, k, &mut init, &device).with_activation(act);
             Policy::Cma(Box::new(
                 CmaPolicy::new(mean_net, var_net, 1.0, config.cma.clone(), &device)
-                    .starting_at(&vec![0.0; k], config.initial_std),
+                    .starting_at(&vec![0.0; k], &initial_std),
             ))
         } else {
             let std = if model == Model::Bc {
-                config.bc.rollout_std
+                vec![config.bc.rollout_std; k]
             } else {
-                config.initial_std
+                initial_std
             };
             Policy::Ppo(Box::new(PpoPolicy::new(
                 mean_net,
-                &vec![std; k],
+                &std,
                 config.ppo.clone(),
                 &device,
             )))
@@ -478,6 +491,24 @@ mod tests {
             let err = hide(&[typo]).unwrap_err();
             assert!(err.contains(typo), "{err}");
         }
+    }
+
+    #[test]
+    fn the_initial_std_may_be_set_per_action_entry_and_must_match_the_action() {
+        let mut config = TrainConfig::for_model(Model::PpoCma);
+        config.initial_std = 0.3;
+        assert_eq!(super::initial_stds(&config, 3).unwrap(), vec![0.3; 3]);
+        config.initial_std_by_entry = vec![0.2, 0.5];
+        assert_eq!(super::initial_stds(&config, 2).unwrap(), vec![0.2, 0.5]);
+        let err = super::initial_stds(&config, 5).unwrap_err();
+        assert!(err.contains("gives 2") && err.contains("has 5"), "{err}");
+        config.initial_std_by_entry = vec![0.2, 0.0];
+        assert!(
+            config
+                .validate()
+                .unwrap_err()
+                .contains("initial_std_by_entry")
+        );
     }
 
     #[test]
