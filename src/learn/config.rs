@@ -183,6 +183,14 @@ pub struct TrainConfig {
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub claimed_targets: bool,
+    /// With `claimed_targets`: another coalition claims only one target, the one nearest
+    /// to its AGV (where it stands nearer to it than this one), so a coalition is left
+    /// without a target only when every target left is another's next one (the last,
+    /// with two coalitions); and one input more, 1 when it is left without (else 0), so
+    /// "nothing to do here" reads apart from "a target about a metre away". Off by
+    /// default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub claims_one_each: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -249,6 +257,7 @@ impl TrainConfig {
             flight_guide: false,
             coalition_directions: false,
             claimed_targets: false,
+            claims_one_each: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

@@ -150,6 +150,10 @@ pub struct TargetFeatures {
     /// this AGV stands nearest to of all the coalitions' (the `others`' offsets).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub claimed: bool,
+    /// With `claims_one_each`: another coalition claims only its nearest target, and one
+    /// entry more after the next target's, 1 when no target is left to this coalition.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub one_each: bool,
 }
 
 impl TargetFeatures {
@@ -170,6 +174,7 @@ impl TargetFeatures {
             (config.fine_height, "fine_height"),
             (config.flight_guide, "flight_guide"),
             (config.claimed_targets, "claimed_targets"),
+            (config.claims_one_each, "claims_one_each"),
         ] {
             if on && !config.next_target {
                 return Err(format!("{name} adds to next_target: set both"));
@@ -209,6 +214,12 @@ impl TargetFeatures {
                     return Err("claimed_targets compares with the other coalitions' AGVs: set coalition_directions too".into());
                 }
                 features.claimed = true;
+            }
+            if config.claims_one_each {
+                if !config.claimed_targets {
+                    return Err("claims_one_each changes claimed_targets' rule: set both".into());
+                }
+                features.one_each = true;
             }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
@@ -255,6 +266,7 @@ impl TargetFeatures {
             flight: None,
             others: Vec::new(),
             claimed: false,
+            one_each: false,
         })
     }
 
@@ -273,6 +285,7 @@ impl TargetFeatures {
         self.targets.len() * Self::PER_TARGET
             + usize::from(self.next_target) * Self::NEXT_TARGET
             + usize::from(self.fine_height)
+            + usize::from(self.one_each)
             + self.path.as_ref().map_or(0, PathGuide::feature_count)
             + self.flight.as_ref().map_or(0, |_| FlightEntries::LEN)
             + self.others.len() * Self::PER_TARGET
@@ -323,6 +336,9 @@ impl TargetFeatures {
                     }
                 }
             }
+            if self.one_each {
+                out.push(if nearest.is_none() { 1.0 } else { 0.0 });
+            }
         }
         if let Some(guide) = &self.path {
             let uncollected = self
@@ -350,16 +366,27 @@ impl TargetFeatures {
     }
 
     /// Whether target `t` counts for the next target and the path guide: always, but with
-    /// `claimed`, where no other coalition's AGV stands nearer to it than this one.
+    /// `claimed`, where no other coalition's AGV stands nearer to it than this one (with
+    /// `one_each`: no other coalition whose nearest target it is).
     fn is_claimed(&self, raw: &[f32], t: &TargetEntries) -> bool {
         if !self.claimed {
             return true;
         }
         let (dx, dz) = (raw[t.dx], raw[t.dz]);
         let mine = dx * dx + dz * dz;
+        // Squared distance from the other AGV at offset (ox, oz) to the target at (x, z).
+        let from = |ox: f32, oz: f32, x: f32, z: f32| (x - ox).powi(2) + (z - oz).powi(2);
         self.others.iter().all(|&(ox, oz)| {
-            let (x, z) = (dx - raw[ox], dz - raw[oz]);
-            x * x + z * z >= mine
+            let theirs = from(raw[ox], raw[oz], dx, dz);
+            if theirs >= mine {
+                return true;
+            }
+            // Nearer to them than to this AGV: theirs unless (`one_each`) another target
+            // left is nearer still to them.
+            self.one_each
+                && self.targets.iter().any(|u| {
+                    raw[u.collected] <= 0.5 && from(raw[ox], raw[oz], raw[u.dx], raw[u.dz]) < theirs
+                })
         })
     }
 
@@ -456,6 +483,52 @@ mod tests {
         };
         let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
         assert!(err.contains("coalition_directions"), "{err}");
+    }
+
+    #[test]
+    fn with_one_claim_each_another_coalition_claims_only_its_nearest_target() {
+        let mut names: Vec<String> = ["red", "blue"]
+            .iter()
+            .flat_map(|t| ["dx", "dz", "dy", "collected"].map(|e| format!("target/{t}/{e}")))
+            .collect();
+        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            coalition_directions: true,
+            claimed_targets: true,
+            claims_one_each: true,
+            ..TrainConfig::default()
+        };
+        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
+        // Two targets' three features, the next target's four, the flag, the other's three.
+        assert_eq!(features.len(), 6 + 4 + 1 + 3);
+        let next = |raw: &[f32]| {
+            let mut out = Vec::new();
+            features.append(raw, &mut out);
+            out[6..11].to_vec()
+        };
+        // Red 0.12 east, blue 0.3 east; the other AGV 0.2 east: nearer to both (0.08 from
+        // red, 0.1 from blue), red its nearest.
+        let raw = [0.12, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.2, 0.0];
+        // The rule of `claimed_targets` alone leaves this AGV nothing; one claim each
+        // leaves it blue, and the flag reads 0.
+        let want = [1.0, 0.0, (0.3f32 + 1e-3).ln(), 0.0, 0.0];
+        for (got, want) in next(&raw).iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{:?}", next(&raw));
+        }
+        // Red collected: blue is now the other's nearest, so none is left to this one.
+        let mut only_blue = raw;
+        only_blue[3] = 1.0;
+        (only_blue[0], only_blue[1]) = (0.0, 0.0);
+        assert_eq!(next(&only_blue), [0.0, 0.0, 0.0, 0.0, 1.0]);
+        // Without claimed_targets the rule has nothing to change.
+        let alone = TrainConfig {
+            claimed_targets: false,
+            ..config
+        };
+        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
+        assert!(err.contains("claims_one_each"), "{err}");
     }
 
     #[test]
