@@ -191,6 +191,13 @@ pub struct TrainConfig {
     /// default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub claims_one_each: bool,
+    /// With `claimed_targets`: where no target is left to this coalition, the next target
+    /// and the path guide read as if one stood under its AGV (direction 0, distance 0,
+    /// the path's cost 0), so the coalition with nothing to do stops where it is, as it
+    /// learnt to at a target, instead of reading "none" (zeros: a target about a metre
+    /// away in no direction). Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_parks: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -258,6 +265,7 @@ impl TrainConfig {
             coalition_directions: false,
             claimed_targets: false,
             claims_one_each: false,
+            idle_parks: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

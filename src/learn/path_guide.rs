@@ -136,6 +136,19 @@ impl PathGuide {
         }
     }
 
+    /// The features at the end of a path (`idle_parks`: a coalition with no target left
+    /// to it reads as arrived where it stands): no direction, a cost of 0; the obstacle
+    /// features as ever.
+    pub fn append_arrived(&self, raw: &[f32], out: &mut Vec<f32>) {
+        out.extend_from_slice(&[0.0, 0.0, 0.01f32.ln()]);
+        if self.far {
+            out.extend_from_slice(&[0.0, 0.0]);
+        }
+        if self.obstacles {
+            out.extend_from_slice(&self.obstacle_features(raw));
+        }
+    }
+
     /// The path's features, and the far point's direction with `far`.
     fn path_features(&self, raw: &[f32], offsets: impl Iterator<Item = Vec2>, out: &mut Vec<f32>) {
         let Some(plan) = &self.plan else {

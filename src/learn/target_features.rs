@@ -154,6 +154,10 @@ pub struct TargetFeatures {
     /// entry more after the next target's, 1 when no target is left to this coalition.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub one_each: bool,
+    /// With `idle_parks`: where no target is left to this coalition (but some are left),
+    /// the next target and the path guide read as arrived at one under its AGV.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_parks: bool,
 }
 
 impl TargetFeatures {
@@ -175,6 +179,7 @@ impl TargetFeatures {
             (config.flight_guide, "flight_guide"),
             (config.claimed_targets, "claimed_targets"),
             (config.claims_one_each, "claims_one_each"),
+            (config.idle_parks, "idle_parks"),
         ] {
             if on && !config.next_target {
                 return Err(format!("{name} adds to next_target: set both"));
@@ -220,6 +225,12 @@ impl TargetFeatures {
                     return Err("claims_one_each changes claimed_targets' rule: set both".into());
                 }
                 features.one_each = true;
+            }
+            if config.idle_parks {
+                if !config.claimed_targets {
+                    return Err("idle_parks says what a coalition with no target claimed reads: set claimed_targets too".into());
+                }
+                features.idle_parks = true;
             }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
@@ -267,6 +278,7 @@ impl TargetFeatures {
             others: Vec::new(),
             claimed: false,
             one_each: false,
+            idle_parks: false,
         })
     }
 
@@ -309,9 +321,11 @@ impl TargetFeatures {
     /// Appends the features of the raw observation `raw` to `out`.
     pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
         let mut nearest: Option<([f32; 3], &TargetEntries)> = None;
+        let mut any_left = false;
         let features_before = out.len();
         for t in &self.targets {
             let features = Self::direction_and_distance(raw, t);
+            any_left |= features.is_some();
             if let Some(f) = features
                 && self.is_claimed(raw, t)
                 && nearest.is_none_or(|(best, _)| f[2] < best[2])
@@ -320,6 +334,8 @@ impl TargetFeatures {
             }
             out.extend_from_slice(&features.unwrap_or([0.0; 3]));
         }
+        // Nothing left to this coalition though targets are left: read as arrived.
+        let parked = self.idle_parks && nearest.is_none() && any_left;
         if self.next_target {
             match nearest {
                 Some((f, t)) => {
@@ -327,6 +343,13 @@ impl TargetFeatures {
                     out.extend_from_slice(&[f[0], f[1], f[2], dy]);
                     if self.fine_height {
                         out.push(Self::fine_height(dy));
+                    }
+                }
+                None if parked => {
+                    out.extend_from_slice(&direction_and_log_distance(0.0, 0.0));
+                    out.push(0.0);
+                    if self.fine_height {
+                        out.push(0.0);
                     }
                 }
                 None => {
@@ -341,12 +364,16 @@ impl TargetFeatures {
             }
         }
         if let Some(guide) = &self.path {
-            let uncollected = self
-                .targets
-                .iter()
-                .filter(|t| raw[t.collected] <= 0.5 && self.is_claimed(raw, t))
-                .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
-            guide.append(raw, uncollected, out);
+            if parked {
+                guide.append_arrived(raw, out);
+            } else {
+                let uncollected = self
+                    .targets
+                    .iter()
+                    .filter(|t| raw[t.collected] <= 0.5 && self.is_claimed(raw, t))
+                    .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
+                guide.append(raw, uncollected, out);
+            }
         }
         if let Some(flight) = &self.flight {
             let next = nearest.map(|(_, t)| [raw[t.dx], raw[t.dz]]);
@@ -529,6 +556,49 @@ mod tests {
         };
         let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
         assert!(err.contains("claims_one_each"), "{err}");
+    }
+
+    #[test]
+    fn a_coalition_with_no_target_left_to_it_reads_as_arrived_with_idle_parks() {
+        let mut names: Vec<String> = ["dx", "dz", "dy", "collected"]
+            .map(|e| format!("target/red/{e}"))
+            .to_vec();
+        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            coalition_directions: true,
+            claimed_targets: true,
+            idle_parks: true,
+            ..TrainConfig::default()
+        };
+        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
+        assert_eq!(features.len(), 3 + 4 + 3);
+        let next = |raw: &[f32]| {
+            let mut out = Vec::new();
+            features.append(raw, &mut out);
+            out[3..7].to_vec()
+        };
+        // Red 0.3 east, the other AGV 0.25 east: red is the other's. Parked: a target under
+        // this AGV, log distance ln(0 + 10⁻³), no height offset.
+        let raw = [0.3, 0.0, 0.2, 0.0, 0.25, 0.0];
+        assert_eq!(next(&raw), [0.0, 0.0, 1e-3f32.ln(), 0.0]);
+        // The other AGV farther: red is this one's.
+        let mine = [0.3, 0.0, 0.2, 0.0, 0.7, 0.0];
+        assert_eq!(next(&mine)[0], 1.0);
+        // Every target collected: "none", as without idle_parks.
+        let done = [0.0, 0.0, 0.0, 1.0, 0.25, 0.0];
+        assert_eq!(next(&done), [0.0; 4]);
+        let err = TargetFeatures::for_config(
+            &TrainConfig {
+                claimed_targets: false,
+                ..config
+            },
+            &names,
+            None,
+        )
+        .unwrap_err();
+        assert!(err.contains("idle_parks"), "{err}");
     }
 
     #[test]
