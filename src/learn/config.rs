@@ -198,6 +198,12 @@ pub struct TrainConfig {
     /// away in no direction). Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub idle_parks: bool,
+    /// With `claimed_targets` and `path_guide`: where no target is left to this coalition,
+    /// the path guide still leads to the nearest target left (the next target reads
+    /// "none"), so a coalition that drives on then drives along the racks' aisles rather
+    /// than straight at a target. Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_path_guide: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -266,6 +272,7 @@ impl TrainConfig {
             claimed_targets: false,
             claims_one_each: false,
             idle_parks: false,
+            idle_path_guide: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

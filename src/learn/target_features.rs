@@ -158,6 +158,10 @@ pub struct TargetFeatures {
     /// the next target and the path guide read as arrived at one under its AGV.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub idle_parks: bool,
+    /// With `idle_path_guide`: where no target is left to this coalition, the path guide
+    /// leads to the nearest target left all the same.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_path: bool,
 }
 
 impl TargetFeatures {
@@ -180,6 +184,7 @@ impl TargetFeatures {
             (config.claimed_targets, "claimed_targets"),
             (config.claims_one_each, "claims_one_each"),
             (config.idle_parks, "idle_parks"),
+            (config.idle_path_guide, "idle_path_guide"),
         ] {
             if on && !config.next_target {
                 return Err(format!("{name} adds to next_target: set both"));
@@ -232,6 +237,12 @@ impl TargetFeatures {
                 }
                 features.idle_parks = true;
             }
+            if config.idle_path_guide {
+                if !(config.claimed_targets && config.path_guide) {
+                    return Err("idle_path_guide changes what the path guide of claimed_targets leads to: set claimed_targets and path_guide too".into());
+                }
+                features.idle_path = true;
+            }
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
                 guide.obstacles = config.obstacle_guide;
@@ -279,6 +290,7 @@ impl TargetFeatures {
             claimed: false,
             one_each: false,
             idle_parks: false,
+            idle_path: false,
         })
     }
 
@@ -367,10 +379,12 @@ impl TargetFeatures {
             if parked {
                 guide.append_arrived(raw, out);
             } else {
+                // With `idle_path`, a coalition with nothing left to it is led to any.
+                let any = self.idle_path && nearest.is_none();
                 let uncollected = self
                     .targets
                     .iter()
-                    .filter(|t| raw[t.collected] <= 0.5 && self.is_claimed(raw, t))
+                    .filter(|t| raw[t.collected] <= 0.5 && (any || self.is_claimed(raw, t)))
                     .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
                 guide.append(raw, uncollected, out);
             }
@@ -599,6 +613,50 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.contains("idle_parks"), "{err}");
+    }
+
+    #[test]
+    fn with_no_target_left_the_path_guide_reads_none_arrived_or_leads_on_as_asked() {
+        let scene = crate::scene::Scene::load(std::path::Path::new("scenes/small.ron")).unwrap();
+        let mut entries = names(&["agv/x", "agv/z"]);
+        entries.extend(["dx", "dz", "dy", "collected"].map(|e| format!("target/red/{e}")));
+        entries.extend(names(&["coalition/+1/dx", "coalition/+1/dz"]));
+        let base = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            path_guide: true,
+            coalition_directions: true,
+            claimed_targets: true,
+            ..TrainConfig::default()
+        };
+        // The path guide's three, after the target's three and the next target's four.
+        let guide_of = |config: &TrainConfig, raw: &[f32]| {
+            let plan = crate::floor_grid::FloorPlan::of_scene(&scene);
+            let features = TargetFeatures::for_config(config, &entries, Some(plan)).unwrap();
+            let mut out = Vec::new();
+            features.append(raw, &mut out);
+            out[7..10].to_vec()
+        };
+        // The AGV at the middle, red a fifth of the floor east, the other AGV nearer to it.
+        let raw = [0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.15, 0.0];
+        assert_eq!(guide_of(&base, &raw), [0.0; 3]);
+        let parks = TrainConfig {
+            idle_parks: true,
+            ..base.clone()
+        };
+        assert_eq!(guide_of(&parks, &raw), [0.0, 0.0, 0.01f32.ln()]);
+        let leads = TrainConfig {
+            idle_path_guide: true,
+            ..base.clone()
+        };
+        let led = guide_of(&leads, &raw);
+        assert!(led[0] > 0.9 && led[2] > 0.0, "{led:?}");
+        let unguided = TrainConfig {
+            path_guide: false,
+            ..leads
+        };
+        let err = TargetFeatures::for_config(&unguided, &entries, None).unwrap_err();
+        assert!(err.contains("idle_path_guide"), "{err}");
     }
 
     #[test]
