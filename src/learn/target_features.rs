@@ -479,21 +479,31 @@ mod tests {
         assert!(err.contains("several coalitions"), "{err}");
     }
 
-    #[test]
-    fn claimed_targets_lead_only_to_a_target_no_other_agv_stands_nearer_to() {
-        // Each target's dx, dz, dy and collected, then the other coalition's offset.
-        let mut names: Vec<String> = ["red", "blue"]
+    /// Each target's `dx`, `dz`, `dy` and `collected`, then the other coalition's offset.
+    fn claim_entries(targets: &[&str]) -> Vec<String> {
+        let mut entries: Vec<String> = targets
             .iter()
             .flat_map(|t| ["dx", "dz", "dy", "collected"].map(|e| format!("target/{t}/{e}")))
             .collect();
-        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
-        let config = TrainConfig {
+        entries.extend(names(&["coalition/+1/dx", "coalition/+1/dz"]));
+        entries
+    }
+
+    /// The features `claimed_targets` needs, and it.
+    fn claims() -> TrainConfig {
+        TrainConfig {
             target_directions: true,
             next_target: true,
             coalition_directions: true,
             claimed_targets: true,
             ..TrainConfig::default()
-        };
+        }
+    }
+
+    #[test]
+    fn claimed_targets_lead_only_to_a_target_no_other_agv_stands_nearer_to() {
+        let names = claim_entries(&["red", "blue"]);
+        let config = claims();
         let features = TargetFeatures::for_config(&config, &names, None).unwrap();
         assert!(features.claimed);
         // Red 0.1 east of this AGV, blue 0.2 west; the other AGV 0.12 east, 0.02 from red.
@@ -528,18 +538,10 @@ mod tests {
 
     #[test]
     fn with_one_claim_each_another_coalition_claims_only_its_nearest_target() {
-        let mut names: Vec<String> = ["red", "blue"]
-            .iter()
-            .flat_map(|t| ["dx", "dz", "dy", "collected"].map(|e| format!("target/{t}/{e}")))
-            .collect();
-        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
+        let names = claim_entries(&["red", "blue"]);
         let config = TrainConfig {
-            target_directions: true,
-            next_target: true,
-            coalition_directions: true,
-            claimed_targets: true,
             claims_one_each: true,
-            ..TrainConfig::default()
+            ..claims()
         };
         let features = TargetFeatures::for_config(&config, &names, None).unwrap();
         // Two targets' three features, the next target's four, the flag, the other's three.
@@ -574,17 +576,10 @@ mod tests {
 
     #[test]
     fn a_coalition_with_no_target_left_to_it_reads_as_arrived_with_idle_parks() {
-        let mut names: Vec<String> = ["dx", "dz", "dy", "collected"]
-            .map(|e| format!("target/red/{e}"))
-            .to_vec();
-        names.extend(["coalition/+1/dx".to_string(), "coalition/+1/dz".to_string()]);
+        let names = claim_entries(&["red"]);
         let config = TrainConfig {
-            target_directions: true,
-            next_target: true,
-            coalition_directions: true,
-            claimed_targets: true,
             idle_parks: true,
-            ..TrainConfig::default()
+            ..claims()
         };
         let features = TargetFeatures::for_config(&config, &names, None).unwrap();
         assert_eq!(features.len(), 3 + 4 + 3);
@@ -619,15 +614,10 @@ mod tests {
     fn with_no_target_left_the_path_guide_reads_none_arrived_or_leads_on_as_asked() {
         let scene = crate::scene::Scene::load(std::path::Path::new("scenes/small.ron")).unwrap();
         let mut entries = names(&["agv/x", "agv/z"]);
-        entries.extend(["dx", "dz", "dy", "collected"].map(|e| format!("target/red/{e}")));
-        entries.extend(names(&["coalition/+1/dx", "coalition/+1/dz"]));
+        entries.extend(claim_entries(&["red"]));
         let base = TrainConfig {
-            target_directions: true,
-            next_target: true,
             path_guide: true,
-            coalition_directions: true,
-            claimed_targets: true,
-            ..TrainConfig::default()
+            ..claims()
         };
         // The path guide's three, after the target's three and the next target's four.
         let guide_of = |config: &TrainConfig, raw: &[f32]| {
