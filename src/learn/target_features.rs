@@ -202,9 +202,21 @@ impl TargetFeatures {
         for (on, name) in [
             (config.obstacle_guide, "obstacle_guide"),
             (config.path_guide_far, "path_guide_far"),
+            (config.idle_path_guide, "idle_path_guide"),
         ] {
             if on && !config.path_guide {
                 return Err(format!("{name} adds to path_guide: set both"));
+            }
+        }
+        for (on, name) in [
+            (config.claims_one_each, "claims_one_each"),
+            (config.idle_parks, "idle_parks"),
+            (config.idle_path_guide, "idle_path_guide"),
+        ] {
+            if on && !config.claimed_targets {
+                return Err(format!(
+                    "{name} changes what claimed_targets reads: set both"
+                ));
             }
         }
         if config.target_directions {
@@ -225,24 +237,9 @@ impl TargetFeatures {
                 }
                 features.claimed = true;
             }
-            if config.claims_one_each {
-                if !config.claimed_targets {
-                    return Err("claims_one_each changes claimed_targets' rule: set both".into());
-                }
-                features.one_each = true;
-            }
-            if config.idle_parks {
-                if !config.claimed_targets {
-                    return Err("idle_parks says what a coalition with no target claimed reads: set claimed_targets too".into());
-                }
-                features.idle_parks = true;
-            }
-            if config.idle_path_guide {
-                if !(config.claimed_targets && config.path_guide) {
-                    return Err("idle_path_guide changes what the path guide of claimed_targets leads to: set claimed_targets and path_guide too".into());
-                }
-                features.idle_path = true;
-            }
+            features.one_each = config.claims_one_each;
+            features.idle_parks = config.idle_parks;
+            features.idle_path = config.idle_path_guide;
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
                 guide.obstacles = config.obstacle_guide;
