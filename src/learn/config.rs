@@ -204,6 +204,12 @@ pub struct TrainConfig {
     /// than straight at a target. Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub idle_path_guide: bool,
+    /// With `idle_path_guide`: that guide leads to the nearest target left that is no
+    /// other coalition's nearest (the one it is collecting), and reads as arrived where
+    /// each one left is, so the idle coalition makes for work the other leaves it instead
+    /// of meeting the other at its target. Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_guide_spares_others: bool,
     /// Potential-based reward shaping on the path distance to the nearest target
     /// ([`crate::shaping`]); off by default and in `configs/paper/` (not the paper's
     /// reward). Not written when off, so configs without it read and print as before.
@@ -273,6 +279,7 @@ impl TrainConfig {
             claims_one_each: false,
             idle_parks: false,
             idle_path_guide: false,
+            idle_guide_spares_others: false,
             normalize_observations: true,
             normalize_min_std: super::norm::DEFAULT_MIN_STD,
             shaping: ShapingConfig::default(),

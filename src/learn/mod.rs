@@ -6,6 +6,7 @@ pub mod adam;
 pub mod batch;
 pub mod bc;
 pub mod checkpoint;
+pub mod claims;
 pub mod config;
 pub mod envs;
 pub mod fused;

@@ -162,6 +162,10 @@ pub struct TargetFeatures {
     /// leads to the nearest target left all the same.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub idle_path: bool,
+    /// With `idle_guide_spares_others`: that guide leads to no target that is another
+    /// coalition's nearest, and reads as arrived where each one left is.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub idle_spares_others: bool,
 }
 
 impl TargetFeatures {
@@ -185,6 +189,7 @@ impl TargetFeatures {
             (config.claims_one_each, "claims_one_each"),
             (config.idle_parks, "idle_parks"),
             (config.idle_path_guide, "idle_path_guide"),
+            (config.idle_guide_spares_others, "idle_guide_spares_others"),
         ] {
             if on && !config.next_target {
                 return Err(format!("{name} adds to next_target: set both"));
@@ -203,6 +208,7 @@ impl TargetFeatures {
             (config.obstacle_guide, "obstacle_guide"),
             (config.path_guide_far, "path_guide_far"),
             (config.idle_path_guide, "idle_path_guide"),
+            (config.idle_guide_spares_others, "idle_guide_spares_others"),
         ] {
             if on && !config.path_guide {
                 return Err(format!("{name} adds to path_guide: set both"));
@@ -212,12 +218,18 @@ impl TargetFeatures {
             (config.claims_one_each, "claims_one_each"),
             (config.idle_parks, "idle_parks"),
             (config.idle_path_guide, "idle_path_guide"),
+            (config.idle_guide_spares_others, "idle_guide_spares_others"),
         ] {
             if on && !config.claimed_targets {
                 return Err(format!(
                     "{name} changes what claimed_targets reads: set both"
                 ));
             }
+        }
+        if config.idle_guide_spares_others && !config.idle_path_guide {
+            return Err(
+                "idle_guide_spares_others changes where idle_path_guide leads: set both".into(),
+            );
         }
         if config.target_directions {
             let mut features = TargetFeatures::for_names(names)?;
@@ -240,6 +252,7 @@ impl TargetFeatures {
             features.one_each = config.claims_one_each;
             features.idle_parks = config.idle_parks;
             features.idle_path = config.idle_path_guide;
+            features.idle_spares_others = config.idle_guide_spares_others;
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
                 guide.obstacles = config.obstacle_guide;
@@ -288,6 +301,7 @@ impl TargetFeatures {
             one_each: false,
             idle_parks: false,
             idle_path: false,
+            idle_spares_others: false,
         })
     }
 
@@ -343,8 +357,9 @@ impl TargetFeatures {
             }
             out.extend_from_slice(&features.unwrap_or([0.0; 3]));
         }
-        // Nothing left to this coalition though targets are left: read as arrived.
-        let parked = self.idle_parks && nearest.is_none() && any_left;
+        // Nothing left to this coalition though targets are left: `idle` (claims.rs).
+        let idle = nearest.is_none();
+        let parked = self.idle_parks && idle && any_left;
         if self.next_target {
             match nearest {
                 Some((f, t)) => {
@@ -373,17 +388,15 @@ impl TargetFeatures {
             }
         }
         if let Some(guide) = &self.path {
-            if parked {
+            if self.guide_arrives(raw, idle, any_left) {
                 guide.append_arrived(raw, out);
             } else {
-                // With `idle_path`, a coalition with nothing left to it is led to any.
-                let any = self.idle_path && nearest.is_none();
-                let uncollected = self
+                let counted = self
                     .targets
                     .iter()
-                    .filter(|t| raw[t.collected] <= 0.5 && (any || self.is_claimed(raw, t)))
+                    .filter(|t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, idle))
                     .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
-                guide.append(raw, uncollected, out);
+                guide.append(raw, counted, out);
             }
         }
         if let Some(flight) = &self.flight {
@@ -401,31 +414,6 @@ impl TargetFeatures {
     /// UAV's 1 m pick-up window as ±0.05 beside offsets up to ±0.8.
     pub fn fine_height(dy: f32) -> f32 {
         dy.signum() * (dy.abs() / 0.01).ln_1p()
-    }
-
-    /// Whether target `t` counts for the next target and the path guide: always, but with
-    /// `claimed`, where no other coalition's AGV stands nearer to it than this one (with
-    /// `one_each`: no other coalition whose nearest target it is).
-    fn is_claimed(&self, raw: &[f32], t: &TargetEntries) -> bool {
-        if !self.claimed {
-            return true;
-        }
-        let (dx, dz) = (raw[t.dx], raw[t.dz]);
-        let mine = dx * dx + dz * dz;
-        // Squared distance from the other AGV at offset (ox, oz) to the target at (x, z).
-        let from = |ox: f32, oz: f32, x: f32, z: f32| (x - ox).powi(2) + (z - oz).powi(2);
-        self.others.iter().all(|&(ox, oz)| {
-            let theirs = from(raw[ox], raw[oz], dx, dz);
-            if theirs >= mine {
-                return true;
-            }
-            // Nearer to them than to this AGV: theirs unless (`one_each`) another target
-            // left is nearer still to them.
-            self.one_each
-                && self.targets.iter().any(|u| {
-                    raw[u.collected] <= 0.5 && from(raw[ox], raw[oz], raw[u.dx], raw[u.dz]) < theirs
-                })
-        })
     }
 
     /// A target's direction and log distance; `None` once collected (or unreadable).
@@ -474,176 +462,6 @@ mod tests {
         let one: Vec<String> = names[..3].to_vec();
         let err = TargetFeatures::for_config(&config, &one, None).unwrap_err();
         assert!(err.contains("several coalitions"), "{err}");
-    }
-
-    /// Each target's `dx`, `dz`, `dy` and `collected`, then the other coalition's offset.
-    fn claim_entries(targets: &[&str]) -> Vec<String> {
-        let mut entries: Vec<String> = targets
-            .iter()
-            .flat_map(|t| ["dx", "dz", "dy", "collected"].map(|e| format!("target/{t}/{e}")))
-            .collect();
-        entries.extend(names(&["coalition/+1/dx", "coalition/+1/dz"]));
-        entries
-    }
-
-    /// The features `claimed_targets` needs, and it.
-    fn claims() -> TrainConfig {
-        TrainConfig {
-            target_directions: true,
-            next_target: true,
-            coalition_directions: true,
-            claimed_targets: true,
-            ..TrainConfig::default()
-        }
-    }
-
-    #[test]
-    fn claimed_targets_lead_only_to_a_target_no_other_agv_stands_nearer_to() {
-        let names = claim_entries(&["red", "blue"]);
-        let config = claims();
-        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
-        assert!(features.claimed);
-        // Red 0.1 east of this AGV, blue 0.2 west; the other AGV 0.12 east, 0.02 from red.
-        let raw = [0.1, 0.0, 0.3, 0.0, -0.2, 0.0, 0.0, 0.0, 0.12, 0.0];
-        let next = |raw: &[f32]| {
-            let mut out = Vec::new();
-            features.append(raw, &mut out);
-            // After the two targets' three features each: the next target's four.
-            out[6..10].to_vec()
-        };
-        // Blue is the nearer one left to this AGV, though red is nearer in all.
-        let want = [-1.0, 0.0, (0.2f32 + 1e-3).ln(), 0.0];
-        for (got, want) in next(&raw).iter().zip(want) {
-            assert!((got - want).abs() < 1e-6, "{:?}", next(&raw));
-        }
-        // Blue collected: red is the other AGV's, so no next target at all.
-        let mut only_red = raw;
-        only_red[7] = 1.0;
-        (only_red[4], only_red[5]) = (0.0, 0.0);
-        assert_eq!(next(&only_red), [0.0; 4]);
-        // The other AGV farther from red than this one: red is this one's again.
-        only_red[8] = 0.25;
-        assert_eq!(next(&only_red)[0], 1.0);
-        // Without the other coalitions' directions there is nothing to compare with.
-        let alone = TrainConfig {
-            coalition_directions: false,
-            ..config
-        };
-        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
-        assert!(err.contains("coalition_directions"), "{err}");
-    }
-
-    #[test]
-    fn with_one_claim_each_another_coalition_claims_only_its_nearest_target() {
-        let names = claim_entries(&["red", "blue"]);
-        let config = TrainConfig {
-            claims_one_each: true,
-            ..claims()
-        };
-        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
-        // Two targets' three features, the next target's four, the flag, the other's three.
-        assert_eq!(features.len(), 6 + 4 + 1 + 3);
-        let next = |raw: &[f32]| {
-            let mut out = Vec::new();
-            features.append(raw, &mut out);
-            out[6..11].to_vec()
-        };
-        // Red 0.12 east, blue 0.3 east; the other AGV 0.2 east: nearer to both (0.08 from
-        // red, 0.1 from blue), red its nearest.
-        let raw = [0.12, 0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.2, 0.0];
-        // The rule of `claimed_targets` alone leaves this AGV nothing; one claim each
-        // leaves it blue, and the flag reads 0.
-        let want = [1.0, 0.0, (0.3f32 + 1e-3).ln(), 0.0, 0.0];
-        for (got, want) in next(&raw).iter().zip(want) {
-            assert!((got - want).abs() < 1e-6, "{:?}", next(&raw));
-        }
-        // Red collected: blue is now the other's nearest, so none is left to this one.
-        let mut only_blue = raw;
-        only_blue[3] = 1.0;
-        (only_blue[0], only_blue[1]) = (0.0, 0.0);
-        assert_eq!(next(&only_blue), [0.0, 0.0, 0.0, 0.0, 1.0]);
-        // Without claimed_targets the rule has nothing to change.
-        let alone = TrainConfig {
-            claimed_targets: false,
-            ..config
-        };
-        let err = TargetFeatures::for_config(&alone, &names, None).unwrap_err();
-        assert!(err.contains("claims_one_each"), "{err}");
-    }
-
-    #[test]
-    fn a_coalition_with_no_target_left_to_it_reads_as_arrived_with_idle_parks() {
-        let names = claim_entries(&["red"]);
-        let config = TrainConfig {
-            idle_parks: true,
-            ..claims()
-        };
-        let features = TargetFeatures::for_config(&config, &names, None).unwrap();
-        assert_eq!(features.len(), 3 + 4 + 3);
-        let next = |raw: &[f32]| {
-            let mut out = Vec::new();
-            features.append(raw, &mut out);
-            out[3..7].to_vec()
-        };
-        // Red 0.3 east, the other AGV 0.25 east: red is the other's. Parked: a target under
-        // this AGV, log distance ln(0 + 10⁻³), no height offset.
-        let raw = [0.3, 0.0, 0.2, 0.0, 0.25, 0.0];
-        assert_eq!(next(&raw), [0.0, 0.0, 1e-3f32.ln(), 0.0]);
-        // The other AGV farther: red is this one's.
-        let mine = [0.3, 0.0, 0.2, 0.0, 0.7, 0.0];
-        assert_eq!(next(&mine)[0], 1.0);
-        // Every target collected: "none", as without idle_parks.
-        let done = [0.0, 0.0, 0.0, 1.0, 0.25, 0.0];
-        assert_eq!(next(&done), [0.0; 4]);
-        let err = TargetFeatures::for_config(
-            &TrainConfig {
-                claimed_targets: false,
-                ..config
-            },
-            &names,
-            None,
-        )
-        .unwrap_err();
-        assert!(err.contains("idle_parks"), "{err}");
-    }
-
-    #[test]
-    fn with_no_target_left_the_path_guide_reads_none_arrived_or_leads_on_as_asked() {
-        let scene = crate::scene::Scene::load(std::path::Path::new("scenes/small.ron")).unwrap();
-        let mut entries = names(&["agv/x", "agv/z"]);
-        entries.extend(claim_entries(&["red"]));
-        let base = TrainConfig {
-            path_guide: true,
-            ..claims()
-        };
-        // The path guide's three, after the target's three and the next target's four.
-        let guide_of = |config: &TrainConfig, raw: &[f32]| {
-            let plan = crate::floor_grid::FloorPlan::of_scene(&scene);
-            let features = TargetFeatures::for_config(config, &entries, Some(plan)).unwrap();
-            let mut out = Vec::new();
-            features.append(raw, &mut out);
-            out[7..10].to_vec()
-        };
-        // The AGV at the middle, red a fifth of the floor east, the other AGV nearer to it.
-        let raw = [0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.15, 0.0];
-        assert_eq!(guide_of(&base, &raw), [0.0; 3]);
-        let parks = TrainConfig {
-            idle_parks: true,
-            ..base.clone()
-        };
-        assert_eq!(guide_of(&parks, &raw), [0.0, 0.0, 0.01f32.ln()]);
-        let leads = TrainConfig {
-            idle_path_guide: true,
-            ..base.clone()
-        };
-        let led = guide_of(&leads, &raw);
-        assert!(led[0] > 0.9 && led[2] > 0.0, "{led:?}");
-        let unguided = TrainConfig {
-            path_guide: false,
-            ..leads
-        };
-        let err = TargetFeatures::for_config(&unguided, &entries, None).unwrap_err();
-        assert!(err.contains("idle_path_guide"), "{err}");
     }
 
     #[test]
