@@ -160,6 +160,10 @@ pub struct View {
     /// Render a few frames, save a PNG here and exit.
     #[arg(long)]
     pub screenshot: Option<PathBuf>,
+    /// Count the frames drawn in this many seconds after a 6 s warm-up, without vsync,
+    /// print the rate and exit (the window's speed, for comparing builds).
+    #[arg(long, value_name = "SECONDS")]
+    pub frame_rate: Option<f32>,
     /// The camera to start with (`C` cycles in the window).
     #[arg(long, value_enum, default_value = "follow")]
     pub camera: Camera,
@@ -176,6 +180,7 @@ impl Default for View {
     fn default() -> Self {
         View {
             screenshot: None,
+            frame_rate: None,
             camera: Camera::Follow,
             rays: false,
             no_hud: false,
@@ -304,6 +309,7 @@ pub(super) fn open_window(args: WindowArgs) -> Result<(), String> {
         scene_path: args.scene,
         seed: args.seed,
         screenshot: args.view.screenshot,
+        frame_rate: args.view.frame_rate,
         camera: match args.view.camera {
             Camera::Follow => CameraChoice::Follow,
             Camera::Orbit => CameraChoice::Orbit,

@@ -5,6 +5,7 @@
 pub mod autopilot;
 pub mod camera;
 pub mod driver;
+mod frame_rate;
 mod hud;
 pub mod input;
 pub mod live;
@@ -35,6 +36,8 @@ pub struct WindowOptions {
     pub seed: u64,
     /// Render a few frames, save a PNG here and exit.
     pub screenshot: Option<PathBuf>,
+    /// Count the frames drawn in this many seconds (without vsync), print the rate, exit.
+    pub frame_rate: Option<f32>,
     /// The camera to start with.
     pub camera: camera::CameraChoice,
     pub mode: ModeOptions,
@@ -94,6 +97,11 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
                 primary_window: Some(Window {
                     title,
                     resolution: WindowResolution::new(1280, 720),
+                    present_mode: if options.frame_rate.is_some() {
+                        bevy::window::PresentMode::AutoNoVsync
+                    } else {
+                        bevy::window::PresentMode::default()
+                    },
                     ..default()
                 }),
                 ..default()
@@ -165,6 +173,9 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
     if let Some(path) = options.screenshot.clone() {
         app.insert_resource(screenshot::ScreenshotRequest::new(path));
     }
+    if let Some(seconds) = options.frame_rate {
+        app.insert_resource(frame_rate::FrameRateRequest::new(seconds));
+    }
     app.insert_resource(rays::ShowRays(options.show_rays));
     app.insert_resource(hud::ShowHud(options.show_hud));
     app.insert_resource(input::PilotMapping {
@@ -182,6 +193,7 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
         live::plugin,
         hud::plugin,
         screenshot::plugin,
+        frame_rate::plugin,
     ));
     let exit = app.run();
     if let Some(out) = recording {
