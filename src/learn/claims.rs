@@ -29,7 +29,7 @@ impl TargetFeatures {
     }
 
     /// Whether no uncollected target stands nearer than `t` to the other AGV whose offset
-    /// sits at entries `other`.
+    /// sits at entries `(ox, oz)`.
     fn is_nearest_to(&self, raw: &[f32], (ox, oz): (usize, usize), t: &TargetEntries) -> bool {
         let (ox, oz) = (raw[ox], raw[oz]);
         let theirs = squared_distance(ox, oz, raw[t.dx], raw[t.dz]);
