@@ -2,8 +2,9 @@
 # The window's frame rate (`play --frame-rate SECONDS`: frames drawn without vsync after a
 # 6 s warm-up) of one or more windowed binaries, alternated ROUNDS times (default 3), under
 # Xvfb with Mesa's software Vulkan unless DISPLAY is set; the median frames/s of each.
-# Under software Vulkan the frame is the rasteriser's work (≈ 98 % of the CPU time), so
-# this compares builds' start-up and frame code only where the difference shows.
+# Under software Vulkan the frame is the rasteriser's work (lavapipe's JIT code and library
+# ≈ 95 % of the CPU time, agvuav's binary 2 %: `perf record`), so there it shows little of
+# what a build's frame code costs.
 #   [ROUNDS=3] [FRAME_SECONDS=10] [SCENE=scenes/warehouse.ron] bench/window-frames.sh BIN [BIN…]
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -48,18 +48,17 @@ impl TargetFeatures {
         !self.idle_spares_others || !self.others.iter().any(|&o| self.is_nearest_to(raw, o, t))
     }
 
-    /// Whether the path guide of a coalition that is `idle` reads as arrived where it
-    /// stands while targets are left (`any_left`): with `idle_parks`, and with
-    /// `idle_spares_others` where each target left is another coalition's nearest.
-    pub(super) fn guide_arrives(&self, raw: &[f32], idle: bool, any_left: bool) -> bool {
-        let spared_all = || {
-            self.idle_spares_others
-                && !self
-                    .targets
-                    .iter()
-                    .any(|t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, true))
-        };
-        idle && any_left && (self.idle_parks || spared_all())
+    /// Whether, with `idle_spares_others`, a coalition that is `idle` while targets are
+    /// left (`any_left`) spares each of them (each is another coalition's nearest), so its
+    /// path guide reads as arrived where it stands.
+    pub(super) fn spares_every_target_left(&self, raw: &[f32], idle: bool, any_left: bool) -> bool {
+        self.idle_spares_others
+            && idle
+            && any_left
+            && !self
+                .targets
+                .iter()
+                .any(|t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, true))
     }
 }
 

@@ -189,7 +189,6 @@ impl TargetFeatures {
             (config.claims_one_each, "claims_one_each"),
             (config.idle_parks, "idle_parks"),
             (config.idle_path_guide, "idle_path_guide"),
-            (config.idle_guide_spares_others, "idle_guide_spares_others"),
         ] {
             if on && !config.next_target {
                 return Err(format!("{name} adds to next_target: set both"));
@@ -208,7 +207,6 @@ impl TargetFeatures {
             (config.obstacle_guide, "obstacle_guide"),
             (config.path_guide_far, "path_guide_far"),
             (config.idle_path_guide, "idle_path_guide"),
-            (config.idle_guide_spares_others, "idle_guide_spares_others"),
         ] {
             if on && !config.path_guide {
                 return Err(format!("{name} adds to path_guide: set both"));
@@ -218,7 +216,6 @@ impl TargetFeatures {
             (config.claims_one_each, "claims_one_each"),
             (config.idle_parks, "idle_parks"),
             (config.idle_path_guide, "idle_path_guide"),
-            (config.idle_guide_spares_others, "idle_guide_spares_others"),
         ] {
             if on && !config.claimed_targets {
                 return Err(format!(
@@ -226,6 +223,7 @@ impl TargetFeatures {
                 ));
             }
         }
+        // idle_path_guide brings the requirements above with it.
         if config.idle_guide_spares_others && !config.idle_path_guide {
             return Err(
                 "idle_guide_spares_others changes where idle_path_guide leads: set both".into(),
@@ -388,7 +386,7 @@ impl TargetFeatures {
             }
         }
         if let Some(guide) = &self.path {
-            if self.guide_arrives(raw, idle, any_left) {
+            if parked || self.spares_every_target_left(raw, idle, any_left) {
                 guide.append_arrived(raw, out);
             } else {
                 let counted = self

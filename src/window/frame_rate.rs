@@ -3,10 +3,8 @@
 //! the window's own speed, to compare builds (`bench/window-frames.sh`). The window then
 //! presents without vsync, so the rate is not capped at the display's.
 
+use super::screenshot::SECONDS_BEFORE_CAPTURE as WARM_UP_SECONDS;
 use bevy::prelude::*;
-
-/// Wall time before counting starts: the screenshot's wait for compiled pipelines.
-const WARM_UP_SECONDS: f32 = 6.0;
 
 pub(super) fn plugin(app: &mut App) {
     app.add_systems(Update, count.run_if(resource_exists::<FrameRateRequest>));

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 const FRAMES_BEFORE_CAPTURE: u32 = 20;
 /// Least wall time before the capture: software Vulkan compiles its pipelines in the
 /// background, and frames drawn before they are ready come out black.
-const SECONDS_BEFORE_CAPTURE: f32 = 6.0;
+pub(super) const SECONDS_BEFORE_CAPTURE: f32 = 6.0;
 /// A capture with fewer lit pixels than this share is taken again a second later (on a
 /// busy machine the pipelines can take longer than the wait above).
 const MIN_LIT_SHARE: f32 = 0.2;
