@@ -143,6 +143,62 @@ pub struct LearnBench {
     pub inference_s: f64,
     /// `samples / (policy_update_s + value_update_s + inference_s)`.
     pub samples_per_s: f64,
+    /// Floating-point operations (10⁹) of the iteration's matrix products: every
+    /// minibatch's forward pass, weight gradients and input gradients (none for the input
+    /// layer), and the inference, held-fixed and old-policy passes, counted exactly.
+    pub matmul_gflop: f64,
+    /// `matmul_gflop` over the iteration's seconds.
+    pub achieved_gflop_per_s: f64,
+    /// What the learner's shards multiply at when that is all they do: one hidden-layer
+    /// product of a minibatch shard (its rows × width · width × width) repeated on every
+    /// shard at once, each single-threaded, as the fits run them.
+    pub shard_product_gflop_per_s: f64,
+    /// The roofline: `samples` over the time the products alone take at
+    /// `shard_product_gflop_per_s`, with nothing else (no packing beyond the product's own,
+    /// no nonlinearity, loss, Adam, gather or hand-off). No learner doing this iteration's
+    /// arithmetic on these cores' gemm runs faster.
+    pub roofline_samples_per_s: f64,
+}
+
+/// Multiply-adds of one row through a network of layer widths `widths` (input first,
+/// output last): forward (one product a layer), and training (forward, the weight
+/// gradient of every layer, the input gradient of every layer but the first).
+fn multiply_adds_per_row(widths: &[usize]) -> (f64, f64) {
+    let layers: Vec<f64> = widths.windows(2).map(|w| (w[0] * w[1]) as f64).collect();
+    let forward: f64 = layers.iter().sum();
+    let input_gradients: f64 = layers.iter().skip(1).sum();
+    (forward, 2.0 * forward + input_gradients)
+}
+
+/// [`LearnBench::shard_product_gflop_per_s`]: `rows × width · width × width` products,
+/// repeated on every shard at once for about a third of a second.
+fn shard_product_gflop_per_s(rows: usize, width: usize) -> f64 {
+    use agvuav_kernels::{Matrix, product};
+    let lhs = vec![0.5f32; rows * width];
+    let rhs = vec![0.25f32; width * width];
+    let flop = 2.0 * (rows * width * width) as f64;
+    let reps = ((0.3 * 90e9 / flop) as usize).max(3);
+    let seconds = crate::learn::shards::on_every_shard(&|_| {
+        let start = Instant::now();
+        for _ in 0..reps {
+            let lhs = Matrix {
+                values: &lhs,
+                rows,
+                cols: width,
+                transposed: false,
+            };
+            let rhs = Matrix {
+                values: &rhs,
+                rows: width,
+                cols: width,
+                transposed: false,
+            };
+            std::hint::black_box(product(lhs, rhs));
+        }
+        start.elapsed().as_secs_f64()
+    });
+    let slowest = seconds.iter().copied().fold(0.0, f64::max);
+    seconds.len() as f64 * reps as f64 * flop / slowest / 1e9
 }
 
 /// Times one PPO-CMA iteration at the paper's sizes (3 × 512 policy and value networks,
@@ -170,6 +226,7 @@ fn learn_iteration(
     use crate::learn::batch::Batch;
     use crate::learn::nets::{Mlp, regress};
     use crate::learn::ppo_cma::{CmaConfig, CmaPolicy};
+    use crate::learn::shards::SHARDS;
     use crate::rng::Rng;
 
     let device = crate::learn::device();
@@ -215,6 +272,31 @@ fn learn_iteration(
         value, &mut optim, &obs, &returns, samples, minibatch, updates, 5e-4, &mut rng,
     );
     let value_update_s = start.elapsed().as_secs_f64();
+    let seconds = policy_update_s + value_update_s + inference_s;
+    let policy_widths: Vec<usize> = [obs_dim]
+        .iter()
+        .chain(hidden)
+        .chain([&k])
+        .copied()
+        .collect();
+    let value_widths: Vec<usize> = [obs_dim]
+        .iter()
+        .chain(hidden)
+        .chain([&1])
+        .copied()
+        .collect();
+    let (policy_forward, policy_train) = multiply_adds_per_row(&policy_widths);
+    let (_, value_train) = multiply_adds_per_row(&value_widths);
+    let trained_rows = (updates * minibatch) as f64;
+    // Inference: the mean and the variance networks on every sample, then the fits' passes.
+    let inferred_rows = (2 * samples + stats.held_fixed_rows) as f64;
+    let matmul_gflop = 2.0
+        * (2.0 * trained_rows * policy_train
+            + trained_rows * value_train
+            + inferred_rows * policy_forward)
+        / 1e9;
+    let widest = hidden.iter().copied().max().unwrap_or(1);
+    let shard_rate = shard_product_gflop_per_s(minibatch.div_ceil(SHARDS), widest);
     LearnBench {
         obs_dim,
         hidden: hidden.to_vec(),
@@ -227,7 +309,11 @@ fn learn_iteration(
         mean_update_s: stats.mean_seconds,
         value_update_s,
         inference_s,
-        samples_per_s: samples as f64 / (policy_update_s + value_update_s + inference_s),
+        samples_per_s: samples as f64 / seconds,
+        matmul_gflop,
+        achieved_gflop_per_s: matmul_gflop / seconds,
+        shard_product_gflop_per_s: shard_rate,
+        roofline_samples_per_s: samples as f64 * shard_rate / matmul_gflop,
     }
 }
 
@@ -308,4 +394,23 @@ pub fn bench_train(
         hours_for: config.total_steps as f64 / steps_per_s / 3600.0,
         total_steps: config.total_steps,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::multiply_adds_per_row;
+
+    /// A row through 2 → 3 → 1: forward 2·3 + 3·1 = 9 multiply-adds; training adds both
+    /// weight gradients (9 again) and the second layer's input gradient (3), none for the
+    /// input layer. And the paper's 220 → 3 × 512 → 3, by hand.
+    #[test]
+    fn multiply_adds_count_forward_weight_and_input_gradients() {
+        assert_eq!(multiply_adds_per_row(&[2, 3, 1]), (9.0, 21.0));
+        let forward = 220.0 * 512.0 + 2.0 * 512.0 * 512.0 + 512.0 * 3.0;
+        let input_gradients = 2.0 * 512.0 * 512.0 + 512.0 * 3.0;
+        assert_eq!(
+            multiply_adds_per_row(&[220, 512, 512, 512, 3]),
+            (forward, 2.0 * forward + input_gradients)
+        );
+    }
 }

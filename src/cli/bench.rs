@@ -214,7 +214,9 @@ impl BenchLearnArgs {
         print_report(json, &b, || {
             format!(
                 "PPO-CMA iteration, {} samples, nets {:?}, minibatch {}, K = {}: {:.0} samples/s \
-                     (policy update {:.2} s, value update {:.2} s, inference {:.2} s)",
+                     (policy update {:.2} s, value update {:.2} s, inference {:.2} s); \
+                     {:.0} GFLOP of products at {:.0} GFLOP/s, the shards' bare product \
+                     {:.0} GFLOP/s, roofline {:.0} samples/s",
                 b.samples,
                 b.hidden,
                 b.minibatch,
@@ -222,7 +224,11 @@ impl BenchLearnArgs {
                 b.samples_per_s,
                 b.policy_update_s,
                 b.value_update_s,
-                b.inference_s
+                b.inference_s,
+                b.matmul_gflop,
+                b.achieved_gflop_per_s,
+                b.shard_product_gflop_per_s,
+                b.roofline_samples_per_s
             )
         });
         Ok(())

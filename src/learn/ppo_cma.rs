@@ -143,6 +143,9 @@ pub struct CmaStats {
     /// Seconds of the variance fit and of the mean fit (the latter with μ_old's inference).
     pub variance_seconds: f64,
     pub mean_seconds: f64,
+    /// Rows the held-fixed and old-policy passes ran the networks on (the distinct rows of
+    /// each fit, and μ_old on every sample): what `bench learn` counts as inference work.
+    pub held_fixed_rows: usize,
 }
 
 /// The PPO-CMA policy (ppocma policy.py with `separateVarAdapt`): the mean and the
@@ -353,6 +356,7 @@ impl CmaPolicy {
             distinct_x.extend(normalize(&self.history[h].obs[i * d..(i + 1) * d]));
         }
         let held_mean = self.mean_only(&distinct_x, distinct.len());
+        stats.held_fixed_rows += distinct.len();
         for step in 0..updates {
             let (mut x, mut a, mut adv, mut mean) =
                 (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -380,6 +384,7 @@ impl CmaPolicy {
         // μ_old: the mean network before this iteration's update, on today's normalisation
         // (the mean network has not moved yet: only the variance was fitted above).
         let old_mean = self.mean_only(&current_x, n);
+        stats.held_fixed_rows += n;
         let picks: Vec<usize> = (0..updates * m)
             .map(|_| (rng.next_u64() % n as u64) as usize)
             .collect();
@@ -391,6 +396,7 @@ impl CmaPolicy {
             .collect();
         // The held-fixed (new) variance on each distinct row, once.
         let held_var = self.var_only(&distinct_x, distinct.len());
+        stats.held_fixed_rows += distinct.len();
         for step in 0..updates {
             let (mut x, mut a, mut adv, mut old, mut var) =
                 (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());

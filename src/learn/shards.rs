@@ -84,6 +84,12 @@ fn run_shards<R: Send>(count: usize, f: &(dyn Fn(usize) -> R + Sync)) -> Vec<R> 
     })
 }
 
+/// `f(s)` for every shard `s` at once, each on its shard's one-thread pool, as a minibatch
+/// step runs them (results in shard order): for measuring what the shards can do.
+pub fn on_every_shard<R: Send>(f: &(dyn Fn(usize) -> R + Sync)) -> Vec<R> {
+    run_shards(SHARDS, f)
+}
+
 /// The fewest rows an inference shard gets: below twice this, [`by_row_shards`] runs on the
 /// calling thread (the rollout's few rows per decision), where the hand-off would cost more
 /// than the split saves.
