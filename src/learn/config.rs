@@ -229,6 +229,28 @@ pub struct TrainConfig {
     /// driver's `--cpus-per-run`. A local run ignores it. Not written when unset.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpus: Option<usize>,
+    /// Keeps the policy that does best on validation layouts ([`KeepBest`]); unset: only
+    /// the last. Training does not depend on it, so a run may be resumed with it changed.
+    /// Not written when unset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub keep_best: Option<KeepBest>,
+}
+
+/// `keep_best`: at each checkpoint from `from_steps` env steps on (and at the run's end),
+/// the checkpoint's policy is evaluated as `eval` does (its mean action, `episodes` fresh
+/// layouts from `seed`, which should be none the run is tested on), each evaluation a line
+/// of `<out>/validation.jsonl`; where its mean return beats every one before, the policy
+/// is exported to `<out>/best/` with its figures in `best/validation.json`. Stable
+/// Baselines3's `EvalCallback` best model, and RLlib's checkpoint kept by a metric.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeepBest {
+    pub episodes: usize,
+    pub seed: u64,
+    /// No evaluation before this many env steps (an early policy's episodes run to the
+    /// scene's step limit); 0: from the first checkpoint.
+    #[serde(default)]
+    pub from_steps: u64,
 }
 
 fn is_one(v: &f32) -> bool {
@@ -286,6 +308,7 @@ impl TrainConfig {
             collision_weight: 1.0,
             demo_starts: DemoStartsConfig::default(),
             cpus: None,
+            keep_best: None,
             cma: CmaConfig::default(),
             ppo: PpoConfig {
                 // PPO's usual 10 epochs of minibatches over the samples.
@@ -355,6 +378,11 @@ impl TrainConfig {
             ("gail.minibatch", self.gail.minibatch, MANY),
             ("bc.minibatch", self.bc.minibatch, MANY),
             ("cpus", self.cpus.unwrap_or(1), 4096),
+            (
+                "keep_best.episodes",
+                self.keep_best.as_ref().map_or(1, |k| k.episodes),
+                1 << 20,
+            ),
         ];
         for (name, v, most) in counts {
             if v == 0 || v > most {

@@ -12,6 +12,7 @@
 mod demos;
 mod envs;
 mod eval;
+pub mod keep_best;
 mod run;
 
 pub use demos::{load_demo_starts, load_expert, load_experts, load_experts_limited};

@@ -3,6 +3,7 @@
 
 use super::demos::{load_demo_starts, load_experts_limited};
 use super::envs::{SharedLiveView, WarehouseEnvs};
+use super::keep_best;
 use crate::guard::FolderLock;
 use crate::learn::checkpoint::{CHECKPOINT_FORMAT_VERSION, CheckpointMeta};
 use crate::learn::config::{Model, TrainConfig};
@@ -277,11 +278,14 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     let trainer = fresh_trainer(options, &layout)?;
     let (mut trainer, mut envs) = resume_or_start(options, trainer, &layout)?;
     set_up_envs(options, &layout, &mut envs, trainer.state.env_steps)?;
+    let iterations = config.iterations();
     if options.resume {
         trim_progress(
             &options.out.join("progress.jsonl"),
             trainer.state.iteration as u64,
         )?;
+        keep_best::trim_log(&options.out, trainer.state.iteration)?;
+        validate_if_due(options, &trainer, iterations)?;
     }
     let mut log = TrainLog::open(&LogRequest {
         scene: &options.scene,
@@ -297,7 +301,6 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         .truncate(!options.resume)
         .open(options.out.join("progress.jsonl"))
         .map_err(|e| format!("cannot write {}/progress.jsonl: {e}", options.out.display()))?;
-    let iterations = config.iterations();
     let start = Instant::now();
     let first_steps = trainer.state.env_steps;
     let mut last_return = f32::NAN;
@@ -332,6 +335,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         if trainer.state.iteration % config.checkpoint_every == 0 {
             save_checkpoint(&options.out, &trainer, &envs)?;
             saved_at = trainer.state.iteration;
+            validate_if_due(options, &trainer, iterations)?;
         }
         if stop.load(Ordering::SeqCst) {
             interrupted = true;
@@ -341,6 +345,7 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
     let checkpoint = options.out.join("checkpoint");
     if saved_at != trainer.state.iteration || !checkpoint.exists() {
         save_checkpoint(&options.out, &trainer, &envs)?;
+        validate_if_due(options, &trainer, iterations)?;
     }
     if options.progress {
         eprintln!();
@@ -358,6 +363,34 @@ pub fn train(options: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, 
         checkpoint: checkpoint.display().to_string(),
         interrupted,
     })
+}
+
+/// With `keep_best`, evaluates the checkpoint just written (the trainer's state) where it is
+/// a validation point no line of `validation.jsonl` has weighed yet ([`keep_best`]).
+fn validate_if_due(
+    options: &TrainOptions,
+    trainer: &Trainer,
+    iterations: usize,
+) -> Result<(), String> {
+    let Some(keep) = &options.config.keep_best else {
+        return Ok(());
+    };
+    let (iteration, env_steps) = (trainer.state.iteration, trainer.state.env_steps);
+    let every = options.config.checkpoint_every;
+    if !keep_best::is_validation_point(keep, iteration, every, iterations, env_steps)
+        || keep_best::is_validated(&options.out, iteration)
+    {
+        return Ok(());
+    }
+    keep_best::validate_checkpoint(
+        &options.out,
+        options.scene.clone(),
+        keep,
+        iteration,
+        env_steps,
+    )
+    .map(|_| ())
+    .map_err(|e| format!("keep_best: {e}"))
 }
 
 /// The trainer a run starts from: fresh networks for the config (cloned from the demos
@@ -444,12 +477,14 @@ fn resume_or_start(
         .map_err(|e| format!("{}: {e}", meta_file.display()))?;
     let saved: TrainConfig = ron::from_str(&meta.config)
         .map_err(|e| format!("{}: its config does not parse: {e}", meta_file.display()))?;
-    // Only the length of the run may change on resume.
+    // Only the length of the run, and which policy it keeps besides the last, may change
+    // on resume: neither changes what it trains.
     let mut same = saved.clone();
     same.total_steps = config.total_steps;
+    same.keep_best = config.keep_best.clone();
     if &same != config {
         return Err(format!(
-            "{}: the checkpoint was trained with another config; resume with the same one (only total_steps may change)",
+            "{}: the checkpoint was trained with another config; resume with the same one (only total_steps and keep_best may change)",
             checkpoint.display()
         ));
     }

@@ -162,3 +162,77 @@ fn a_training_run_killed_at_random_moments_resumes_to_the_same_result() {
     assert_eq!(progress(&whole), progress(&cut));
     eval_once(&cut);
 }
+
+/// `keep_best`: the policy of the best validation evaluation is kept in `best/`, whose
+/// figures `eval` gives again on the same layouts; each evaluation is a line of
+/// `validation.jsonl`; and the run trains as it does without (a run split and resumed
+/// with it equals a plain uninterrupted one, every progress line to the bit).
+#[test]
+fn keep_best_keeps_the_best_validated_policy_and_changes_nothing_trained() {
+    let (plain, kept) = (temp("plain-best"), temp("kept-best"));
+    train_small("ppo-cma-gail", &plain, &["--steps", "6400"]);
+    let base = std::fs::read_to_string("configs/ci/ppo-cma-gail.ron").unwrap();
+    let end = base.rfind(')').unwrap();
+    let config = temp("keep-best.ron");
+    std::fs::write(
+        &config,
+        format!(
+            "{}    keep_best: Some((episodes: 2, seed: 77)),\n)\n",
+            &base[..end]
+        ),
+    )
+    .unwrap();
+    let train = |steps: &str, resume: bool| {
+        let mut args = vec![
+            "train",
+            "--algo",
+            "ppo-cma-gail",
+            "--scene",
+            "scenes/small.ron",
+            "--config",
+            config.to_str().unwrap(),
+            "--no-render",
+            "--out",
+            kept.to_str().unwrap(),
+            "--steps",
+            steps,
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        ok(&args);
+    };
+    train("2560", false);
+    train("6400", true);
+    assert_eq!(progress(&plain), progress(&kept));
+    // Validated at the checkpoints every 2 iterations and at each run's end: 2, 4, 5.
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(kept.join("validation.jsonl"))
+        .unwrap()
+        .lines()
+        .map(json)
+        .collect();
+    let at: Vec<u64> = lines
+        .iter()
+        .map(|v| v["iteration"].as_u64().unwrap())
+        .collect();
+    assert_eq!(at, [2, 4, 5]);
+    let best_return = lines
+        .iter()
+        .map(|v| v["mean_return"].as_f64().unwrap())
+        .fold(f64::MIN, f64::max);
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(kept.join("best/validation.json")).unwrap())
+            .unwrap();
+    assert_eq!(best["mean_return"].as_f64().unwrap(), best_return);
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        kept.join("best").to_str().unwrap(),
+        "--episodes",
+        "2",
+        "--seed",
+        "77",
+        "--json",
+    ]));
+    assert_eq!(report["mean_return"].as_f64().unwrap(), best_return);
+}
