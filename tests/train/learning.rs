@@ -323,9 +323,10 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "{report}"
     );
     // trained/warehouse-2x-ppo-cma-gail: one policy for both coalitions of the two-coalition
-    // scene (configs/warehouse-2x/ppo-cma-gail.ron, seed 0: claimed targets, the idle path
-    // guide that spares the other's target), 1.000 in 1,140 team steps and 0.47 collisions
-    // over 100 unseen episodes; 1.00 on these 3, the work split between the coalitions.
+    // scene (configs/warehouse-2x/ppo-cma-gail.ron, seed 0's best policy: claimed targets,
+    // the idle path guide that spares the other's target), 1.000 in 1,100 team steps and
+    // 0.40 collisions over 100 unseen episodes; 1.00 on these 3, the work split between
+    // the coalitions.
     let report = json(&ok(&[
         "eval",
         "--checkpoint",
