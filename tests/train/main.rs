@@ -98,6 +98,17 @@ fn train_small(model: &str, out: &Path, extra: &[&str]) -> serde_json::Value {
 fn train_small_args<'a>(model: &'a str, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
     // A few bytes per call, kept for the test's life, so the arguments stay `&str`.
     let config: &'a str = Box::leak(format!("configs/ci/{model}.ron").into_boxed_str());
+    train_args(model, config, out, extra)
+}
+
+/// `train --algo MODEL` on the small scene with the config file `config` into `out`,
+/// headless, with a JSON summary, then `extra`: the arguments.
+fn train_args<'a>(
+    model: &'a str,
+    config: &'a str,
+    out: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let mut args = vec![
         "train",
         "--algo",

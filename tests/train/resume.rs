@@ -182,25 +182,13 @@ fn keep_best_keeps_the_best_validated_policy_and_changes_nothing_trained() {
         ),
     )
     .unwrap();
+    let config = config.to_str().unwrap();
     let train = |steps: &str, resume: bool| {
-        let mut args = vec![
-            "train",
-            "--algo",
-            "ppo-cma-gail",
-            "--scene",
-            "scenes/small.ron",
-            "--config",
-            config.to_str().unwrap(),
-            "--no-render",
-            "--out",
-            kept.to_str().unwrap(),
-            "--steps",
-            steps,
-        ];
+        let mut extra = vec!["--steps", steps];
         if resume {
-            args.push("--resume");
+            extra.push("--resume");
         }
-        ok(&args);
+        ok(&train_args("ppo-cma-gail", config, &kept, &extra));
     };
     train("2560", false);
     train("6400", true);
