@@ -7,7 +7,9 @@
 //! layout, sizes, the config), `trainer.ron` (iteration, steps, normalisation, RNG), the
 //! networks and optimizer states (`*.bpk`), PPO-CMA's history and `envs.bin` (each env's
 //! unfinished episode, replayed on resume). It is written to `checkpoint.partial` and then
-//! renamed, so an interrupted write never leaves a half checkpoint behind.
+//! renamed, so an interrupted write never leaves a half checkpoint behind. With
+//! `keep_best` the run folder also holds `validation.jsonl` and `best/`, the policy of the
+//! best validation evaluation ([`keep_best`]).
 
 mod demos;
 mod envs;
