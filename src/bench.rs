@@ -178,21 +178,23 @@ fn shard_product_gflop_per_s(rows: usize, width: usize) -> f64 {
     let rhs = vec![0.25f32; width * width];
     let flop = 2.0 * (rows * width * width) as f64;
     let reps = ((0.3 * 90e9 / flop) as usize).max(3);
+    let (lhs, rhs) = (
+        Matrix {
+            values: &lhs,
+            rows,
+            cols: width,
+            transposed: false,
+        },
+        Matrix {
+            values: &rhs,
+            rows: width,
+            cols: width,
+            transposed: false,
+        },
+    );
     let seconds = crate::learn::shards::on_every_shard(&|_| {
         let start = Instant::now();
         for _ in 0..reps {
-            let lhs = Matrix {
-                values: &lhs,
-                rows,
-                cols: width,
-                transposed: false,
-            };
-            let rhs = Matrix {
-                values: &rhs,
-                rows: width,
-                cols: width,
-                transposed: false,
-            };
             std::hint::black_box(product(lhs, rhs));
         }
         start.elapsed().as_secs_f64()
@@ -273,20 +275,14 @@ fn learn_iteration(
     );
     let value_update_s = start.elapsed().as_secs_f64();
     let seconds = policy_update_s + value_update_s + inference_s;
-    let policy_widths: Vec<usize> = [obs_dim]
-        .iter()
-        .chain(hidden)
-        .chain([&k])
-        .copied()
-        .collect();
-    let value_widths: Vec<usize> = [obs_dim]
-        .iter()
-        .chain(hidden)
-        .chain([&1])
-        .copied()
-        .collect();
-    let (policy_forward, policy_train) = multiply_adds_per_row(&policy_widths);
-    let (_, value_train) = multiply_adds_per_row(&value_widths);
+    let widths = |outputs: usize| -> Vec<usize> {
+        let mut w = vec![obs_dim];
+        w.extend_from_slice(hidden);
+        w.push(outputs);
+        w
+    };
+    let (policy_forward, policy_train) = multiply_adds_per_row(&widths(k));
+    let (_, value_train) = multiply_adds_per_row(&widths(1));
     let trained_rows = (updates * minibatch) as f64;
     // Inference: the mean and the variance networks on every sample, then the fits' passes.
     let inferred_rows = (2 * samples + stats.held_fixed_rows) as f64;

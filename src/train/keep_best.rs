@@ -125,22 +125,7 @@ pub fn is_validated(out: &Path, iteration: usize) -> bool {
 /// Keeps the lines of `<out>/validation.jsonl` up to `iteration`: those after the
 /// checkpoint a run resumes from were logged by the run that was cut, and come again.
 pub fn trim_log(out: &Path, iteration: usize) -> Result<(), String> {
-    let path = out.join(LOG);
-    let Ok(text) = std::fs::read_to_string(&path) else {
-        return Ok(());
-    };
-    let kept: String = text
-        .lines()
-        .filter(|line| {
-            serde_json::from_str::<Validation>(line).is_ok_and(|v| v.iteration <= iteration)
-        })
-        .map(|line| format!("{line}\n"))
-        .collect();
-    if kept.len() != text.len() {
-        std::fs::write(&path, kept)
-            .map_err(|e| format!("cannot rewrite {}: {e}", path.display()))?;
-    }
-    Ok(())
+    super::run::retain_lines(&out.join(LOG), |i| i <= iteration as u64)
 }
 
 /// Every evaluation `<out>/validation.jsonl` holds, in order.

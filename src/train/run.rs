@@ -186,6 +186,12 @@ fn resumable_checkpoint(out: &Path) -> Result<(PathBuf, CheckpointMeta), String>
 /// Keeps the lines of `progress.jsonl` for the iterations before `iteration`: those after
 /// the checkpoint a run resumes from were logged by the run that was cut, and run again.
 fn trim_progress(path: &Path, iteration: u64) -> Result<(), String> {
+    retain_lines(path, |i| i < iteration)
+}
+
+/// Keeps the lines of the JSON-lines file at `path` whose `iteration` passes `keep` (a
+/// missing file is left missing): a run folder's per-iteration logs trimmed on resume.
+pub(super) fn retain_lines(path: &Path, keep: impl Fn(u64) -> bool) -> Result<(), String> {
     let Ok(text) = std::fs::read_to_string(path) else {
         return Ok(());
     };
@@ -195,7 +201,7 @@ fn trim_progress(path: &Path, iteration: u64) -> Result<(), String> {
             serde_json::from_str::<serde_json::Value>(line)
                 .ok()
                 .and_then(|v| v["iteration"].as_u64())
-                .is_some_and(|i| i < iteration)
+                .is_some_and(&keep)
         })
         .map(|line| format!("{line}\n"))
         .collect();
