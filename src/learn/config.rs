@@ -169,6 +169,26 @@ pub struct TrainConfig {
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub flight_guide: bool,
+    /// On a scene whose UAV flies (`Free`): the policy has a sixth action entry, the
+    /// release, and flies its carried UAV off by setting it above 0 instead of by a 0.9
+    /// norm of its two horizontal entries ([`super::uav_commands`]). Off by default;
+    /// not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub release_choice: bool,
+    /// On a scene whose UAV flies (`Free`): where above 0, the policy's lift entry and,
+    /// while the UAV flies free, its horizontal entries command a velocity (units of the
+    /// UAV's top speed) instead of an acceleration, sent to the env as
+    /// `clamp(gain · (wanted − observed), ±1)` ([`super::uav_commands`]); at most the
+    /// scene's deadbeat gain at the decision period. 0 (off) by default; not written
+    /// when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub uav_velocity_gain: f32,
+    /// With `uav_velocity_gain` and `flight_guide`: a free UAV's two horizontal entries
+    /// are its velocity towards the next target and towards its own AGV, along the flight
+    /// guide's directions, instead of along X and Z ([`super::uav_commands`]). Off by
+    /// default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub uav_goal_frame: bool,
     /// With `target_directions`, on a scene of several coalitions: three features more per
     /// other coalition, the unit direction and log distance of its AGV from this one's,
     /// which the observation gives over the floor's size (an AGV's 1.2 m is 0.024 of the
@@ -296,6 +316,9 @@ impl TrainConfig {
             obstacle_guide: false,
             path_guide_far: false,
             flight_guide: false,
+            release_choice: false,
+            uav_velocity_gain: 0.0,
+            uav_goal_frame: false,
             coalition_directions: false,
             claimed_targets: false,
             claims_one_each: false,
@@ -428,6 +451,12 @@ impl TrainConfig {
         if !(0.0..1.0).contains(&self.gamma) {
             return Err(format!("gamma must be in [0, 1), not {}", self.gamma));
         }
+        if !(self.uav_velocity_gain.is_finite() && self.uav_velocity_gain >= 0.0) {
+            return Err(format!(
+                "uav_velocity_gain must be 0 (off) or above, not {}",
+                self.uav_velocity_gain
+            ));
+        }
         if !(0.0..=1.0).contains(&self.gae_lambda) {
             return Err(format!(
                 "gae_lambda must be in [0, 1], not {}",
@@ -516,6 +545,11 @@ impl TrainConfig {
 
 fn is_true(v: &bool) -> bool {
     *v
+}
+
+/// Whether a float option is at its "off" value, so serde leaves it out.
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 #[cfg(test)]

@@ -25,6 +25,7 @@ pub mod store;
 pub mod target_features;
 pub mod toy;
 pub mod trainer;
+pub mod uav_commands;
 pub mod weights;
 
 use burn::prelude::Device;

@@ -339,6 +339,17 @@ impl TargetFeatures {
         self.targets.is_empty()
     }
 
+    /// With the flight guide: the unit directions, over the floor, of the next target
+    /// and of the UAV's own AGV, both seen from the UAV, as its features read them (zeros
+    /// where none is left, or the UAV is over its AGV); `None` without the flight guide.
+    pub fn flight_directions(&self, raw: &[f32]) -> Option<[[f32; 2]; 2]> {
+        self.flight.as_ref()?;
+        let mut out = Vec::with_capacity(self.len());
+        self.append(raw, &mut out);
+        let at = out.len() - self.others.len() * Self::PER_TARGET - FlightEntries::LEN;
+        Some([[out[at], out[at + 1]], [out[at + 3], out[at + 4]]])
+    }
+
     /// Appends the features of the raw observation `raw` to `out`.
     pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
         let mut nearest: Option<([f32; 3], &TargetEntries)> = None;
@@ -498,6 +509,9 @@ mod tests {
         for (got, want) in out[7..].iter().zip(target.iter().chain(&home)) {
             assert!((got - want).abs() < 1e-5, "{:?}", &out[7..]);
         }
+        let [to_target, to_home] = features.flight_directions(&raw).unwrap();
+        assert_eq!(to_target, [out[7], out[8]]);
+        assert_eq!(to_home, [-1.0, 0.0]);
         // A trainer built to load it takes the scale from the checkpoint.
         let mut acting = TargetFeatures::for_config(&config, &names, None).unwrap();
         assert_ne!(acting, features);

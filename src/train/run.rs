@@ -410,6 +410,16 @@ fn fresh_trainer(options: &TrainOptions, layout: &ObsLayout) -> Result<Trainer, 
             options.model.name()
         ));
     }
+    let deadbeat =
+        crate::learn::uav_commands::deadbeat_gain(&options.scene, config.decision_period);
+    if config.uav_velocity_gain > deadbeat * (1.0 + 1e-4) {
+        return Err(format!(
+            "uav_velocity_gain {} is above this scene's deadbeat gain {deadbeat:.4} at decision \
+             period {} (the UAV's top speed over its acceleration times the decision's \
+             seconds): the held command would overshoot the velocity it asks for",
+            config.uav_velocity_gain, config.decision_period
+        ));
+    }
     let expert = load_experts_limited(&options.demos, layout, options.demo_steps)?;
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;

@@ -33,7 +33,9 @@ struct Rollout {
     raw_obs: Vec<f32>,
     /// The sampled (unclipped) actions.
     sampled: Vec<f32>,
-    /// The actions the envs executed (clipped to the bounds).
+    /// The sampled actions clipped to the bounds, in the policy's entries (what the envs
+    /// executed, unless `release_choice` or `uav_velocity_gain`
+    /// maps them).
     executed: Vec<f32>,
     env_rewards: Vec<f32>,
     /// (terminated, truncated, index into `raw_final_obs`) per sample.
@@ -158,7 +160,7 @@ impl Trainer {
                 .map(|i| mean[i] + var[i].sqrt() * normal(&mut self.state.rng))
                 .collect();
             let clipped: Vec<f32> = sampled.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-            let outcomes = envs.step(&clipped);
+            let outcomes = envs.step(&self.env_actions(&raw, clipped.clone()));
             for row in raw.chunks(d) {
                 self.state.norm.update(row);
             }

@@ -24,6 +24,7 @@ use super::policy::Policy;
 use super::ppo::PpoPolicy;
 use super::ppo_cma::CmaPolicy;
 use super::target_features::TargetFeatures;
+use super::uav_commands::UavCommands;
 use super::weights::{load_trained, save_trained};
 use crate::floor_grid::FloorPlan;
 use crate::rng::Rng;
@@ -56,6 +57,9 @@ pub struct Trainer {
     discriminator: Option<Discriminator>,
     bc_optim: Option<ModuleOptimizer>,
     expert: ExpertData,
+    /// With `release_choice` or `uav_velocity_gain`: how the policy's entries map onto
+    /// the env's.
+    uav_commands: Option<UavCommands>,
     pub state: TrainerState,
 }
 
@@ -148,11 +152,13 @@ impl Trainer {
     /// `pretrain`: run `bc_pretrain_updates` of behaviour cloning now (a new run); false
     /// for a trainer that a checkpoint is about to be loaded into (`--resume`).
     /// `floor`: the scene's floor plan, which `path_guide` needs.
+    /// `env_act_dim`: the scene's action entries; with `release_choice` the policy has
+    /// one more, and the demos' actions are read as the policy's.
     pub fn for_layout(
         config: TrainConfig,
         names: &[String],
-        act_dim: usize,
-        expert: ExpertData,
+        env_act_dim: usize,
+        mut expert: ExpertData,
         seed: u64,
         pretrain: bool,
         floor: Option<FloorPlan>,
@@ -162,7 +168,16 @@ impl Trainer {
             return Err("path_guide needs the scene's floor plan".into());
         }
         let derived = TargetFeatures::for_config(&config, names, floor)?;
-        Trainer::build(
+        let uav_commands = UavCommands::for_config(&config, names)?;
+        let mut act_dim = env_act_dim;
+        if let Some(commands) = &uav_commands {
+            act_dim += commands.extra_entries();
+            expert.actions =
+                commands.policy_actions(&expert.obs, names.len(), &expert.actions, |row| {
+                    derived.flight_directions(row)
+                });
+        }
+        let mut trainer = Trainer::build(
             config,
             names.len(),
             act_dim,
@@ -172,18 +187,22 @@ impl Trainer {
             hidden,
             derived,
             pretrain,
-        )
+        )?;
+        trainer.uav_commands = uav_commands;
+        Ok(trainer)
     }
 
     /// A trainer to load a checkpoint into and act with, on observations with these entry
     /// `names`: no demonstrations needed.
+    /// `act_dim`: the policy's entries, as its checkpoint records them.
     pub fn for_inference(
         config: TrainConfig,
         names: &[String],
         act_dim: usize,
     ) -> Result<Trainer, String> {
         let derived = TargetFeatures::for_config(&config, names, None)?;
-        Trainer::build(
+        let uav_commands = UavCommands::for_config(&config, names)?;
+        let mut trainer = Trainer::build(
             config,
             names.len(),
             act_dim,
@@ -193,7 +212,9 @@ impl Trainer {
             Vec::new(),
             derived,
             false,
-        )
+        )?;
+        trainer.uav_commands = uav_commands;
+        Ok(trainer)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -262,6 +283,7 @@ impl Trainer {
             discriminator,
             policy,
             expert,
+            uav_commands: None,
             obs_dim,
             input_dim: d,
             act_dim: k,
@@ -330,6 +352,18 @@ impl Trainer {
 
     pub fn act_dim(&self) -> usize {
         self.act_dim
+    }
+
+    /// The env's actions for the policy's (clipped) `actions` taken on the raw
+    /// observations `raw_obs`: the same, unless `release_choice` or `uav_velocity_gain`
+    /// maps them.
+    pub fn env_actions(&self, raw_obs: &[f32], actions: Vec<f32>) -> Vec<f32> {
+        match &self.uav_commands {
+            Some(commands) => commands.env_actions(raw_obs, self.obs_dim, &actions, |row| {
+                self.state.norm.derived.flight_directions(row)
+            }),
+            None => actions,
+        }
     }
 
     /// The policy's mean and variance for raw observations (normalised here).
@@ -608,6 +642,70 @@ mod tests {
         let obs = env.observations().to_vec();
         assert_eq!(acting.act(&obs), trainer.act(&obs));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn release_choice_gives_the_policy_a_sixth_entry_and_reads_the_demos_as_its_own() {
+        let scene = crate::scene::Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron"))
+            .unwrap();
+        let names = crate::sim::obs::ObsLayout::for_scene(&scene).names();
+        let at = |name: &str| names.iter().position(|n| n == name).unwrap();
+        let mut lifted = vec![0.0; names.len()];
+        lifted[at("uav/carried")] = 1.0;
+        lifted[at("uav/airborne")] = 1.0;
+        // Two demo steps from a lifted, carried UAV: the first flies it off.
+        let expert = ExpertData::demonstrated(
+            [lifted.clone(), lifted.clone()].concat(),
+            vec![0.0, 0.0, 0.2, 0.0, 1.0, 0.0, 0.0, 0.2, 0.0, 0.0],
+            scene.action_len(),
+        );
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            release_choice: true,
+            ..TrainConfig::for_model(Model::PpoCmaGail)
+        };
+        let build = |config: &TrainConfig, expert| {
+            Trainer::for_layout(
+                config.clone(),
+                &names,
+                scene.action_len(),
+                expert,
+                1,
+                true,
+                None,
+            )
+        };
+        let trainer = build(&config, expert.clone()).unwrap();
+        assert_eq!(trainer.act_dim(), scene.action_len() + 1);
+        assert_eq!(
+            trainer.expert.actions,
+            vec![0.0, 0.0, 0.2, 0.0, 1.0, 1.0, 0.0, 0.0, 0.2, 0.0, 0.0, -1.0]
+        );
+        let released = trainer.env_actions(&lifted, vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.3]);
+        assert_eq!(released, vec![0.0, 0.0, 0.0, 1.0, 0.0]);
+        // A checkpoint's trainer maps as the trained one does.
+        let acting = Trainer::for_inference(config.clone(), &names, trainer.act_dim()).unwrap();
+        assert_eq!(
+            acting.env_actions(&lifted, vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.3]),
+            released
+        );
+        // Without it, nothing is mapped.
+        let plain = TrainConfig {
+            release_choice: false,
+            ..config.clone()
+        };
+        let trainer = build(&plain, expert).unwrap();
+        assert_eq!(trainer.act_dim(), scene.action_len());
+        assert_eq!(trainer.env_actions(&lifted, vec![0.5; 5]), vec![0.5; 5]);
+        // A tethered scene has no release to choose.
+        let tethered = crate::scene::Scene::load(std::path::Path::new("scenes/small.ron")).unwrap();
+        let names = crate::sim::obs::ObsLayout::for_scene(&tethered).names();
+        let err = Trainer::for_inference(config, &names, 4).err().unwrap();
+        assert!(
+            err.contains("release_choice") && err.contains("Free"),
+            "{err}"
+        );
     }
 
     #[test]
