@@ -114,7 +114,7 @@ impl LoadedPolicy {
     pub fn action(&self, obs: &[f32]) -> Action {
         let (mean, _) = self.trainer.act(obs);
         let clipped: Vec<f32> = mean.iter().map(|m| m.clamp(-1.0, 1.0)).collect();
-        action_from(&self.trainer.env_actions(obs, clipped))
+        action_from(&self.trainer.env_actions(obs, &clipped))
     }
 
     /// An action drawn from the policy's Gaussian, clipped, as in training (and as
@@ -126,6 +126,6 @@ impl LoadedPolicy {
             .zip(&var)
             .map(|(m, v)| (m + v.sqrt() * crate::learn::batch::normal(rng)).clamp(-1.0, 1.0))
             .collect();
-        action_from(&self.trainer.env_actions(obs, drawn))
+        action_from(&self.trainer.env_actions(obs, &drawn))
     }
 }

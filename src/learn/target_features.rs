@@ -343,29 +343,35 @@ impl TargetFeatures {
     /// and of the UAV's own AGV, both seen from the UAV, as its features read them (zeros
     /// where none is left, or the UAV is over its AGV); `None` without the flight guide.
     pub fn flight_directions(&self, raw: &[f32]) -> Option<[[f32; 2]; 2]> {
-        self.flight.as_ref()?;
-        let mut out = Vec::with_capacity(self.len());
-        self.append(raw, &mut out);
-        let at = out.len() - self.others.len() * Self::PER_TARGET - FlightEntries::LEN;
-        Some([[out[at], out[at + 1]], [out[at + 3], out[at + 4]]])
+        let flight = self.flight.as_ref()?;
+        let next = self
+            .nearest_claimed(raw)
+            .map(|(_, t)| [raw[t.dx], raw[t.dz]]);
+        let mut out = Vec::with_capacity(FlightEntries::LEN);
+        flight.append(raw, next, &mut out);
+        Some([[out[0], out[1]], [out[3], out[4]]])
+    }
+
+    /// The next target: the nearest uncollected one this coalition may claim (the first
+    /// of equals), with its direction and log distance from the AGV.
+    fn nearest_claimed(&self, raw: &[f32]) -> Option<([f32; 3], &TargetEntries)> {
+        self.targets
+            .iter()
+            .filter_map(|t| Some((Self::direction_and_distance(raw, t)?, t)))
+            .filter(|(_, t)| self.is_claimed(raw, t))
+            .min_by(|a, b| a.0[2].total_cmp(&b.0[2]))
     }
 
     /// Appends the features of the raw observation `raw` to `out`.
     pub fn append(&self, raw: &[f32], out: &mut Vec<f32>) {
-        let mut nearest: Option<([f32; 3], &TargetEntries)> = None;
         let mut any_left = false;
         let features_before = out.len();
         for t in &self.targets {
             let features = Self::direction_and_distance(raw, t);
             any_left |= features.is_some();
-            if let Some(f) = features
-                && self.is_claimed(raw, t)
-                && nearest.is_none_or(|(best, _)| f[2] < best[2])
-            {
-                nearest = Some((f, t));
-            }
             out.extend_from_slice(&features.unwrap_or([0.0; 3]));
         }
+        let nearest = self.nearest_claimed(raw);
         // Nothing left to this coalition though targets are left: `idle` (claims.rs).
         let idle = nearest.is_none();
         let parked = self.idle_parks && idle && any_left;

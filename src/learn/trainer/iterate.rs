@@ -160,7 +160,7 @@ impl Trainer {
                 .map(|i| mean[i] + var[i].sqrt() * normal(&mut self.state.rng))
                 .collect();
             let clipped: Vec<f32> = sampled.iter().map(|a| a.clamp(-1.0, 1.0)).collect();
-            let outcomes = envs.step(&self.env_actions(&raw, clipped.clone()));
+            let outcomes = envs.step(&self.env_actions(&raw, &clipped));
             for row in raw.chunks(d) {
                 self.state.norm.update(row);
             }

@@ -30,6 +30,7 @@ use crate::floor_grid::FloorPlan;
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::path::Path;
 
 mod iterate;
@@ -357,12 +358,14 @@ impl Trainer {
     /// The env's actions for the policy's (clipped) `actions` taken on the raw
     /// observations `raw_obs`: the same, unless `release_choice` or `uav_velocity_gain`
     /// maps them.
-    pub fn env_actions(&self, raw_obs: &[f32], actions: Vec<f32>) -> Vec<f32> {
+    pub fn env_actions<'a>(&self, raw_obs: &[f32], actions: &'a [f32]) -> Cow<'a, [f32]> {
         match &self.uav_commands {
-            Some(commands) => commands.env_actions(raw_obs, self.obs_dim, &actions, |row| {
-                self.state.norm.derived.flight_directions(row)
-            }),
-            None => actions,
+            Some(commands) => {
+                Cow::Owned(commands.env_actions(raw_obs, self.obs_dim, actions, |row| {
+                    self.state.norm.derived.flight_directions(row)
+                }))
+            }
+            None => Cow::Borrowed(actions),
         }
     }
 
@@ -682,12 +685,12 @@ mod tests {
             trainer.expert.actions,
             vec![0.0, 0.0, 0.2, 0.0, 1.0, 1.0, 0.0, 0.0, 0.2, 0.0, 0.0, -1.0]
         );
-        let released = trainer.env_actions(&lifted, vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.3]);
-        assert_eq!(released, vec![0.0, 0.0, 0.0, 1.0, 0.0]);
+        let released = trainer.env_actions(&lifted, &[0.0, 0.0, 0.0, 0.1, 0.0, 0.3]);
+        assert_eq!(*released, [0.0, 0.0, 0.0, 1.0, 0.0]);
         // A checkpoint's trainer maps as the trained one does.
         let acting = Trainer::for_inference(config.clone(), &names, trainer.act_dim()).unwrap();
         assert_eq!(
-            acting.env_actions(&lifted, vec![0.0, 0.0, 0.0, 0.1, 0.0, 0.3]),
+            acting.env_actions(&lifted, &[0.0, 0.0, 0.0, 0.1, 0.0, 0.3]),
             released
         );
         // Without it, nothing is mapped.
@@ -697,7 +700,7 @@ mod tests {
         };
         let trainer = build(&plain, expert).unwrap();
         assert_eq!(trainer.act_dim(), scene.action_len());
-        assert_eq!(trainer.env_actions(&lifted, vec![0.5; 5]), vec![0.5; 5]);
+        assert_eq!(*trainer.env_actions(&lifted, &[0.5; 5]), [0.5; 5]);
         // A tethered scene has no release to choose.
         let tethered = crate::scene::Scene::load(std::path::Path::new("scenes/small.ron")).unwrap();
         let names = crate::sim::obs::ObsLayout::for_scene(&tethered).names();
