@@ -204,7 +204,7 @@ fn place_coalition(
 
 /// Integrates each coalition's action into its AGV's velocity (speed-limited, with drag)
 /// and its UAV's motion (speed-limited, between docked and `max_lift_m`; in free flight
-/// also horizontally, within range, stopped by what it flies into). While its UAV flies
+/// also horizontally, within range, sliding along what it flies into). While its UAV flies
 /// free, the AGV holds still. Non-finite actions count as 0.
 fn apply_action(
     rapier: ReadRapierContext,
@@ -304,12 +304,13 @@ struct Flight<'a> {
 
 impl Flight<'_> {
     /// The new state: accelerate, sweep the box along the motion (`sweep` answers the
-    /// fraction of it that is free), keep within range, dock when it lands on the AGV.
+    /// fraction of a move that is free), slide along what it touches, keep within range,
+    /// dock when it lands on the AGV.
     fn fly(
         &self,
         state: &Uav,
         a: &crate::sim::Action,
-        sweep: impl FnOnce(Vec3, Vec3) -> f32,
+        sweep: impl FnMut(Vec3, Vec3) -> f32,
     ) -> Uav {
         let (scene, spec) = (self.scene, &self.scene.uav);
         let dt = scene.dt_s();
@@ -327,14 +328,19 @@ impl Flight<'_> {
             next.lift_m - state.lift_m,
             horizontal.y * dt,
         );
-        let free = sweep(from, delta).clamp(0.0, 1.0);
-        if free < 1.0 {
-            // It flew into something: it stops where it touched (the contact is charged).
-            next.lift_m = state.lift_m + delta.y * free;
+        let (moved, blocked) = slide(from, delta, sweep);
+        // What it flew into stops the motion along that axis (the contact is charged).
+        next.lift_m = state.lift_m + moved.y;
+        if blocked.y {
             next.vertical_speed_mps = 0.0;
-            horizontal = Vec2::ZERO;
         }
-        let mut offset = state.offset_m + Vec2::new(delta.x, delta.z) * free;
+        if blocked.x {
+            horizontal.x = 0.0;
+        }
+        if blocked.z {
+            horizontal.y = 0.0;
+        }
+        let mut offset = state.offset_m + Vec2::new(moved.x, moved.z);
         if offset.length() > self.range_m {
             offset = offset.clamp_length_max(self.range_m);
             let outward = offset.normalize_or_zero();
@@ -354,8 +360,35 @@ impl Flight<'_> {
     }
 }
 
+/// The part of `delta` the UAV's box can move from `from`, and along which axes it was
+/// stopped. The whole move where it is free; else each axis on its own, vertical first
+/// and each swept from where the one before left it, so a UAV that touches a rack slides
+/// along it instead of sticking (a box pressed against a face moves freely along it).
+fn slide(from: Vec3, delta: Vec3, mut sweep: impl FnMut(Vec3, Vec3) -> f32) -> (Vec3, BVec3) {
+    if sweep(from, delta).clamp(0.0, 1.0) >= 1.0 {
+        return (delta, BVec3::FALSE);
+    }
+    let (mut at, mut moved, mut blocked) = (from, Vec3::ZERO, BVec3::FALSE);
+    for axis in [Vec3::Y, Vec3::X, Vec3::Z] {
+        let part = delta * axis;
+        if part == Vec3::ZERO {
+            continue;
+        }
+        let free = sweep(at, part).clamp(0.0, 1.0);
+        at += part * free;
+        moved += part * free;
+        if free < 1.0 {
+            blocked |= BVec3::new(axis.x > 0.0, axis.y > 0.0, axis.z > 0.0);
+        }
+    }
+    (moved, blocked)
+}
+
 /// The fraction of `delta` the UAV's box can move from `from` before it comes within half
 /// the contact tolerance of anything solid but its own coalition's body (1: all of it).
+/// A box that starts that close to a face and moves along it or away (the hit's normal
+/// against the motion, with room for the rounding in a face-to-face normal) is stopped
+/// only by a real touch on the way, so it can slide along the face it rests against.
 fn sweep(
     context: &RapierContext,
     shape: &Collider,
@@ -370,15 +403,67 @@ fn sweep(
     let filter = QueryFilter::new()
         .exclude_sensors()
         .exclude_rigid_body(own_agv);
-    let options = ShapeCastOptions {
-        max_time_of_impact: 1.0,
-        target_distance: 0.5 * scene.physics.contact_tolerance_m,
-        stop_at_penetration: false,
-        compute_impact_geometry_on_penetration: false,
+    let cast = |target_distance: f32| {
+        let options = ShapeCastOptions {
+            max_time_of_impact: 1.0,
+            target_distance,
+            stop_at_penetration: false,
+            compute_impact_geometry_on_penetration: true,
+        };
+        context
+            .with_query_pipeline(filter, |pipeline| {
+                pipeline.cast_shape(from, Quat::IDENTITY, delta, &*shape.raw, options)
+            })
+            .map(|(_, hit)| hit)
     };
-    context
-        .with_query_pipeline(filter, |pipeline| {
-            pipeline.cast_shape(from, Quat::IDENTITY, delta, &*shape.raw, options)
-        })
-        .map_or(1.0, |(_, hit)| hit.time_of_impact)
+    match cast(0.5 * scene.physics.contact_tolerance_m) {
+        None => 1.0,
+        Some(hit)
+            if hit.time_of_impact < START_TOUCH_TOI
+                && hit.details.is_some_and(|d| along_or_away(d.normal1, delta)) =>
+        {
+            cast(0.0).map_or(1.0, |hit| hit.time_of_impact)
+        }
+        Some(hit) => hit.time_of_impact,
+    }
+}
+
+/// Whether `delta` moves along or away from a face with outward normal `normal` (racks,
+/// walls and AGVs never rotate, so the obstacle's local normal is the world's).
+fn along_or_away(normal: Vec3, delta: Vec3) -> bool {
+    normal.dot(delta.normalize()) > -TANGENT_SLACK
+}
+
+/// A hit this early in a sweep started within the target distance (parry's own bound).
+const START_TOUCH_TOI: f32 = 1.0e-4;
+/// How far a face-to-face normal may lean into a motion along the face (GJK rounding).
+const TANGENT_SLACK: f32 = 1.0e-3;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A floor at y = 0: a move that starts on it and goes down is blocked at once.
+    fn floor(from: Vec3, delta: Vec3) -> f32 {
+        if delta.y < 0.0 && from.y + delta.y < 0.0 {
+            (from.y / -delta.y).max(0.0)
+        } else {
+            1.0
+        }
+    }
+
+    #[test]
+    fn slide_keeps_the_free_axes_of_a_blocked_move() {
+        let (moved, blocked) = slide(Vec3::ZERO, Vec3::new(0.1, -0.1, 0.05), floor);
+        assert_eq!(moved, Vec3::new(0.1, 0.0, 0.05));
+        assert_eq!(blocked, BVec3::new(false, true, false));
+        // Half a move down to the floor from 0.05 m above it: it stops on the floor.
+        let (moved, blocked) = slide(Vec3::Y * 0.05, Vec3::new(0.2, -0.1, 0.0), floor);
+        assert_eq!(moved, Vec3::new(0.2, -0.05, 0.0));
+        assert_eq!(blocked, BVec3::new(false, true, false));
+        // A free move is taken whole, blocking nothing.
+        let (moved, blocked) = slide(Vec3::Y, Vec3::new(0.1, -0.1, 0.05), floor);
+        assert_eq!(moved, Vec3::new(0.1, -0.1, 0.05));
+        assert_eq!(blocked, BVec3::FALSE);
+    }
 }

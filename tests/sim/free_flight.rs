@@ -118,7 +118,7 @@ fn a_free_uav_leaves_only_when_lifted_and_told_to_and_docks_only_on_the_agv() {
 }
 
 #[test]
-fn a_free_uav_stops_at_a_rack_and_pays_for_the_contact_once() {
+fn a_free_uav_stops_at_a_rack_slides_along_it_and_pays_for_the_contact_once() {
     // Rack A spans x ∈ [−5, −1], z ∈ [−0.75, 0.75], 3 m tall; the AGV waits 3 m south of it.
     let s = free(fixed_small((-3.0, -3.0), &[(6.0, 6.0), (6.0, -6.0)]), 5.0);
     let (half_z, tolerance) = (s.uav.half_extents_m[2], s.physics.contact_tolerance_m);
@@ -146,6 +146,27 @@ fn a_free_uav_stops_at_a_rack_and_pays_for_the_contact_once() {
         (-0.75 - tolerance..=-0.75).contains(&front),
         "the UAV's front is at z = {front}"
     );
+    // Still pressed north against the face, told east as well: it slides east along the
+    // face (the blocked axis stops, the free one moves) and the lasting contact is not
+    // charged again.
+    let x = env.state().uav_position.x;
+    for _ in 0..50 {
+        let up = hold(&env);
+        let t = env.step([0.0, 0.0, up, 1.0, 1.0]);
+        collisions += t.info.new_collisions;
+    }
+    let s = env.state();
+    assert!(
+        s.uav_position.x > x + 0.5,
+        "it slid from x = {x} to {}",
+        s.uav_position.x
+    );
+    let front = s.uav_position.z + half_z;
+    assert!(
+        (-0.75 - tolerance..=-0.75).contains(&front),
+        "front at z = {front}"
+    );
+    assert_eq!(collisions, 1);
 }
 
 #[test]
