@@ -76,6 +76,9 @@ pub struct RunRecord {
     pub train_seconds: f64,
     pub eval_seconds: f64,
     pub segments: u32,
+    /// The policy `eval.json` measures: `best/` where the config keeps one, else the last.
+    #[serde(default)]
+    pub evaluated: Option<PathBuf>,
 }
 
 /// The runs of a study, in the order they are trained.
@@ -480,6 +483,7 @@ fn train_and_evaluate(
             train_seconds: 0.0,
             eval_seconds: 0.0,
             segments: 0,
+            evaluated: None,
         });
     let resume = dir.join("checkpoint").join("meta.ron").exists()
         || dir.join("checkpoint.prev").join("meta.ron").exists();
@@ -513,7 +517,11 @@ fn train_and_evaluate(
     }
     let eval_start = Instant::now();
     let layout = crate::sim::obs::ObsLayout::for_scene(&options.scene);
-    let policy = LoadedPolicy::load(&dir, &layout)?;
+    // A run that keeps its best (`keep_best`) reports it, as `eval --checkpoint <run>/best`.
+    crate::train::keep_best::best_so_far(&dir)?;
+    let evaluated = crate::train::keep_best::reported_policy(&dir, config.keep_best.as_ref());
+    let policy = LoadedPolicy::load(&evaluated, &layout)?;
+    record.evaluated = Some(evaluated);
     let report: EvalReport = crate::train::evaluate(
         options.scene.clone(),
         Driver::Policy {

@@ -117,6 +117,17 @@ pub fn best_so_far(out: &Path) -> Result<Option<Validation>, String> {
         .map_err(|e| format!("{}: not a validation record: {e}", path.display()))
 }
 
+/// The policy a run reports: `<out>/best/` where the run keeps one and it holds a policy
+/// (`best_so_far` settled), else the run's last checkpoint, `out` itself.
+pub fn reported_policy(out: &Path, keep: Option<&KeepBest>) -> std::path::PathBuf {
+    let best = out.join(BEST);
+    if keep.is_some() && best.join(FIGURES).exists() && best.join("meta.ron").exists() {
+        best
+    } else {
+        out.to_path_buf()
+    }
+}
+
 /// Whether `<out>/validation.jsonl` holds the evaluation of `iteration`.
 pub fn is_validated(out: &Path, iteration: usize) -> bool {
     logged(out).iter().any(|v| v.iteration == iteration)
@@ -194,6 +205,20 @@ mod tests {
         assert!(is_validation_point(&k, 10, 10, 25, 1000));
         assert!(!is_validation_point(&k, 11, 10, 25, 5000));
         assert!(is_validation_point(&k, 25, 10, 25, 5000));
+    }
+
+    #[test]
+    fn a_run_reports_its_best_only_where_it_keeps_one() {
+        let out = std::env::temp_dir().join(format!("agvuav-reported-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(out.join(BEST)).unwrap();
+        // A best folder without its figures (an export cut short) is not reported.
+        std::fs::write(out.join(BEST).join("meta.ron"), "").unwrap();
+        assert_eq!(reported_policy(&out, Some(&keep(0))), out);
+        std::fs::write(out.join(BEST).join(FIGURES), "{}").unwrap();
+        assert_eq!(reported_policy(&out, Some(&keep(0))), out.join(BEST));
+        assert_eq!(reported_policy(&out, None), out);
+        std::fs::remove_dir_all(&out).unwrap();
     }
 
     #[test]
