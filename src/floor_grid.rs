@@ -184,6 +184,53 @@ impl FloorGrid {
         None
     }
 
+    /// `path` with its corners cut where a straight line keeps as much clearance as the
+    /// stretch it replaces (up to the soft margin): greedy string pulling, so a flight goes
+    /// straight where the grid's 45° steps would make it jog (and pursuit slow for each
+    /// jog). The first and last points stay, and each straight stretch is resampled every
+    /// cell, so the points are as dense as the grid's (pursuit reads the closest one).
+    pub fn shortcut(&self, path: &[Vec2]) -> Vec<Vec2> {
+        if path.len() <= 2 {
+            return path.to_vec();
+        }
+        let corners = self.string_pulled(path);
+        let mut out = vec![corners[0]];
+        for w in corners.windows(2) {
+            let n = (w[0].distance(w[1]) / CELL_M).ceil().max(1.0) as usize;
+            out.extend((1..=n).map(|k| w[0].lerp(w[1], k as f32 / n as f32)));
+        }
+        out
+    }
+
+    /// The corners of [`FloorGrid::shortcut`]: from each corner, the farthest point of
+    /// `path` a straight line reaches with the clearance kept.
+    fn string_pulled(&self, path: &[Vec2]) -> Vec<Vec2> {
+        let mut out = vec![path[0]];
+        let mut i = 0;
+        while i + 1 < path.len() {
+            let mut farthest = i + 1;
+            let mut kept = self.clearance(self.cell_of(path[i]));
+            for j in i + 1..path.len() {
+                kept = kept.min(self.clearance(self.cell_of(path[j])));
+                if self.segment_clearance(path[i], path[j]) >= kept.min(SOFT_CLEARANCE_M) {
+                    farthest = j;
+                }
+            }
+            out.push(path[farthest]);
+            i = farthest;
+        }
+        out
+    }
+
+    /// The least clearance of the cells along the straight line from `a` to `b`, sampled
+    /// every half cell.
+    fn segment_clearance(&self, a: Vec2, b: Vec2) -> f32 {
+        let n = (a.distance(b) / (0.5 * CELL_M)).ceil().max(1.0) as usize;
+        (0..=n)
+            .map(|k| self.clearance(self.cell_of(a.lerp(b, k as f32 / n as f32))))
+            .fold(f32::INFINITY, f32::min)
+    }
+
     /// The cells one move from `cell`, 8-connected without cutting corners, with the
     /// move's length; the cell `goal` may sit in the soft margin, never in a rack.
     fn steps(
@@ -242,6 +289,12 @@ impl FloorGrid {
     /// Cells of the grid (the length of every field [`FloorGrid::costs_to`] answers).
     pub fn cells(&self) -> usize {
         self.nx * self.nz
+    }
+
+    /// The centre of the cell a field's entry `index` stands for. Grids of one floor
+    /// (the AGV's, the UAV's at any level) number their cells alike.
+    pub fn cell_center(&self, index: usize) -> Vec2 {
+        self.center((index % self.nx, index / self.nx))
     }
 
     /// The cost (as [`FloorGrid::plan`] counts it) of the cheapest path from every cell to
@@ -388,5 +441,55 @@ impl Ord for Open {
 impl PartialOrd for Open {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(racks: Vec<Rack>) -> FloorGrid {
+        FloorGrid::of_plan(&FloorPlan {
+            size_x_m: 20.0,
+            size_z_m: 20.0,
+            agv_half_m: (0.35, 0.35),
+            racks,
+            uav_range_m: None,
+        })
+    }
+
+    #[test]
+    fn a_shortcut_goes_straight_on_open_floor_and_keeps_the_clearance_round_a_rack() {
+        let open = plan(Vec::new());
+        let (from, to) = (Vec2::new(-5.0, -5.0), Vec2::new(5.0, 2.0));
+        let (path, _) = open.plan(from, to).unwrap();
+        let cut = open.shortcut(&path);
+        assert_eq!((cut[0], *cut.last().unwrap()), (from, to));
+        // One straight stretch, resampled every cell.
+        let turn = |w: &[Vec2]| (w[1] - w[0]).angle_to(w[2] - w[1]).abs();
+        assert!(cut.windows(3).all(|w| turn(w) < 1e-3), "{cut:?}");
+        assert!(cut.windows(2).all(|w| w[0].distance(w[1]) <= CELL_M + 1e-4));
+        let length: f32 = cut.windows(2).map(|w| w[0].distance(w[1])).sum();
+        assert!((length - from.distance(to)).abs() < 1e-3);
+        // A rack across the line: the shortcut goes round it no closer than the A* path.
+        let blocked = plan(vec![Rack {
+            name: "r".into(),
+            center_m: (0.0, -1.5),
+            size_m: [4.0, 2.0, 4.0],
+        }]);
+        let (path, _) = blocked.plan(from, to).unwrap();
+        let least = |p: &[Vec2]| {
+            p.iter()
+                .map(|q| blocked.clearance(blocked.cell_of(*q)))
+                .fold(f32::INFINITY, f32::min)
+        };
+        let cut = blocked.shortcut(&path);
+        assert!(least(&cut) >= least(&path).min(SOFT_CLEARANCE_M) - 1e-6);
+        let cut_length: f32 = cut.windows(2).map(|w| w[0].distance(w[1])).sum();
+        let path_length: f32 = path.windows(2).map(|w| w[0].distance(w[1])).sum();
+        assert!(
+            cut_length < path_length,
+            "{cut_length} against {path_length}"
+        );
     }
 }

@@ -10,7 +10,8 @@
 
 Registered ids: ``agvuav/Small-v0``, ``agvuav/Warehouse-v0``, ``agvuav/WarehouseFree-v0``
 (the paper's floor with a UAV that flies free: five action entries) and
-``agvuav/WarehouseShelves-v0`` (the same with cargo on rack tops); decision period 1, as
+``agvuav/WarehouseShelves-v0`` (the same with cargo on rack tops), ``agvuav/WarehouseWall-v0``
+(a hall where a wall makes flight pay); decision period 1, as
 the simulation steps; pass ``decision_period=5`` to ``gymnasium.make`` for the trainer's).
 """
 
@@ -47,6 +48,7 @@ def _register() -> None:
         ("agvuav/Warehouse-v0", "warehouse"),
         ("agvuav/WarehouseFree-v0", "warehouse-free"),
         ("agvuav/WarehouseShelves-v0", "warehouse-shelves"),
+        ("agvuav/WarehouseWall-v0", "warehouse-wall"),
     ]:
         if env_id not in gymnasium.registry:
             gymnasium.register(

@@ -1,5 +1,5 @@
 //! Scenes by bundled name (`"small"`, `"warehouse"`, `"warehouse-free"`, `"warehouse-2x"`,
-//! `"warehouse-shelves"`, compiled in, so registered envs work from any folder) or by path to a `.ron` file; errors become Python exceptions.
+//! `"warehouse-shelves"`, `"warehouse-wall"`, compiled in, so registered envs work from any folder) or by path to a `.ron` file; errors become Python exceptions.
 
 use agvuav::scene::Scene;
 use agvuav::sim::obs::ObsLayout;
@@ -8,7 +8,7 @@ use pyo3::prelude::*;
 use std::path::Path;
 use std::sync::Arc;
 
-const BUNDLED: [(&str, &str, &str); 5] = [
+const BUNDLED: [(&str, &str, &str); 6] = [
     (
         "small",
         "scenes/small.ron",
@@ -33,6 +33,11 @@ const BUNDLED: [(&str, &str, &str); 5] = [
         "warehouse-shelves",
         "scenes/warehouse-shelves.ron",
         include_str!("../../scenes/warehouse-shelves.ron"),
+    ),
+    (
+        "warehouse-wall",
+        "scenes/warehouse-wall.ron",
+        include_str!("../../scenes/warehouse-wall.ron"),
     ),
 ];
 

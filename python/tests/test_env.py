@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize(
-    "env_id", ["agvuav/Small-v0", "agvuav/Warehouse-v0", "agvuav/WarehouseFree-v0", "agvuav/WarehouseShelves-v0"]
+    "env_id", ["agvuav/Small-v0", "agvuav/Warehouse-v0", "agvuav/WarehouseFree-v0", "agvuav/WarehouseShelves-v0", "agvuav/WarehouseWall-v0"]
 )
 def test_gymnasiums_env_checker_passes(env_id):
     for render_mode in [None, "rgb_array"]:

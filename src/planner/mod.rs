@@ -442,59 +442,117 @@ impl Planner {
         Some(a)
     }
 
-    /// In a `Free` scene, the cheapest way to a high target: a flight from a point of the
-    /// AGV's path (the AGV drives there, the UAV flies the rest and back), when its
-    /// expected cost beats driving all the way below the target, and always for a target
-    /// on a rack's top. Costs are the scene's step penalties over the time each leg takes
-    /// at cruise speed.
+    /// In a `Free` scene, the cheapest way to a high target: a flight from a floor point
+    /// within range (the AGV drives there, the UAV flies the rest and back), when its
+    /// expected cost beats driving below the target, and always for a target on a rack's
+    /// top. Costs are the scene's step penalties over the time each leg takes: the drive
+    /// at cruise speed over its path length, the flight at cruise speed with a start and a
+    /// stop per leg, the climb to the target's height (and, flying out and back, the way
+    /// down), which a tethered UAV climbs too while the AGV arrives.
     fn plan_flight(&mut self, index: usize, target: &TargetView) -> Option<FlightPlan> {
         let range = self.scene.uav.mode.range_m()?;
         let scene = self.scene.clone();
-        let hz = scene.physics.step_hz;
-        let agv_per_s = scene.rewards.agv_step.abs() * hz;
-        let airborne_per_s =
-            (scene.rewards.agv_step.abs() + scene.rewards.uav_airborne_step.abs()) * hz;
-        let fly_speed = FLY_SHARE * scene.uav.max_speed_mps;
         let goal = xz(target.center);
         // No AGV stands below a target on a rack's top: fly, whatever it costs.
         let must_fly = self.ground_goal(target) != goal;
         let bottom = target.center.y - scene.uav.half_extents_m[1];
         let level = self.flight_grid(bottom);
+        let lift_m = target.center.y - scene.uav_docked_center_m();
+        let staging = if self.flight_objective == FlightObjective::Always {
+            self.first_staging_in_range(level, goal, range)?
+        } else {
+            self.cheapest_staging(level, goal, range, lift_m, must_fly)?
+        };
         let grid = &self.flight_grids[level].1;
-        let costs = grid.costs_to(goal, range);
-        let to_go = drive_times(&self.path, CRUISE_SHARE * scene.agv.max_speed_mps);
-        let legs = if self.order.len() <= 1 { 1.0 } else { 2.0 };
-        let mut best: Option<(f32, usize)> = None;
-        for (k, p) in self.path.iter().enumerate() {
-            let flight = grid.cost_at(&costs, *p);
-            if !flight.is_finite() || p.distance(goal) > range {
-                continue;
-            }
-            // Seconds of driving saved, and of flight spent: out and back, or only out to
-            // the last target (the episode ends there).
-            let (drive_s, fly_s) = (to_go[k], legs * flight / fly_speed + FLIGHT_OVERHEAD_S);
-            let gain = match self.flight_objective {
-                FlightObjective::Return => agv_per_s * drive_s - airborne_per_s * fly_s,
-                FlightObjective::Steps => drive_s - fly_s,
-                // The earliest point in range gains most.
-                FlightObjective::Always => f32::MAX - k as f32,
-            };
-            if (gain > 0.0 || must_fly) && best.is_none_or(|(best_gain, _)| gain > best_gain) {
-                best = Some((gain, k));
-            }
-        }
-        let (_, k) = best?;
-        let staging = self.path[k];
         let (path, _) = grid.plan(staging, goal)?;
-        self.path.truncate(k + 1);
+        let path = grid.shortcut(&path);
+        let from = *self.path.first()?;
+        self.path = self
+            .grid
+            .plan(from, staging)
+            .map_or_else(|| vec![from, staging], |p| p.0);
         Some(FlightPlan {
             target: index,
             staging,
             path,
-            lift_m: target.center.y - scene.uav_docked_center_m(),
+            lift_m,
             launched: false,
             landing: false,
         })
+    }
+
+    /// `FlightObjective::Always`: the first point of the AGV's path within range of the
+    /// target by air.
+    fn first_staging_in_range(&self, level: usize, goal: Vec2, range: f32) -> Option<Vec2> {
+        let grid = &self.flight_grids[level].1;
+        let costs = grid.costs_to(goal, range);
+        self.path
+            .iter()
+            .copied()
+            .find(|p| grid.cost_at(&costs, *p).is_finite() && p.distance(goal) <= range)
+    }
+
+    /// The floor point whose drive there and flight out (and back, unless it is the last
+    /// target) cost least, where that beats driving below the target (`None`: drive), or
+    /// wherever a rack's target (`must_fly`) is in range.
+    fn cheapest_staging(
+        &self,
+        level: usize,
+        goal: Vec2,
+        range: f32,
+        lift_m: f32,
+        must_fly: bool,
+    ) -> Option<Vec2> {
+        let scene = &self.scene;
+        let hz = scene.physics.step_hz;
+        let agv_per_s = scene.rewards.agv_step.abs() * hz;
+        let uav_per_s = scene.rewards.uav_airborne_step.abs() * hz;
+        let (fly_mps, uav_accel) = (
+            FLY_SHARE * scene.uav.max_speed_mps,
+            scene.uav.max_accel_mps2,
+        );
+        let drive_mps = CRUISE_SHARE * scene.agv.max_speed_mps;
+        let legs = if self.order.len() <= 1 { 1.0 } else { 2.0 };
+        let climb_s = rest_to_rest_s(lift_m, scene.uav.max_speed_mps, uav_accel);
+        let from = *self.path.first()?;
+        let below = *self.path.last()?;
+        let drive_lengths = self.grid.lengths_to(from);
+        // Driving below it: the way there, then the climb (the AGV waits for the rest of
+        // it); the tethered UAV is airborne up and back down.
+        let drive_s = self.grid.length_at(&drive_lengths, below, from) / drive_mps + climb_s;
+        let (drive_cost, drive_airborne_s) = (drive_s, 2.0 * climb_s);
+        let grid = &self.flight_grids[level].1;
+        let flight_costs = grid.costs_to(goal, range);
+        let mut best: Option<(f32, usize)> = None;
+        for q in 0..grid.cells() {
+            let (flight, to_staging) = (flight_costs[q], drive_lengths[q]);
+            if !(flight.is_finite() && to_staging.is_finite()) {
+                continue;
+            }
+            let staging = grid.cell_center(q);
+            if staging.distance(goal) > range {
+                continue;
+            }
+            // Out (and back), each leg from rest to rest, the climb, the way down after a
+            // flight out and back, and the take-off and docking.
+            let fly_s = legs * (flight / fly_mps + fly_mps / uav_accel)
+                + climb_s * legs
+                + FLIGHT_OVERHEAD_S;
+            let drive_there_s = to_staging / drive_mps;
+            let gain = match self.flight_objective {
+                FlightObjective::Return => {
+                    agv_per_s * (drive_cost - drive_there_s - fly_s)
+                        + uav_per_s * (drive_airborne_s - fly_s)
+                }
+                FlightObjective::Steps | FlightObjective::Always => {
+                    drive_cost - drive_there_s - fly_s
+                }
+            };
+            if (gain > 0.0 || must_fly) && best.is_none_or(|(best_gain, _)| gain > best_gain) {
+                best = Some((gain, q));
+            }
+        }
+        best.map(|(_, q)| grid.cell_center(q))
     }
 
     /// The index in `flight_grids` of the free UAV's grid at the flight level `bottom_m`,
@@ -519,33 +577,6 @@ impl Planner {
         };
         pursue(&self.path, pos, vel, goal, &mover)
     }
-}
-
-/// Seconds left to drive from each point of `path` to its end at [`pursue`]'s speed
-/// profile: `cruise_mps`, or [`TURN_SPEED_MPS`] where a sharp turn lies within 3 m
-/// (acceleration and braking left out).
-fn drive_times(path: &[Vec2], cruise_mps: f32) -> Vec<f32> {
-    let n = path.len();
-    let mut to_go = vec![0.0; n];
-    for k in (0..n.saturating_sub(1)).rev() {
-        let mut along = 0.0;
-        let mut sharp = false;
-        for w in path[k..].windows(3) {
-            let (a, b) = (w[1] - w[0], w[2] - w[1]);
-            along += a.length();
-            if along > 3.0 {
-                break;
-            }
-            sharp |= a.length() > 0.0 && b.length() > 0.0 && a.angle_to(b).abs() > 0.6;
-        }
-        let speed = if sharp {
-            TURN_SPEED_MPS.min(cruise_mps)
-        } else {
-            cruise_mps
-        };
-        to_go[k] = to_go[k + 1] + path[k].distance(path[k + 1]) / speed;
-    }
-    to_go
 }
 
 /// Pure pursuit along `path` with a speed profile: cruise, slow for sharp turns, brake to
@@ -624,6 +655,16 @@ fn brake(scene: &Scene, vel: Vec2, lift: f32, lift_speed: f32, lift_goal: f32) -
         0.0,
         0.0,
     ]
+}
+
+/// Seconds to cover `distance` from rest to rest at top speed `speed` and acceleration
+/// `accel` (a triangle profile where it is too short to reach the top speed).
+fn rest_to_rest_s(distance: f32, speed: f32, accel: f32) -> f32 {
+    if distance * accel >= speed * speed {
+        distance / speed + speed / accel
+    } else {
+        2.0 * (distance / accel).sqrt()
+    }
 }
 
 fn xz(v: Vec3) -> Vec2 {

@@ -193,6 +193,40 @@ pub enum Placement {
     Random,
     /// Fixed floor position (X, Z), metres.
     Fixed(f32, f32),
+    /// Uniform over the free floor within an area (`InArea(x_m: (lo, hi), z_m: (lo, hi))`).
+    InArea { x_m: (f32, f32), z_m: (f32, f32) },
+}
+
+/// The floor area of an `InArea` placement: `(lo, hi)` along X and along Z, metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Area {
+    pub x_m: (f32, f32),
+    pub z_m: (f32, f32),
+}
+
+impl Area {
+    /// The part of the area within `±half_x`, `±half_z` (the floor a body's centre may
+    /// take), or `None` where nothing of it is.
+    pub fn within(&self, half_x: f32, half_z: f32) -> Option<Area> {
+        let clip = |(lo, hi): (f32, f32), half: f32| {
+            let (lo, hi) = (lo.max(-half), hi.min(half));
+            (lo < hi).then_some((lo, hi))
+        };
+        Some(Area {
+            x_m: clip(self.x_m, half_x)?,
+            z_m: clip(self.z_m, half_z)?,
+        })
+    }
+}
+
+impl Placement {
+    /// The area of an `InArea` placement.
+    pub fn area(&self) -> Option<Area> {
+        match *self {
+            Placement::InArea { x_m, z_m } => Some(Area { x_m, z_m }),
+            _ => None,
+        }
+    }
 }
 
 /// An axis-aligned rack standing on the floor.
@@ -217,8 +251,8 @@ pub struct Target {
     pub height_m: f32,
     /// Sphere radius, metres.
     pub radius_m: f32,
-    /// Where it stands: below it on the floor (`Random`, `Fixed(x, z)`), or on top of a
-    /// rack (`OnRack("B2")`).
+    /// Where it stands: below it on the floor (`Random`, `Fixed(x, z)`, `InArea(…)`), or
+    /// on top of a rack (`OnRack("B2")`).
     pub placement: TargetPlacement,
 }
 
@@ -233,9 +267,20 @@ pub enum TargetPlacement {
     /// radius), at the target's `height_m`, which must clear the rack's top. No AGV can
     /// stand below it: only a UAV that flies (`uav.mode: Free`) reaches it.
     OnRack(String),
+    /// As `Random`, within an area (`InArea(x_m: (lo, hi), z_m: (lo, hi))`): a floor where
+    /// the cargo stands on one side of a wall, say.
+    InArea { x_m: (f32, f32), z_m: (f32, f32) },
 }
 
 impl TargetPlacement {
+    /// The area of an `InArea` placement.
+    pub fn area(&self) -> Option<Area> {
+        match *self {
+            TargetPlacement::InArea { x_m, z_m } => Some(Area { x_m, z_m }),
+            _ => None,
+        }
+    }
+
     /// The rack it stands on, for `OnRack`.
     pub fn rack(&self) -> Option<&str> {
         match self {

@@ -4,7 +4,7 @@
 //! on its top. Pure functions, no Bevy.
 
 use super::geometry::{footprint_hits_rack, sphere_hits_rack};
-use super::{Placement, Scene, TargetPlacement};
+use super::{Area, Placement, Scene, TargetPlacement};
 use crate::rng::Rng;
 use std::fmt;
 
@@ -51,12 +51,13 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
 
     let agv_xz = match scene.spawn.agv {
         Placement::Fixed(x, z) => [x, z],
-        Placement::Random => draw_agv(scene, rng, "the AGV", &[])?,
+        Placement::Random => draw_agv(scene, rng, "the AGV", &[], None)?,
+        Placement::InArea { .. } => draw_agv(scene, rng, "the AGV", &[], scene.spawn.agv.area())?,
     };
     let mut agvs_xz = vec![agv_xz];
     for i in 1..scene.coalition_count() {
         let what = format!("coalition {i}'s AGV");
-        let xz = draw_agv(scene, rng, &what, &agvs_xz)?;
+        let xz = draw_agv(scene, rng, &what, &agvs_xz, None)?;
         agvs_xz.push(xz);
     }
 
@@ -64,13 +65,14 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
     for (i, target) in scene.targets.iter().enumerate() {
         let xz = match &target.placement {
             TargetPlacement::Fixed(x, z) => [*x, *z],
-            TargetPlacement::Random => {
+            TargetPlacement::Random | TargetPlacement::InArea { .. } => {
                 let inset_x = agv_half[0].max(target.radius_m) + clearance;
                 let inset_z = agv_half[1].max(target.radius_m) + clearance;
                 let (mx, mz) = (room_x - inset_x, room_z - inset_z);
                 let what = format!("target {:?}", target.name);
+                let ((x0, x1), (z0, z1)) = drawn_area(target.placement.area(), mx, mz, &what)?;
                 draw(rng, scene.spawn.max_tries, &what, |rng| {
-                    let xz = [rng.range_f32(-mx, mx), rng.range_f32(-mz, mz)];
+                    let xz = [rng.range_f32(x0, x1), rng.range_f32(z0, z1)];
                     let centre = [xz[0], target.height_m, xz[1]];
                     let in_rack = scene
                         .racks
@@ -130,13 +132,14 @@ fn target_fits(
     far_from_agv && apart
 }
 
-/// A random AGV place clear of every rack and of the footprints in `others` (by the
-/// scene's clearance).
+/// A random AGV place (within `area` where given) clear of every rack and of the
+/// footprints in `others` (by the scene's clearance).
 fn draw_agv(
     scene: &Scene,
     rng: &mut Rng,
     what: &str,
     others: &[[f32; 2]],
+    area: Option<Area>,
 ) -> Result<[f32; 2], SpawnError> {
     let agv_half = [scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]];
     let clearance = scene.spawn.clearance_m;
@@ -145,8 +148,9 @@ fn draw_agv(
         room_x - agv_half[0] - clearance,
         room_z - agv_half[1] - clearance,
     );
+    let ((x0, x1), (z0, z1)) = drawn_area(area, mx, mz, what)?;
     draw(rng, scene.spawn.max_tries, what, |rng| {
-        let xz = [rng.range_f32(-mx, mx), rng.range_f32(-mz, mz)];
+        let xz = [rng.range_f32(x0, x1), rng.range_f32(z0, z1)];
         let free = !scene
             .racks
             .iter()
@@ -157,6 +161,26 @@ fn draw_agv(
         });
         (free && apart).then_some(xz)
     })
+}
+
+/// The ranges a centre is drawn from: `±mx`, `±mz` (the whole free floor), or the part of
+/// `area` within them (none of it: nothing can be placed there).
+fn drawn_area(
+    area: Option<Area>,
+    mx: f32,
+    mz: f32,
+    what: &str,
+) -> Result<((f32, f32), (f32, f32)), SpawnError> {
+    match area {
+        None => Ok(((-mx, mx), (-mz, mz))),
+        Some(area) => area
+            .within(mx, mz)
+            .map(|a| (a.x_m, a.z_m))
+            .ok_or_else(|| SpawnError {
+                what: what.to_string(),
+                tries: 0,
+            }),
+    }
 }
 
 fn draw(

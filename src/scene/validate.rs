@@ -3,7 +3,7 @@
 
 use super::geometry::{footprint_hits_rack, sphere_hits_rack};
 use super::spawn::sample_layout;
-use super::{Placement, Scene, Target, TargetPlacement};
+use super::{Area, Placement, Scene, Target, TargetPlacement};
 
 /// The most coalitions a scene may hold.
 pub const MAX_COALITIONS: u32 = 16;
@@ -260,6 +260,10 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
         if let TargetPlacement::OnRack(name) = &target.placement {
             check_on_rack(scene, target, name).map_err(|m| (here("placement"), m))?;
         }
+        if let Some(area) = target.placement.area() {
+            let what = format!("target {:?}", target.name);
+            check_area(&area, half_x, half_z, &what).map_err(|m| (here("placement"), m))?;
+        }
         if let TargetPlacement::Fixed(x, z) = target.placement {
             let centre = [x, target.height_m, z];
             if let Some(rack) = scene
@@ -312,11 +316,33 @@ pub fn validate(scene: &Scene, source: &str) -> Result<(), (usize, String)> {
             return fail(&["spawn", "agv"], "the AGV starts outside the walls".into());
         }
     }
+    if let Some(area) = scene.spawn.agv.area() {
+        check_area(&area, half_x, half_z, "the AGV").map_err(|m| (at(&["spawn", "agv"]), m))?;
+    }
     // Random placements must be drawable: try a few seeds.
     for seed in 0..8 {
         if let Err(e) = sample_layout(scene, &mut crate::rng::Rng::new(seed)) {
             return fail(&["spawn"], e.to_string());
         }
+    }
+    Ok(())
+}
+
+/// An `InArea` placement: finite bounds, each low below its high, and some of it on the
+/// room's floor (`±half_x`, `±half_z`). Whether a body fits there is the spawn check's.
+fn check_area(area: &Area, half_x: f32, half_z: f32, what: &str) -> Result<(), String> {
+    for (axis, (lo, hi)) in [("x_m", area.x_m), ("z_m", area.z_m)] {
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(format!(
+                "{what}'s area {axis} is ({lo}, {hi}): give (low, high) with low < high"
+            ));
+        }
+    }
+    if area.within(half_x, half_z).is_none() {
+        return Err(format!(
+            "{what}'s area x_m {:?}, z_m {:?} lies outside the room (±{half_x} m, ±{half_z} m)",
+            area.x_m, area.z_m
+        ));
     }
     Ok(())
 }

@@ -12,6 +12,7 @@ mod free_flight;
 mod gym;
 mod shelves;
 mod starts;
+mod wall;
 
 use agvuav::demo::{Demo, DemoHeader, DemoStep, DemoWriter};
 use agvuav::planner::{ExpertRun, FlightObjective, Planner, run_expert};
