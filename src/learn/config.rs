@@ -189,6 +189,12 @@ pub struct TrainConfig {
     /// default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub uav_goal_frame: bool,
+    /// With `uav_goal_frame`: the frame's target direction counts the next target only
+    /// where it lies within the UAV's range of its AGV (else none: the home entry alone
+    /// moves a free UAV), so the two entries never pull it apart at the range's edge.
+    /// Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub uav_goal_frame_in_range: bool,
     /// With `target_directions`, on a scene of several coalitions: three features more per
     /// other coalition, the unit direction and log distance of its AGV from this one's,
     /// which the observation gives over the floor's size (an AGV's 1.2 m is 0.024 of the
@@ -319,6 +325,7 @@ impl TrainConfig {
             release_choice: false,
             uav_velocity_gain: 0.0,
             uav_goal_frame: false,
+            uav_goal_frame_in_range: false,
             coalition_directions: false,
             claimed_targets: false,
             claims_one_each: false,

@@ -33,6 +33,11 @@ pub struct FlightEntries {
     /// `range_m / size_x_m`, `range_m / size_z_m`; `None` in a trainer built to load a
     /// checkpoint, which brings its own.
     pub scale: Option<[f32; 2]>,
+    /// `uav_goal_frame_in_range`: [`TargetFeatures::flight_directions`] gives a target
+    /// direction only for a next target within range of the AGV (the features do not
+    /// change). Absent in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub goal_in_range: bool,
 }
 
 impl FlightEntries {
@@ -60,7 +65,16 @@ impl FlightEntries {
             uav_dx: find("uav/dx")?,
             uav_dz: find("uav/dz")?,
             scale,
+            goal_in_range: false,
         })
+    }
+
+    /// Whether a floor offset from the AGV (the targets' units) lies within the UAV's
+    /// range of it.
+    fn within_range(&self, offset: [f32; 2]) -> bool {
+        let [sx, sz] = self.scale.unwrap_or([0.0, 0.0]);
+        let (x, z) = (offset[0] / sx, offset[1] / sz);
+        x * x + z * z <= 1.0
     }
 
     /// The next target's features (`next`: its floor offset from the AGV, `None` when
@@ -236,7 +250,9 @@ impl TargetFeatures {
                 features.fine_height = config.fine_height;
             }
             if config.flight_guide {
-                features.flight = Some(FlightEntries::for_names(names, floor.as_ref())?);
+                let mut flight = FlightEntries::for_names(names, floor.as_ref())?;
+                flight.goal_in_range = config.uav_goal_frame_in_range;
+                features.flight = Some(flight);
             }
             if config.coalition_directions {
                 features.others = other_coalitions(names)?;
@@ -346,7 +362,8 @@ impl TargetFeatures {
         let flight = self.flight.as_ref()?;
         let next = self
             .nearest_claimed(raw)
-            .map(|(_, t)| [raw[t.dx], raw[t.dz]]);
+            .map(|(_, t)| [raw[t.dx], raw[t.dz]])
+            .filter(|t| !flight.goal_in_range || flight.within_range(*t));
         let mut out = Vec::with_capacity(FlightEntries::LEN);
         flight.append(raw, next, &mut out);
         Some([[out[0], out[1]], [out[3], out[4]]])
@@ -518,6 +535,30 @@ mod tests {
         let [to_target, to_home] = features.flight_directions(&raw).unwrap();
         assert_eq!(to_target, [out[7], out[8]]);
         assert_eq!(to_home, [-1.0, 0.0]);
+        // With the goal frame held in range: the target 10.8 m from the AGV counts; 13 m
+        // along +X it does not (no target direction), and the features stay as they were.
+        let in_range = TargetFeatures::for_config(
+            &TrainConfig {
+                uav_goal_frame_in_range: true,
+                ..config.clone()
+            },
+            &names,
+            Some(plan.clone()),
+        )
+        .unwrap();
+        assert_eq!(
+            in_range.flight_directions(&raw),
+            features.flight_directions(&raw)
+        );
+        let far = [0.5, 0.0, 13.0 / 50.0, 0.0, 0.1, 0.0];
+        let [none, home] = in_range.flight_directions(&far).unwrap();
+        assert_eq!(none, [0.0, 0.0]);
+        assert_eq!(home, [-1.0, 0.0]);
+        assert_eq!(features.flight_directions(&far).unwrap()[0], [1.0, 0.0]);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        in_range.append(&far, &mut a);
+        features.append(&far, &mut b);
+        assert_eq!(a, b);
         // A trainer built to load it takes the scale from the checkpoint.
         let mut acting = TargetFeatures::for_config(&config, &names, None).unwrap();
         assert_ne!(acting, features);

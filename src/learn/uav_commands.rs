@@ -57,6 +57,9 @@ impl UavCommands {
     /// The mapping `config` asks for, its entries among an observation's `names`; `None`
     /// when it asks for none, an error where the UAV does not fly.
     pub fn for_config(config: &TrainConfig, names: &[String]) -> Result<Option<Self>, String> {
+        if config.uav_goal_frame_in_range && !config.uav_goal_frame {
+            return Err("uav_goal_frame_in_range narrows uav_goal_frame: set both".into());
+        }
         if config.uav_goal_frame && !(config.uav_velocity_gain > 0.0 && config.flight_guide) {
             return Err(
                 "uav_goal_frame commands velocities along the flight guide's directions: set \
