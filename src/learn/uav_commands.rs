@@ -26,7 +26,10 @@
 //! its own AGV, along the flight guide's two directions (`v = a₃ · to_target + a₄ · to_home`,
 //! its length at most the top speed), instead of along the floor's X and Z. Flying to the
 //! target is then one constant command and flying home another; what the policy still
-//! decides is when to lift, release, go, slow down, come home and land.
+//! decides is when to lift, release, go, slow down, come home and land. With
+//! **`uav_goal_frame_in_range`** the target direction counts only a next target within
+//! the UAV's range of its AGV (`TargetFeatures::flight_directions`); beyond it the home
+//! entry alone moves the UAV, so the two cannot cancel at the range's edge.
 //!
 //! A demo's action is read the other way ([`UavCommands::policy_action`]), so the
 //! discriminator and behaviour cloning see the policy's own entries.
