@@ -2,22 +2,24 @@
 //! cheapest order, then the UAV lifts to the target and comes back down while the AGV drives
 //! on. It makes demonstrations headlessly (`agvuav expert`) and gives the reference cost a
 //! learned policy is compared with. It reads the true target positions (privileged).
-//! [`run`] drives it over episodes and writes demos (with [`dagger`] and [`team_writer`]).
+//! [`run`] drives it over episodes and writes demos (with [`dagger`] and [`team_writer`]);
+//! [`flight`] is its flight leg in a `Free` scene.
 
 pub mod dagger;
+mod flight;
 pub mod run;
 mod team_writer;
 
 pub use dagger::{DAGGER_SOURCE, Dagger};
+pub use flight::FlightObjective;
+use flight::FlightPlan;
 pub use run::{ExpertRun, ExpertStats, KEYBOARD_PLANNER_SOURCE, run_expert};
 
 use crate::floor_grid::FloorGrid;
 use crate::scene::Scene;
 use crate::sim::Action;
-use crate::sim::coalition::{RELEASE_ACTION, dock_tolerance_m};
-use crate::sim::env::{CoalitionState, Env, TargetView};
+use crate::sim::env::{Env, TargetView};
 use bevy::math::{Vec2, Vec3};
-use serde::Serialize;
 use std::sync::Arc;
 
 /// Pure-pursuit look-ahead along the path, metres.
@@ -39,17 +41,6 @@ const REPLAN_M: f32 = 1.0;
 /// Below a target: close enough to lift, metres and m/s.
 const SETTLE_M: f32 = 0.15;
 const SETTLE_MPS: f32 = 0.15;
-/// Free flight: cruise speed as a share of the UAV's limit.
-const FLY_SHARE: f32 = 0.9;
-/// Free flight: airborne time a flight costs beyond its legs (take-off, docking), seconds;
-/// it keeps the planner from flights that save less than that.
-const FLIGHT_OVERHEAD_S: f32 = 1.5;
-/// Free flight: the UAV starts across once its lift is this close to its flight level, m.
-const TAKEOFF_MARGIN_M: f32 = 0.2;
-/// Free flight: above the AGV within this distance and slower than this, it lands (m, m/s).
-const LAND_ALIGN_M: f32 = 0.08;
-const LAND_ALIGN_MPS: f32 = 0.1;
-
 /// The expert's controller for one coalition of one env.
 pub struct Planner {
     scene: Arc<Scene>,
@@ -80,36 +71,6 @@ pub struct Planner {
     /// speed, and keeps coming down while it aligns; it docks when it passes within the
     /// tolerance at the docked height.
     pub coarse_hands: bool,
-}
-
-/// A flight leg: the AGV waits at `staging`, the UAV flies `path` to the target at its
-/// height and back, then lands on the AGV.
-#[derive(Clone, Debug)]
-struct FlightPlan {
-    target: usize,
-    staging: Vec2,
-    /// The UAV's A* path at its flight level, from the staging point to the target.
-    path: Vec<Vec2>,
-    /// The lift it flies at: its centre at the target's height.
-    lift_m: f32,
-    /// Whether the UAV has set off.
-    launched: bool,
-    /// With [`Planner::coarse_hands`]: whether it has begun to come down over the AGV.
-    landing: bool,
-}
-
-/// What the planner weighs a flight leg by, in a `Free` scene.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FlightObjective {
-    /// The return: fly where the flight's airborne cost is less than the driving it saves
-    /// (the task's own objective; the default).
-    #[default]
-    Return,
-    /// The time: fly where the flight is quicker than the driving it saves.
-    Steps,
-    /// Fly to every high target in range, from the first point of the AGV's path in range.
-    Always,
 }
 
 /// How a vehicle is steered along a path: its limits and the share of its top speed to
@@ -360,212 +321,6 @@ impl Planner {
         [ax, az, ay, 0.0, 0.0]
     }
 
-    /// The flight's action while one is under way: take-off at the staging point, out
-    /// along its path, back over the AGV, landing. `None` when the AGV should drive.
-    fn act_in_flight(&mut self, state: &CoalitionState, targets: &[TargetView]) -> Option<Action> {
-        if self.flight.is_none() && !state.uav_carried {
-            // Off the AGV with no flight of its own (noise flew it off): home, and land.
-            self.flight = Some(FlightPlan {
-                target: usize::MAX,
-                staging: xz(state.agv_position),
-                path: vec![xz(state.uav_position)],
-                lift_m: state.uav_lift_m,
-                launched: true,
-                landing: false,
-            });
-        }
-        let coarse = self.coarse_hands;
-        let flight = self.flight.as_mut()?;
-        let scene = &self.scene;
-        let (agv, agv_vel) = (xz(state.agv_position), xz(state.agv_velocity));
-        let (uav, uav_vel) = (xz(state.uav_position), state.uav_horizontal_velocity_mps);
-        let (lift, lift_speed) = (state.uav_lift_m, state.uav_vertical_speed_mps);
-        // A stray flight (no target of its own) only goes home.
-        let collected = targets.get(flight.target).is_none_or(|t| t.collected);
-        let uav_mover = Mover {
-            max_speed_mps: scene.uav.max_speed_mps,
-            max_accel_mps2: scene.uav.max_accel_mps2,
-            drag_per_s: 0.0,
-            cruise_share: FLY_SHARE,
-        };
-        if state.uav_carried {
-            if collected {
-                // Back on the AGV with the target: the flight is over.
-                self.flight = None;
-                return None;
-            }
-            let flight = self.flight.as_ref()?;
-            let at_staging =
-                agv.distance(flight.staging) < SETTLE_M && agv_vel.length() < SETTLE_MPS;
-            if !at_staging {
-                return None;
-            }
-            let mut a = brake(
-                scene,
-                agv_vel - (flight.staging - agv),
-                lift,
-                lift_speed,
-                flight.lift_m,
-            );
-            if lift >= flight.lift_m - TAKEOFF_MARGIN_M {
-                let goal = *flight.path.last().unwrap_or(&uav);
-                // Setting off takes a deliberate command (`RELEASE_ACTION`): at least that
-                // large, in the direction pursuit asks for.
-                let h = Vec2::from(pursue(&flight.path, uav, uav_vel, goal, &uav_mover));
-                let h = h.normalize_or_zero() * h.length().max(RELEASE_ACTION);
-                [a[3], a[4]] = [h.x.clamp(-1.0, 1.0), h.y.clamp(-1.0, 1.0)];
-                if let Some(f) = self.flight.as_mut().filter(|f| !f.launched) {
-                    f.launched = true;
-                    self.flights += 1;
-                }
-            }
-            return Some(a);
-        }
-        // Flying: the AGV waits (its action is ignored), the UAV goes out, then home.
-        let home: Vec<Vec2>;
-        let (path, goal, lift_goal): (&[Vec2], Vec2, f32) = if collected {
-            home = flight.path.iter().rev().copied().chain([agv]).collect();
-            let over_agv = if coarse {
-                flight.landing |= uav.distance(agv) < 0.5 * dock_tolerance_m(scene);
-                flight.landing
-            } else {
-                uav.distance(agv) < LAND_ALIGN_M && uav_vel.length() < LAND_ALIGN_MPS
-            };
-            (&home, agv, if over_agv { 0.0 } else { flight.lift_m })
-        } else {
-            let goal = *flight.path.last().unwrap_or(&uav);
-            (&flight.path, goal, flight.lift_m)
-        };
-        let mut a = brake(scene, Vec2::ZERO, lift, lift_speed, lift_goal);
-        [a[0], a[1]] = [0.0, 0.0];
-        [a[3], a[4]] = pursue(path, uav, uav_vel, goal, &uav_mover);
-        Some(a)
-    }
-
-    /// In a `Free` scene, the cheapest way to a high target: a flight from a floor point
-    /// within range (the AGV drives there, the UAV flies the rest and back), when its
-    /// expected cost beats driving below the target, and always for a target on a rack's
-    /// top. Costs are the scene's step penalties over the time each leg takes: the drive
-    /// at cruise speed over its path length, the flight at cruise speed with a start and a
-    /// stop per leg, the climb to the target's height (and, flying out and back, the way
-    /// down), which a tethered UAV climbs too while the AGV arrives.
-    fn plan_flight(&mut self, index: usize, target: &TargetView) -> Option<FlightPlan> {
-        let range = self.scene.uav.mode.range_m()?;
-        let scene = self.scene.clone();
-        let goal = xz(target.center);
-        // No AGV stands below a target on a rack's top: fly, whatever it costs.
-        let must_fly = self.ground_goal(target) != goal;
-        let bottom = target.center.y - scene.uav.half_extents_m[1];
-        let level = self.flight_grid(bottom);
-        let lift_m = target.center.y - scene.uav_docked_center_m();
-        let staging = if self.flight_objective == FlightObjective::Always {
-            self.first_staging_in_range(level, goal, range)?
-        } else {
-            self.cheapest_staging(level, goal, range, lift_m, must_fly)?
-        };
-        let grid = &self.flight_grids[level].1;
-        let (path, _) = grid.plan(staging, goal)?;
-        let path = grid.shortcut(&path);
-        let from = *self.path.first()?;
-        self.path = self
-            .grid
-            .plan(from, staging)
-            .map_or_else(|| vec![from, staging], |p| p.0);
-        Some(FlightPlan {
-            target: index,
-            staging,
-            path,
-            lift_m,
-            launched: false,
-            landing: false,
-        })
-    }
-
-    /// `FlightObjective::Always`: the first point of the AGV's path within range of the
-    /// target by air.
-    fn first_staging_in_range(&self, level: usize, goal: Vec2, range: f32) -> Option<Vec2> {
-        let grid = &self.flight_grids[level].1;
-        let costs = grid.costs_to(goal, range);
-        self.path
-            .iter()
-            .copied()
-            .find(|p| grid.cost_at(&costs, *p).is_finite() && p.distance(goal) <= range)
-    }
-
-    /// The floor point whose drive there and flight out (and back, unless it is the last
-    /// target) cost least, where that beats driving below the target (`None`: drive), or
-    /// wherever a rack's target (`must_fly`) is in range.
-    fn cheapest_staging(
-        &self,
-        level: usize,
-        goal: Vec2,
-        range: f32,
-        lift_m: f32,
-        must_fly: bool,
-    ) -> Option<Vec2> {
-        let scene = &self.scene;
-        let hz = scene.physics.step_hz;
-        let agv_per_s = scene.rewards.agv_step.abs() * hz;
-        let uav_per_s = scene.rewards.uav_airborne_step.abs() * hz;
-        let (fly_mps, uav_accel) = (
-            FLY_SHARE * scene.uav.max_speed_mps,
-            scene.uav.max_accel_mps2,
-        );
-        let drive_mps = CRUISE_SHARE * scene.agv.max_speed_mps;
-        let legs = if self.order.len() <= 1 { 1.0 } else { 2.0 };
-        let climb_s = rest_to_rest_s(lift_m, scene.uav.max_speed_mps, uav_accel);
-        let from = *self.path.first()?;
-        let below = *self.path.last()?;
-        let drive_lengths = self.grid.lengths_to(from);
-        // Driving below it: the way there, then the climb (the AGV waits for the rest of
-        // it); the tethered UAV is airborne up and back down.
-        let drive_s = self.grid.length_at(&drive_lengths, below, from) / drive_mps + climb_s;
-        let (drive_cost, drive_airborne_s) = (drive_s, 2.0 * climb_s);
-        let grid = &self.flight_grids[level].1;
-        let flight_costs = grid.costs_to(goal, range);
-        let mut best: Option<(f32, usize)> = None;
-        for q in 0..grid.cells() {
-            let (flight, to_staging) = (flight_costs[q], drive_lengths[q]);
-            if !(flight.is_finite() && to_staging.is_finite()) {
-                continue;
-            }
-            let staging = grid.cell_center(q);
-            if staging.distance(goal) > range {
-                continue;
-            }
-            // Out (and back), each leg from rest to rest, the climb, the way down after a
-            // flight out and back, and the take-off and docking.
-            let fly_s = legs * (flight / fly_mps + fly_mps / uav_accel)
-                + climb_s * legs
-                + FLIGHT_OVERHEAD_S;
-            let drive_there_s = to_staging / drive_mps;
-            let gain = match self.flight_objective {
-                FlightObjective::Return => {
-                    agv_per_s * (drive_cost - drive_there_s - fly_s)
-                        + uav_per_s * (drive_airborne_s - fly_s)
-                }
-                FlightObjective::Steps | FlightObjective::Always => {
-                    drive_cost - drive_there_s - fly_s
-                }
-            };
-            if (gain > 0.0 || must_fly) && best.is_none_or(|(best_gain, _)| gain > best_gain) {
-                best = Some((gain, q));
-            }
-        }
-        best.map(|(_, q)| grid.cell_center(q))
-    }
-
-    /// The index in `flight_grids` of the free UAV's grid at the flight level `bottom_m`,
-    /// built once per level.
-    fn flight_grid(&mut self, bottom_m: f32) -> usize {
-        let found = self.flight_grids.iter().position(|(b, _)| *b == bottom_m);
-        found.unwrap_or_else(|| {
-            let grid = FloorGrid::at_altitude(&self.scene, bottom_m);
-            self.flight_grids.push((bottom_m, grid));
-            self.flight_grids.len() - 1
-        })
-    }
-
     /// Pure pursuit along the AGV's path (see [`pursue`]).
     fn follow(&self, pos: Vec2, vel: Vec2, goal: Vec2) -> [f32; 2] {
         let agv = &self.scene.agv;
@@ -655,16 +410,6 @@ fn brake(scene: &Scene, vel: Vec2, lift: f32, lift_speed: f32, lift_goal: f32) -
         0.0,
         0.0,
     ]
-}
-
-/// Seconds to cover `distance` from rest to rest at top speed `speed` and acceleration
-/// `accel` (a triangle profile where it is too short to reach the top speed).
-fn rest_to_rest_s(distance: f32, speed: f32, accel: f32) -> f32 {
-    if distance * accel >= speed * speed {
-        distance / speed + speed / accel
-    } else {
-        2.0 * (distance / accel).sqrt()
-    }
 }
 
 fn xz(v: Vec3) -> Vec2 {

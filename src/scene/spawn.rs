@@ -51,8 +51,9 @@ pub fn sample_layout(scene: &Scene, rng: &mut Rng) -> Result<Layout, SpawnError>
 
     let agv_xz = match scene.spawn.agv {
         Placement::Fixed(x, z) => [x, z],
-        Placement::Random => draw_agv(scene, rng, "the AGV", &[], None)?,
-        Placement::InArea { .. } => draw_agv(scene, rng, "the AGV", &[], scene.spawn.agv.area())?,
+        Placement::Random | Placement::InArea { .. } => {
+            draw_agv(scene, rng, "the AGV", &[], scene.spawn.agv.area())?
+        }
     };
     let mut agvs_xz = vec![agv_xz];
     for i in 1..scene.coalition_count() {

@@ -78,19 +78,30 @@ fn penetration(
         .max(0.0)
 }
 
-fn scene_error(edit: impl Fn(String) -> String) -> String {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/small.ron");
-    let text = edit(std::fs::read_to_string(&path).unwrap());
-    Scene::from_ron_str(&text, Path::new("edited.ron"))
+/// The text of the shipped `scenes/<name>`.
+fn scene_text(name: &str) -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// The error loading `scenes/<name>` edited by `edit` gives (named `edited.ron`).
+fn edited_scene_error(name: &str, edit: impl Fn(String) -> String) -> String {
+    Scene::from_ron_str(&edit(scene_text(name)), Path::new("edited.ron"))
         .unwrap_err()
         .to_string()
 }
 
+fn scene_error(edit: impl Fn(String) -> String) -> String {
+    edited_scene_error("small.ron", edit)
+}
+
 fn line_of(needle: &str) -> usize {
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/small.ron"))
-            .unwrap();
-    text.lines()
+    scene_text("small.ron")
+        .lines()
         .position(|l| l.contains(needle) && !l.trim_start().starts_with("//"))
         .unwrap()
         + 1

@@ -6,19 +6,6 @@
 use super::*;
 use agvuav::floor_grid::FloorGrid;
 
-fn shelves_text() -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/warehouse-shelves.ron"),
-    )
-    .unwrap()
-}
-
-fn shelves_error(edit: impl Fn(String) -> String) -> String {
-    Scene::from_ron_str(&edit(shelves_text()), Path::new("edited.ron"))
-        .unwrap_err()
-        .to_string()
-}
-
 #[test]
 fn a_rack_target_appears_anywhere_on_its_rack_top_and_the_floor_ones_as_before() {
     let s = scene("warehouse-shelves.ron");
@@ -61,19 +48,23 @@ fn a_rack_target_appears_anywhere_on_its_rack_top_and_the_floor_ones_as_before()
 
 #[test]
 fn a_rack_target_on_a_missing_rack_sunk_into_it_or_out_of_range_is_refused_with_its_line() {
-    let line = shelves_text()
+    let line = scene_text("warehouse-shelves.ron")
         .lines()
         .position(|l| l.contains("OnRack(\"A2\")"))
         .unwrap()
         + 1;
-    let missing = shelves_error(|t| t.replace("OnRack(\"A2\")", "OnRack(\"Z9\")"));
+    let missing = edited_scene_error("warehouse-shelves.ron", |t| {
+        t.replace("OnRack(\"A2\")", "OnRack(\"Z9\")")
+    });
     assert_eq!(
         missing,
         format!(
             "edited.ron:{line}: target \"red\" stands on rack \"Z9\", which the scene does not have"
         )
     );
-    let sunk = shelves_error(|t| t.replace("height_m: 4.45", "height_m: 4.2"));
+    let sunk = edited_scene_error("warehouse-shelves.ron", |t| {
+        t.replace("height_m: 4.45", "height_m: 4.2")
+    });
     assert!(
         sunk.starts_with(&format!(
             "edited.ron:{line}: target \"red\" is sunk into rack \"A2\""
@@ -81,12 +72,14 @@ fn a_rack_target_on_a_missing_rack_sunk_into_it_or_out_of_range_is_refused_with_
         "{sunk}"
     );
     assert!(sunk.contains("(height_m ≥ 4.40)"), "{sunk}");
-    let short = shelves_error(|t| t.replace("Free(range_m: 12.0)", "Free(range_m: 1.0)"));
+    let short = edited_scene_error("warehouse-shelves.ron", |t| {
+        t.replace("Free(range_m: 12.0)", "Free(range_m: 1.0)")
+    });
     assert!(
         short.contains("target \"red\" is beyond the UAV's range on rack \"A2\""),
         "{short}"
     );
-    let wide = shelves_error(|t| {
+    let wide = edited_scene_error("warehouse-shelves.ron", |t| {
         t.replace(
             "radius_m: 0.4, placement: OnRack(\"A2\")",
             "radius_m: 1.5, placement: OnRack(\"A2\")",

@@ -4,17 +4,6 @@
 
 use super::*;
 
-fn wall_text() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/warehouse-wall.ron"))
-        .unwrap()
-}
-
-fn wall_error(edit: impl Fn(String) -> String) -> String {
-    Scene::from_ron_str(&edit(wall_text()), Path::new("edited.ron"))
-        .unwrap_err()
-        .to_string()
-}
-
 #[test]
 fn area_placements_draw_inside_their_areas_and_bad_areas_are_refused_with_their_line() {
     let s = scene("warehouse-wall.ron");
@@ -42,13 +31,13 @@ fn area_placements_draw_inside_their_areas_and_bad_areas_are_refused_with_their_
     assert!(spread[0] < -36.0 && spread[1] > -22.0, "{spread:?}");
     // A target's area drawn back to front, and the AGV's off the floor.
     let line = |needle: &str| {
-        wall_text()
+        scene_text("warehouse-wall.ron")
             .lines()
             .position(|l| l.contains(needle))
             .unwrap()
             + 1
     };
-    let backwards = wall_error(|t| {
+    let backwards = edited_scene_error("warehouse-wall.ron", |t| {
         t.replace(
             "placement: InArea(x_m: (-38.0, -20.0), z_m: (1.0, 8.0))),\n        (name: \"purple\"",
             "placement: InArea(x_m: (-20.0, -38.0), z_m: (1.0, 8.0))),\n        (name: \"purple\"",
@@ -59,7 +48,7 @@ fn area_placements_draw_inside_their_areas_and_bad_areas_are_refused_with_their_
             && backwards.contains("target \"red\"'s area x_m is (-20, -38)"),
         "{backwards}"
     );
-    let outside = wall_error(|t| {
+    let outside = edited_scene_error("warehouse-wall.ron", |t| {
         t.replace(
             "agv: InArea(x_m: (-38.0, -20.0), z_m: (-12.0, -1.0))",
             "agv: InArea(x_m: (50.0, 60.0), z_m: (-12.0, -1.0))",
