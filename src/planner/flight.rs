@@ -12,30 +12,82 @@ use bevy::math::Vec2;
 use serde::Serialize;
 
 /// Free flight: cruise speed as a share of the UAV's limit.
-const FLY_SHARE: f32 = 0.9;
+pub(super) const FLY_SHARE: f32 = 0.9;
 /// Free flight: airborne time a flight costs beyond its legs (take-off, docking), seconds;
 /// it keeps the planner from flights that save less than that.
-const FLIGHT_OVERHEAD_S: f32 = 1.5;
+pub(super) const FLIGHT_OVERHEAD_S: f32 = 1.5;
 /// Free flight: the UAV starts across once its lift is this close to its flight level, m.
 const TAKEOFF_MARGIN_M: f32 = 0.2;
 /// Free flight: above the AGV within this distance and slower than this, it lands (m, m/s).
 const LAND_ALIGN_M: f32 = 0.08;
 const LAND_ALIGN_MPS: f32 = 0.1;
+/// A chain's leg down to a lower target comes down within this horizontal distance of it, m.
+const DESCEND_M: f32 = 0.3;
 
 /// A flight leg: the AGV waits at `staging`, the UAV flies `path` to the target at its
-/// height and back, then lands on the AGV.
+/// height (and on to the chain's next targets, `then`) and back, then lands on the AGV.
 #[derive(Clone, Debug)]
 pub(super) struct FlightPlan {
     pub(super) target: usize,
     pub(super) staging: Vec2,
-    /// The UAV's A* path at its flight level, from the staging point to the target.
+    /// The UAV's A* path at its flight level, from the staging point (or the chain's last
+    /// target) to the target.
     pub(super) path: Vec<Vec2>,
-    /// The lift it flies at: its centre at the target's height.
+    /// The lift at the target: the UAV's centre at its height.
     pub(super) lift_m: f32,
+    /// The lift it flies this leg at: `lift_m`, or on a chain's leg down to a lower target
+    /// the higher one's, until it is over the target.
+    pub(super) cruise_lift_m: f32,
+    /// On a chain's leg up to a higher target: it climbs there before it goes across.
+    pub(super) climb_first: bool,
+    /// A final flight chain's targets after this one.
+    pub(super) then: Vec<ChainLeg>,
+    /// The paths of the chain's legs flown so far, for the way home.
+    pub(super) flown: Vec<Vec2>,
     /// Whether the UAV has set off.
     pub(super) launched: bool,
     /// With [`Planner::coarse_hands`]: whether it has begun to come down over the AGV.
     pub(super) landing: bool,
+}
+
+/// One leg of a final flight chain after its first: from the last target to `target`.
+#[derive(Clone, Debug)]
+pub(super) struct ChainLeg {
+    pub(super) target: usize,
+    /// At the flight level of the higher of the two targets.
+    pub(super) path: Vec<Vec2>,
+    pub(super) lift_m: f32,
+}
+
+impl FlightPlan {
+    /// A flight to `target` from `staging` along `path` at `lift_m`, not yet set off.
+    fn new(target: usize, staging: Vec2, path: Vec<Vec2>, lift_m: f32) -> Self {
+        FlightPlan {
+            target,
+            staging,
+            path,
+            lift_m,
+            cruise_lift_m: lift_m,
+            climb_first: false,
+            then: Vec::new(),
+            flown: Vec::new(),
+            launched: false,
+            landing: false,
+        }
+    }
+
+    /// On the pick-up of its target, the chain's next leg (`false` where none is left).
+    fn next_leg(&mut self) -> bool {
+        if self.then.is_empty() {
+            return false;
+        }
+        let leg = self.then.remove(0);
+        self.flown.extend(self.path.iter().rev());
+        self.climb_first = leg.lift_m > self.lift_m;
+        self.cruise_lift_m = leg.lift_m.max(self.lift_m);
+        (self.target, self.path, self.lift_m) = (leg.target, leg.path, leg.lift_m);
+        true
+    }
 }
 
 /// What the planner weighs a flight leg by, in a `Free` scene.
@@ -62,14 +114,14 @@ impl Planner {
     ) -> Option<Action> {
         if self.flight.is_none() && !state.uav_carried {
             // Off the AGV with no flight of its own (noise flew it off): home, and land.
-            self.flight = Some(FlightPlan {
-                target: usize::MAX,
-                staging: xz(state.agv_position),
-                path: vec![xz(state.uav_position)],
-                lift_m: state.uav_lift_m,
-                launched: true,
-                landing: false,
-            });
+            let mut stray = FlightPlan::new(
+                usize::MAX,
+                xz(state.agv_position),
+                vec![xz(state.uav_position)],
+                state.uav_lift_m,
+            );
+            stray.launched = true;
+            self.flight = Some(stray);
         }
         let coarse = self.coarse_hands;
         let flight = self.flight.as_mut()?;
@@ -118,24 +170,46 @@ impl Planner {
             }
             return Some(a);
         }
-        // Flying: the AGV waits (its action is ignored), the UAV goes out, then home.
+        // Flying: the AGV waits (its action is ignored), the UAV goes out (on along a
+        // chain), then home.
+        let collected = collected && !flight.next_leg();
         let home: Vec<Vec2>;
         let (path, goal, lift_goal): (&[Vec2], Vec2, f32) = if collected {
-            home = flight.path.iter().rev().copied().chain([agv]).collect();
+            home = (flight.path.iter().rev())
+                .chain(flight.flown.iter().rev())
+                .copied()
+                .chain([agv])
+                .collect();
             let over_agv = if coarse {
                 flight.landing |= uav.distance(agv) < 0.5 * dock_tolerance_m(scene);
                 flight.landing
             } else {
                 uav.distance(agv) < LAND_ALIGN_M && uav_vel.length() < LAND_ALIGN_MPS
             };
-            (&home, agv, if over_agv { 0.0 } else { flight.lift_m })
+            (
+                &home,
+                agv,
+                if over_agv { 0.0 } else { flight.cruise_lift_m },
+            )
         } else {
             let goal = *flight.path.last().unwrap_or(&uav);
-            (&flight.path, goal, flight.lift_m)
+            let over = uav.distance(goal) < DESCEND_M;
+            flight.climb_first &= lift < flight.cruise_lift_m - TAKEOFF_MARGIN_M;
+            let lift_goal = if over {
+                flight.lift_m
+            } else {
+                flight.cruise_lift_m
+            };
+            (&flight.path, goal, lift_goal)
         };
         let mut a = brake(scene, Vec2::ZERO, lift, lift_speed, lift_goal);
         [a[0], a[1]] = [0.0, 0.0];
-        [a[3], a[4]] = pursue(path, uav, uav_vel, goal, &uav_mover);
+        [a[3], a[4]] = if flight.climb_first {
+            // Up to the next target's level first: hold still across.
+            pursue(&[uav], uav, uav_vel, uav, &uav_mover)
+        } else {
+            pursue(path, uav, uav_vel, goal, &uav_mover)
+        };
         Some(a)
     }
 
@@ -146,16 +220,27 @@ impl Planner {
     /// at cruise speed over its path length, the flight at cruise speed with a start and a
     /// stop per leg, the climb to the target's height (and, flying out and back, the way
     /// down), which a tethered UAV climbs too while the AGV arrives.
-    pub(super) fn plan_flight(&mut self, index: usize, target: &TargetView) -> Option<FlightPlan> {
+    /// Where the order ends with a final flight chain ([`super::chain`]) that begins at
+    /// this target, the flight takes the chain's targets in turn from its staging point.
+    pub(super) fn plan_flight(
+        &mut self,
+        index: usize,
+        targets: &[TargetView],
+    ) -> Option<FlightPlan> {
         let range = self.scene.uav.mode.range_m()?;
-        let scene = self.scene.clone();
+        let target = &targets[index];
         let goal = xz(target.center);
         // No AGV stands below a target on a rack's top: fly, whatever it costs.
         let must_fly = self.ground_goal(target) != goal;
-        let bottom = target.center.y - scene.uav.half_extents_m[1];
-        let level = self.flight_grid(bottom);
-        let lift_m = target.center.y - scene.uav_docked_center_m();
-        let staging = if self.flight_objective == FlightObjective::Always {
+        let level = self.flight_grid(self.flight_bottom_m(target));
+        let lift_m = self.lift_to(target);
+        let chain = self
+            .chain
+            .clone()
+            .filter(|c| c.targets.len() > 1 && c.targets == self.order);
+        let staging = if let Some(chain) = &chain {
+            chain.staging
+        } else if self.flight_objective == FlightObjective::Always {
             self.first_staging_in_range(level, goal, range)?
         } else {
             self.cheapest_staging(level, goal, range, lift_m, must_fly)?
@@ -168,14 +253,42 @@ impl Planner {
             .grid
             .plan(from, staging)
             .map_or_else(|| vec![from, staging], |p| p.0);
-        Some(FlightPlan {
+        let mut plan = FlightPlan::new(index, staging, path, lift_m);
+        if let Some(chain) = chain {
+            plan.then = chain
+                .targets
+                .windows(2)
+                .map(|w| self.chain_leg(&targets[w[0]], w[1], &targets[w[1]]))
+                .collect();
+        }
+        Some(plan)
+    }
+
+    /// A chain's leg from target `from` to `to` (scene index `index`): the path at the
+    /// flight level of the higher of the two, straight where no path is found.
+    fn chain_leg(&mut self, from: &TargetView, index: usize, to: &TargetView) -> ChainLeg {
+        let bottom = self.flight_bottom_m(from).max(self.flight_bottom_m(to));
+        let level = self.flight_grid(bottom);
+        let (a, b) = (xz(from.center), xz(to.center));
+        let grid = &self.flight_grids[level].1;
+        let path = grid
+            .plan(a, b)
+            .map_or_else(|| vec![a, b], |(path, _)| grid.shortcut(&path));
+        ChainLeg {
             target: index,
-            staging,
             path,
-            lift_m,
-            launched: false,
-            landing: false,
-        })
+            lift_m: self.lift_to(to),
+        }
+    }
+
+    /// The bottom of the UAV's box with its centre at `target`'s height.
+    fn flight_bottom_m(&self, target: &TargetView) -> f32 {
+        target.center.y - self.scene.uav.half_extents_m[1]
+    }
+
+    /// The UAV's lift with its centre at `target`'s height.
+    fn lift_to(&self, target: &TargetView) -> f32 {
+        target.center.y - self.scene.uav_docked_center_m()
     }
 
     /// `FlightObjective::Always`: the first point of the AGV's path within range of the
@@ -263,7 +376,7 @@ impl Planner {
 
 /// Seconds to cover `distance` from rest to rest at top speed `speed` and acceleration
 /// `accel` (a triangle profile where it is too short to reach the top speed).
-fn rest_to_rest_s(distance: f32, speed: f32, accel: f32) -> f32 {
+pub(super) fn rest_to_rest_s(distance: f32, speed: f32, accel: f32) -> f32 {
     if distance * accel >= speed * speed {
         distance / speed + speed / accel
     } else {

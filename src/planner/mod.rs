@@ -5,11 +5,13 @@
 //! [`run`] drives it over episodes and writes demos (with [`dagger`] and [`team_writer`]);
 //! [`flight`] is its flight leg in a `Free` scene.
 
+mod chain;
 pub mod dagger;
 mod flight;
 pub mod run;
 mod team_writer;
 
+use chain::{FlightChain, OrderFlights};
 pub use dagger::{DAGGER_SOURCE, Dagger};
 pub use flight::FlightObjective;
 use flight::FlightPlan;
@@ -57,6 +59,8 @@ pub struct Planner {
     flight_grids: Vec<(f32, FloorGrid)>,
     /// In a `Free` scene: the flight planned or under way for the current target.
     flight: Option<FlightPlan>,
+    /// In a `Free` scene: the order's final flight chain, where it ends with one.
+    chain: Option<FlightChain>,
     /// In a `Free` scene: what a flight leg is weighed by.
     pub flight_objective: FlightObjective,
     /// Flights flown (taken off for a target), for reports.
@@ -95,6 +99,7 @@ impl Planner {
             path_target: None,
             flight_grids: Vec::new(),
             flight: None,
+            chain: None,
             flight_objective: FlightObjective::default(),
             flights: 0,
             grounds: Vec::new(),
@@ -172,6 +177,7 @@ impl Planner {
             .collect();
         let n = points.len();
         if n == 0 {
+            self.chain = None;
             self.order.clear();
             self.path.clear();
             self.path_target = None;
@@ -193,16 +199,28 @@ impl Planner {
             })
             .collect();
         let pair = |i: usize, j: usize| if i < j { between[i][j] } else { between[j][i] };
-        let mut best = (f32::INFINITY, (0..n).collect::<Vec<_>>());
+        let views: Vec<TargetView> = left.iter().map(|&i| targets[i]).collect();
+        let flights = OrderFlights::new(&self.scene, &self.grid, &views, &points, start);
+        let mut best = (f32::INFINITY, (0..n).collect::<Vec<_>>(), None);
         for order in permutations(n) {
-            let mut total = from_start[order[0]];
-            for w in order.windows(2) {
-                total += pair(w[0], w[1]);
-            }
+            let (total, chain) = match &flights {
+                Some(flights) => flights.order_cost(&self.grid, &order, &from_start, &pair),
+                None => {
+                    let mut total = from_start[order[0]];
+                    for w in order.windows(2) {
+                        total += pair(w[0], w[1]);
+                    }
+                    (total, None)
+                }
+            };
             if total < best.0 {
-                best = (total, order);
+                best = (total, order, chain);
             }
         }
+        self.chain = best.2.map(|(from, staging)| FlightChain {
+            targets: best.1[from..].iter().map(|&i| left[i]).collect(),
+            staging,
+        });
         self.order = best.1.into_iter().map(|i| left[i]).collect();
         self.path.clear();
         self.path_target = None;
@@ -284,7 +302,7 @@ impl Planner {
                 .map_or_else(|| vec![pos, below], |p| p.0);
             self.path_target = Some(next);
             self.flight = if needs_uav {
-                self.plan_flight(next, &target)
+                self.plan_flight(next, &targets)
             } else {
                 None
             };

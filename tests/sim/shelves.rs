@@ -135,18 +135,20 @@ fn the_tethered_rule_cannot_finish_the_shelves_and_the_planner_says_why() {
 }
 
 #[test]
-fn the_flying_planner_finishes_the_shelves_by_a_flight_to_each_rack_target_without_a_collision() {
+fn the_flying_planner_finishes_the_shelves_by_one_flight_to_both_rack_targets_without_a_collision()
+{
     let (lengths, flights) =
         planner_finishes_without_a_collision("warehouse-shelves.ron", FlightObjective::Return, 4);
-    assert_eq!(flights, 8, "two rack targets an episode, each by a flight");
+    // The floor target first, then both rack targets in one flight (the order's final
+    // chain), which ends the episode: one take-off an episode.
+    assert_eq!(flights, 4, "one flight an episode for both rack targets");
     assert!(lengths.iter().all(|&n| n < 6_000), "{lengths:?}");
 }
 
 #[test]
-fn the_planner_at_the_keys_flies_to_the_rack_tops_and_docks_again() {
+fn the_planner_at_the_keys_flies_to_the_rack_tops() {
     let s = Arc::new(scene("warehouse-shelves.ron"));
     let stats = run_expert(s, keyboard_run(6_000), 0, None, false, None).unwrap();
-    // Without its coarse-hands landing it hovered over the AGV from its first flight on.
     assert!(stats.finished_episodes >= 2, "{stats:?}");
     assert_eq!(stats.completed_episodes, stats.finished_episodes);
     assert_eq!(stats.collisions, 0);
@@ -154,19 +156,20 @@ fn the_planner_at_the_keys_flies_to_the_rack_tops_and_docks_again() {
 
 #[test]
 fn demo_starts_may_end_their_window_at_the_demos_dockings_too() {
-    let shelves = scene("warehouse-shelves.ron");
-    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("demos/keyboard-warehouse-shelves.ron");
-    let layout = ObsLayout::for_scene(&shelves);
+    // The wall floor's demo docks between its two flights; the shelves' flies once.
+    let wall = scene("warehouse-wall.ron");
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("demos/keyboard-warehouse-wall.ron");
+    let layout = ObsLayout::for_scene(&wall);
     let load = |dockings| {
         agvuav::train::load_demo_starts(std::slice::from_ref(&demo), &layout, None, dockings)
             .unwrap()
     };
     let (pickups, events) = (load(false), load(true));
     assert_eq!(pickups.points(), events.points());
-    // Each finished layout flies twice and ends on its last pick-up: at least one flight
-    // of the four finished ones docks before the next target.
+    // Each of the 8 finished layouts flies out and back once (a docking) before its
+    // second flight.
     assert!(
-        events.anchors() >= pickups.anchors() + 4,
+        events.anchors() >= pickups.anchors() + 8,
         "{} vs {}",
         events.anchors(),
         pickups.anchors()
