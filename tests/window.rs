@@ -517,6 +517,20 @@ fn watch_screenshot_renders_with_a_checkpoint_loaded_and_the_policy_driving() {
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
     assert!(steps > 0, "the policy never drove: {stdout}");
+    // Sampled actions (`--stochastic`) drive too.
+    let sampled = run.join("watch-sampled.png");
+    let stdout = under_xvfb(&[
+        "watch",
+        "--checkpoint",
+        run.to_str().unwrap(),
+        "--stochastic",
+        "--camera",
+        "top-down",
+        "--screenshot",
+        sampled.to_str().unwrap(),
+    ]);
+    assert_shows_coalition_and_targets(&sampled, "scenes/small.ron");
+    assert!(stdout.contains("the policy drove "), "{stdout}");
 }
 
 #[test]

@@ -135,6 +135,11 @@ pub struct WatchArgs {
     pub scene: Option<PathBuf>,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Draw each action from the policy's Gaussian (from `--seed`), as `eval --stochastic`
+    /// and as ML-Agents runs a policy unless told `deterministic_inference`; default: its
+    /// mean action.
+    #[arg(long)]
+    pub stochastic: bool,
     #[command(flatten)]
     pub view: View,
 }
@@ -145,11 +150,12 @@ impl WatchArgs {
             checkpoint,
             scene,
             seed,
+            stochastic,
             view,
         } = self;
         let (scene, _, policy) = load_policy(&checkpoint, scene)?;
         let mut args = WindowArgs::drive(&scene, seed, view);
-        args.watch = Some(policy);
+        args.watch = Some((policy, stochastic));
         open_window(args)
     }
 }
@@ -210,7 +216,8 @@ pub struct WindowArgs {
     pub view: View,
     pub record: Option<RecordTo>,
     pub replay: Option<(crate::demo::Demo, usize, usize)>,
-    pub watch: Option<crate::loaded_policy::LoadedPolicy>,
+    /// The policy to watch, and whether its actions are drawn (not its mean).
+    pub watch: Option<(crate::loaded_policy::LoadedPolicy, bool)>,
     pub live: Option<(
         crate::train::SharedLiveView,
         &'static std::sync::atomic::AtomicBool,
@@ -298,8 +305,9 @@ pub(super) fn open_window(args: WindowArgs) -> Result<(), String> {
             speed,
             from_step,
         },
-        (None, None, Some(policy), _) => ModeOptions::Watch {
+        (None, None, Some((policy, sampled)), _) => ModeOptions::Watch {
             policy: Box::new(policy),
+            sampled,
         },
         (None, None, None, Some((view, stop))) => ModeOptions::Train { view, stop },
         (None, None, None, None) => ModeOptions::Drive,

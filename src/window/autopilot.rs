@@ -1,8 +1,10 @@
-//! Watch mode: a trained policy drives (its mean action, deterministic), and the pilot
+//! Watch mode: a trained policy drives (its mean action, or with `watch --stochastic`
+//! actions drawn from its Gaussian), and the pilot
 //! takes over by touching a key or a stick; letting go hands control back. The HUD shows
 //! the policy's action and its value estimate.
 
 use crate::loaded_policy::LoadedPolicy;
+use crate::rng::Rng;
 use bevy::prelude::*;
 use std::sync::Mutex;
 
@@ -43,10 +45,13 @@ pub struct Autopilot {
     decided_now: bool,
     /// The other coalitions' actions (scenes with several coalitions).
     others: Vec<crate::sim::Action>,
+    /// With `watch --stochastic`: the draws for sampled actions.
+    draws: Option<Rng>,
 }
 
 impl Autopilot {
-    pub fn new(policy: LoadedPolicy) -> Self {
+    /// `draws`: sample each action from the policy's Gaussian with it (else its mean).
+    pub fn new(policy: LoadedPolicy, draws: Option<Rng>) -> Self {
         Autopilot {
             label: format!(
                 "{} (iteration {}, {} env steps)",
@@ -59,6 +64,7 @@ impl Autopilot {
             since_decision: 0,
             decided_now: false,
             others: Vec::new(),
+            draws,
             policy: Mutex::new(policy),
             action: crate::sim::NO_ACTION,
             value: 0.0,
@@ -77,7 +83,7 @@ impl Autopilot {
                 .policy
                 .lock()
                 .expect("the policy lock is never poisoned");
-            self.action = policy.action(obs);
+            self.action = act(&policy, &mut self.draws, obs);
             self.value = policy.trainer.value_of(obs)[0] / self.reward_scale.max(f32::MIN_POSITIVE);
         }
         self.since_decision = (self.since_decision + 1) % self.decision_period;
@@ -103,8 +109,20 @@ impl Autopilot {
                 .policy
                 .lock()
                 .expect("the policy lock is never poisoned");
-            self.others = rows.chunks(obs_len).map(|obs| policy.action(obs)).collect();
+            let draws = &mut self.draws;
+            self.others = rows
+                .chunks(obs_len)
+                .map(|obs| act(&policy, draws, obs))
+                .collect();
         }
         self.others.clone()
+    }
+}
+
+/// The policy's action: drawn with `draws` where given, else its mean.
+fn act(policy: &LoadedPolicy, draws: &mut Option<Rng>, obs: &[f32]) -> crate::sim::Action {
+    match draws {
+        Some(rng) => policy.sampled_action(obs, rng),
+        None => policy.action(obs),
     }
 }

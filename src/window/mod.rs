@@ -65,6 +65,8 @@ pub enum ModeOptions {
     },
     Watch {
         policy: Box<crate::loaded_policy::LoadedPolicy>,
+        /// Actions drawn from the policy's Gaussian, not its mean.
+        sampled: bool,
     },
     /// Show a run training on another thread (its env 0 and progress).
     Train {
@@ -163,9 +165,10 @@ pub fn run(options: WindowOptions) -> Result<(), String> {
                 finished: None,
             });
         }
-        ModeOptions::Watch { policy } => {
+        ModeOptions::Watch { policy, sampled } => {
             app.insert_resource(Session::new(Mode::Watch, options.seed));
-            app.insert_resource(autopilot::Autopilot::new(*policy));
+            let draws = sampled.then(|| crate::rng::Rng::new(options.seed));
+            app.insert_resource(autopilot::Autopilot::new(*policy, draws));
         }
     }
     let size = options.scene.room.size_x_m.max(options.scene.room.size_z_m);
