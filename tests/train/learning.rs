@@ -250,6 +250,7 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "trained/warehouse-iadrl",
         "trained/warehouse-free-ppo-cma-gail",
         "trained/warehouse-2x-ppo-cma-gail",
+        "trained/warehouse-wall-ppo-cma-gail",
     ] {
         let meta = std::fs::read_to_string(Path::new(dir).join("meta.ron")).unwrap();
         assert!(meta.contains("fnv1a64"), "{dir} ships without checksums");
@@ -345,6 +346,28 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     let split = report["team"]["targets_by_coalition"].as_array().unwrap();
     assert_eq!(split.len(), 2);
     assert!(split.iter().all(|t| t.as_f64().unwrap() > 0.0), "{report}");
+    // trained/warehouse-wall-ppo-cma-gail: the floor where flight pays, from its 10,000-step
+    // keyboard demo (configs/warehouse-wall/ppo-cma-gail-rcvgr-45m.ron, seed 0's kept best),
+    // sampled actions 1.000 in 952 steps over 100 unseen episodes, both high targets by
+    // flight; 1.00 on these 3, flying to both.
+    let report = json(&ok(&[
+        "eval",
+        "--checkpoint",
+        "trained/warehouse-wall-ppo-cma-gail",
+        "--episodes",
+        "3",
+        "--seed",
+        "1000",
+        "--stochastic",
+        "--json",
+    ]));
+    assert_eq!(report["scene"], "warehouse-wall");
+    assert!(
+        report["completion_rate"].as_f64().unwrap() >= 0.9,
+        "{report}"
+    );
+    let flown = report["free_flight"]["targets_flown_to_per_episode"].as_f64();
+    assert!(flown.unwrap() >= 1.5, "{report}");
 }
 
 #[test]
