@@ -498,39 +498,31 @@ fn watch_screenshot_renders_with_a_checkpoint_loaded_and_the_policy_driving() {
         "{}",
         String::from_utf8_lossy(&trained.stderr)
     );
-    let out = run.join("watch.png");
-    let stdout = under_xvfb(&[
-        "watch",
-        "--checkpoint",
-        run.to_str().unwrap(),
-        "--camera",
-        "top-down",
-        "--screenshot",
-        out.to_str().unwrap(),
-    ]);
-    assert_shows_coalition_and_targets(&out, "scenes/small.ron");
-    assert!(stdout.contains("watched bc"), "{stdout}");
-    let steps: u64 = stdout
-        .split("the policy drove ")
-        .nth(1)
-        .and_then(|s| s.split(' ').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or(0);
-    assert!(steps > 0, "the policy never drove: {stdout}");
-    // Sampled actions (`--stochastic`) drive too.
-    let sampled = run.join("watch-sampled.png");
-    let stdout = under_xvfb(&[
-        "watch",
-        "--checkpoint",
-        run.to_str().unwrap(),
-        "--stochastic",
-        "--camera",
-        "top-down",
-        "--screenshot",
-        sampled.to_str().unwrap(),
-    ]);
-    assert_shows_coalition_and_targets(&sampled, "scenes/small.ron");
-    assert!(stdout.contains("the policy drove "), "{stdout}");
+    // The mean action, then sampled actions (`--stochastic`): the policy drives with each.
+    for (png, flags) in [
+        ("watch.png", &[][..]),
+        ("watch-sampled.png", &["--stochastic"][..]),
+    ] {
+        let out = run.join(png);
+        let mut args = vec!["watch", "--checkpoint", run.to_str().unwrap()];
+        args.extend_from_slice(flags);
+        args.extend([
+            "--camera",
+            "top-down",
+            "--screenshot",
+            out.to_str().unwrap(),
+        ]);
+        let stdout = under_xvfb(&args);
+        assert_shows_coalition_and_targets(&out, "scenes/small.ron");
+        assert!(stdout.contains("watched bc"), "{stdout}");
+        let steps: u64 = stdout
+            .split("the policy drove ")
+            .nth(1)
+            .and_then(|s| s.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0);
+        assert!(steps > 0, "the policy never drove ({flags:?}): {stdout}");
+    }
 }
 
 #[test]
