@@ -84,6 +84,9 @@ pub struct PathShaping {
     /// Per agent and target: the target cell the lengths were computed for, and them, and
     /// the floor point the AGV goes to for it (its ground goal).
     fields: Vec<Vec<Option<((i32, i32), Vec<f32>, Vec2)>>>,
+    /// The training config's `rack_targets_last`: while a floor target is left, Φ counts
+    /// only those, the targets on rack tops after.
+    pub rack_targets_last: bool,
 }
 
 impl PathShaping {
@@ -138,6 +141,7 @@ impl PathShaping {
             agv_x: find("agv/x".into())?,
             agv_z: find("agv/z".into())?,
             fields: vec![vec![None; targets.len()]; agents],
+            rack_targets_last: false,
             targets,
             uav,
         })
@@ -158,9 +162,12 @@ impl PathShaping {
             obs[self.agv_z] * self.floor.y / 2.0,
         );
         let mut nearest = f32::INFINITY;
+        let left = |e: &TargetEntries| obs[e.collected] <= 0.5;
+        let floor_first =
+            self.rack_targets_last && self.targets.iter().any(|e| left(e) && !e.on_rack);
         for t in 0..self.targets.len() {
             let e = &self.targets[t];
-            if obs[e.collected] > 0.5 {
+            if !left(e) || (floor_first && e.on_rack) {
                 continue;
             }
             let below = agv + Vec2::new(obs[e.dx], obs[e.dz]) * self.floor;
@@ -325,6 +332,36 @@ mod tests {
         }
         let phi = shaping.potential(0, &obs);
         assert!((phi - -2.0 * (5.0 + 17.0)).abs() < 1e-3, "{phi}");
+    }
+
+    #[test]
+    fn with_rack_targets_last_the_potential_counts_the_floor_target_while_it_is_left() {
+        let (scene, layout, mut obs) = shelves_obs_with_only_red_left();
+        let config = ShapingConfig { per_m: 1.0 };
+        let mut shaping = PathShaping::new(&scene, &layout, config, 0.99, 1).expect("shaping");
+        let red_only = shaping.potential(0, &obs);
+        // Green left too, 20 m off along X (or where the floor ends): the nearest of the
+        // two without the option; green's path alone with it.
+        set(&layout, &mut obs, "target/green/collected", 0.0);
+        set(&layout, &mut obs, "target/green/dx", 20.0 / 50.0);
+        set(&layout, &mut obs, "target/green/dz", 0.0);
+        set(&layout, &mut obs, "target/green/dy", 0.0);
+        let nearest = shaping.potential(0, &obs);
+        assert!(nearest >= red_only - 1e-3, "{nearest} vs {red_only}");
+        shaping.rack_targets_last = true;
+        let green = shaping.potential(0, &obs);
+        assert!(green < 0.0 && (green - red_only).abs() > 0.1, "{green} vs {red_only}");
+        set(&layout, &mut obs, "target/red/collected", 1.0);
+        shaping.rack_targets_last = false;
+        assert!(
+            (green - shaping.potential(0, &obs)).abs() < 1e-3,
+            "green's path alone"
+        );
+        // Green collected: red counts again.
+        set(&layout, &mut obs, "target/red/collected", 0.0);
+        set(&layout, &mut obs, "target/green/collected", 1.0);
+        shaping.rack_targets_last = true;
+        assert!((shaping.potential(0, &obs) - red_only).abs() < 1e-3);
     }
 
     #[test]

@@ -195,6 +195,13 @@ pub struct TrainConfig {
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub uav_goal_frame_in_range: bool,
+    /// With `path_guide`: while any uncollected target stands on free floor, the next
+    /// target, the path guide (and so the flight guide and the goal frame) and the path
+    /// shaping count only those; the targets over a rack's top come after, as the
+    /// planner's final flight chain takes them (docs/environment.md). Off by default (the
+    /// nearest of all); not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub rack_targets_last: bool,
     /// With `target_directions`, on a scene of several coalitions: three features more per
     /// other coalition, the unit direction and log distance of its AGV from this one's,
     /// which the observation gives over the floor's size (an AGV's 1.2 m is 0.024 of the
@@ -326,6 +333,7 @@ impl TrainConfig {
             uav_velocity_gain: 0.0,
             uav_goal_frame: false,
             uav_goal_frame_in_range: false,
+            rack_targets_last: false,
             coalition_directions: false,
             claimed_targets: false,
             claims_one_each: false,

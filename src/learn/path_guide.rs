@@ -106,6 +106,20 @@ impl PathGuide {
         })
     }
 
+    /// Whether the target at floor offset `offset` (over the floor's size) from the AGV of
+    /// raw observation `raw` stands over a rack's footprint.
+    pub fn over_a_rack(&self, raw: &[f32], offset: Vec2) -> bool {
+        let Some(plan) = &self.plan else {
+            return false;
+        };
+        let floor = Vec2::new(plan.size_x_m, plan.size_z_m);
+        let at = (Vec2::new(raw[self.agv.0], raw[self.agv.1]) / 2.0 + offset) * floor;
+        plan.racks.iter().any(|r| {
+            (at.x - r.center_m.0).abs() <= r.size_m[0] / 2.0
+                && (at.y - r.center_m.1).abs() <= r.size_m[2] / 2.0
+        })
+    }
+
     /// Takes the plan of `loaded` (a checkpoint's guide) where this one has none.
     pub fn adopt_plan(&mut self, loaded: &PathGuide) {
         if self.plan.is_none() {

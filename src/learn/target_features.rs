@@ -180,6 +180,10 @@ pub struct TargetFeatures {
     /// coalition's nearest, and reads as arrived where each one left is.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub idle_spares_others: bool,
+    /// With `rack_targets_last`: while a target on free floor is left, the next target
+    /// and the path guide count only those (the racks from the path guide's plan).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub rack_targets_last: bool,
 }
 
 impl TargetFeatures {
@@ -237,6 +241,11 @@ impl TargetFeatures {
                 ));
             }
         }
+        if config.rack_targets_last && !config.path_guide {
+            return Err(
+                "rack_targets_last reads the racks from path_guide's floor plan: set both".into(),
+            );
+        }
         // idle_path_guide brings the requirements above with it.
         if config.idle_guide_spares_others && !config.idle_path_guide {
             return Err(
@@ -267,6 +276,7 @@ impl TargetFeatures {
             features.idle_parks = config.idle_parks;
             features.idle_path = config.idle_path_guide;
             features.idle_spares_others = config.idle_guide_spares_others;
+            features.rack_targets_last = config.rack_targets_last;
             if config.path_guide {
                 let mut guide = PathGuide::new(floor, names)?;
                 guide.obstacles = config.obstacle_guide;
@@ -316,6 +326,7 @@ impl TargetFeatures {
             idle_parks: false,
             idle_path: false,
             idle_spares_others: false,
+            rack_targets_last: false,
         })
     }
 
@@ -372,11 +383,34 @@ impl TargetFeatures {
     /// The next target: the nearest uncollected one this coalition may claim (the first
     /// of equals), with its direction and log distance from the AGV.
     fn nearest_claimed(&self, raw: &[f32]) -> Option<([f32; 3], &TargetEntries)> {
+        let floor_first = self.floor_targets_left(raw);
         self.targets
             .iter()
             .filter_map(|t| Some((Self::direction_and_distance(raw, t)?, t)))
-            .filter(|(_, t)| self.is_claimed(raw, t))
+            .filter(|(_, t)| self.is_claimed(raw, t) && self.in_turn(raw, t, floor_first))
             .min_by(|a, b| a.0[2].total_cmp(&b.0[2]))
+    }
+
+    /// With `rack_targets_last`: whether an uncollected target stands on free floor.
+    fn floor_targets_left(&self, raw: &[f32]) -> bool {
+        self.rack_targets_last
+            && self
+                .targets
+                .iter()
+                .any(|t| raw[t.collected] <= 0.5 && !self.over_a_rack(raw, t))
+    }
+
+    /// Whether target `t` is counted now: all are, except those over a rack's top while
+    /// `floor_first` (a floor target is left, with `rack_targets_last`).
+    fn in_turn(&self, raw: &[f32], t: &TargetEntries, floor_first: bool) -> bool {
+        !floor_first || !self.over_a_rack(raw, t)
+    }
+
+    /// Whether target `t` stands over a rack's footprint (the path guide's plan).
+    fn over_a_rack(&self, raw: &[f32], t: &TargetEntries) -> bool {
+        self.path
+            .as_ref()
+            .is_some_and(|guide| guide.over_a_rack(raw, Vec2::new(raw[t.dx], raw[t.dz])))
     }
 
     /// Appends the features of the raw observation `raw` to `out`.
@@ -423,10 +457,12 @@ impl TargetFeatures {
             if parked || self.spares_every_target_left(raw, idle, any_left) {
                 guide.append_arrived(raw, out);
             } else {
+                let floor_first = self.floor_targets_left(raw);
                 let counted = self
                     .targets
                     .iter()
                     .filter(|t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, idle))
+                    .filter(|t| self.in_turn(raw, t, floor_first))
                     .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
                 guide.append(raw, counted, out);
             }
@@ -494,6 +530,81 @@ mod tests {
         let one: Vec<String> = names[..3].to_vec();
         let err = TargetFeatures::for_config(&config, &one, None).unwrap_err();
         assert!(err.contains("several coalitions"), "{err}");
+    }
+
+    #[test]
+    fn with_rack_targets_last_the_floor_targets_come_first_and_then_the_racks() {
+        let names = names(&[
+            "agv/x",
+            "agv/z",
+            "target/green/dx",
+            "target/green/dz",
+            "target/green/dy",
+            "target/green/collected",
+            "target/red/dx",
+            "target/red/dz",
+            "target/red/dy",
+            "target/red/collected",
+        ]);
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            path_guide: true,
+            rack_targets_last: true,
+            ..TrainConfig::default()
+        };
+        // A 4 × 2 m rack at (5, 0) on a 40 × 40 m floor; the AGV at the middle.
+        let plan = FloorPlan {
+            size_x_m: 40.0,
+            size_z_m: 40.0,
+            agv_half_m: (0.6, 0.6),
+            racks: vec![crate::scene::Rack {
+                name: "A".into(),
+                center_m: (5.0, 0.0),
+                size_m: [4.0, 4.0, 2.0],
+            }],
+            uav_range_m: None,
+        };
+        let last = TargetFeatures::for_config(&config, &names, Some(plan.clone())).unwrap();
+        let nearest = TargetFeatures::for_config(
+            &TrainConfig {
+                rack_targets_last: false,
+                ..config.clone()
+            },
+            &names,
+            Some(plan.clone()),
+        )
+        .unwrap();
+        // Green on the floor 10 m along −X, red on the rack's top 5 m along +X.
+        let raw = [0.0, 0.0, -0.25, 0.0, 0.0, 0.0, 0.125, 0.0, 0.1, 0.0];
+        let next = |f: &TargetFeatures, raw: &[f32]| {
+            let mut out = Vec::new();
+            f.append(raw, &mut out);
+            // After the two targets' three: the next target's direction; then after its
+            // log distance and dy, the path guide's direction.
+            (out[6], out[10])
+        };
+        assert!(last.over_a_rack(&raw, &last.targets[1]));
+        assert!(!last.over_a_rack(&raw, &last.targets[0]));
+        let (to_next, guide) = next(&last, &raw);
+        assert_eq!(to_next, -1.0, "green first");
+        assert!(guide < -0.5, "the path guide leads to green: {guide}");
+        assert_eq!(
+            next(&nearest, &raw).0,
+            1.0,
+            "the nearest, red, without the option"
+        );
+        // Green collected: red is next.
+        let mut done = raw;
+        done[5] = 1.0;
+        assert_eq!(next(&last, &done).0, 1.0);
+        // It reads the racks from the path guide's plan: refused without it.
+        let unguided = TrainConfig {
+            path_guide: false,
+            ..config
+        };
+        let err = TargetFeatures::for_config(&unguided, &names, Some(plan)).unwrap_err();
+        assert!(err.contains("path_guide"), "{err}");
     }
 
     #[test]

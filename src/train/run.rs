@@ -538,13 +538,15 @@ fn set_up_envs(
     }
     envs.collision_extra = (config.collision_weight - 1.0) * options.scene.rewards.collision;
     if config.shaping.is_on() {
-        envs.shaping = Some(PathShaping::new(
+        let mut shaping = PathShaping::new(
             &options.scene,
             envs.layout(),
             config.shaping,
             config.gamma,
             envs.len(),
-        )?);
+        )?;
+        shaping.rack_targets_last = config.rack_targets_last;
+        envs.shaping = Some(shaping);
     }
     Ok(())
 }
