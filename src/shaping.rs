@@ -350,7 +350,10 @@ mod tests {
         assert!(nearest >= red_only - 1e-3, "{nearest} vs {red_only}");
         shaping.rack_targets_last = true;
         let green = shaping.potential(0, &obs);
-        assert!(green < 0.0 && (green - red_only).abs() > 0.1, "{green} vs {red_only}");
+        assert!(
+            green < 0.0 && (green - red_only).abs() > 0.1,
+            "{green} vs {red_only}"
+        );
         set(&layout, &mut obs, "target/red/collected", 1.0);
         shaping.rack_targets_last = false;
         assert!(

@@ -347,9 +347,9 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     assert_eq!(split.len(), 2);
     assert!(split.iter().all(|t| t.as_f64().unwrap() > 0.0), "{report}");
     // trained/warehouse-wall-ppo-cma-gail: the floor where flight pays, from its 10,000-step
-    // keyboard demo (configs/warehouse-wall/ppo-cma-gail-rcvgr-45m.ron, seed 0's kept best),
-    // sampled actions 1.000 in 952 steps over 100 unseen episodes, both high targets by
-    // flight; 1.00 on these 3, flying to both.
+    // keyboard demo (configs/warehouse-wall/ppo-cma-gail-rcvgr-45m.ron, seed 1's kept best),
+    // 1.000 in 847 steps over 100 unseen episodes, both high targets by flight; 1.00 on
+    // these 3, flying to both.
     let report = json(&ok(&[
         "eval",
         "--checkpoint",
@@ -358,7 +358,6 @@ fn the_shipped_policies_load_and_collect_the_targets() {
         "3",
         "--seed",
         "1000",
-        "--stochastic",
         "--json",
     ]));
     assert_eq!(report["scene"], "warehouse-wall");
