@@ -1,9 +1,11 @@
 //! Which targets a coalition counts as its own where several share the floor
 //! (`claimed_targets`, `claims_one_each`), and what one with none left to it reads
-//! (`idle_parks`, `idle_path_guide`, `idle_guide_spares_others`): the rules
-//! [`TargetFeatures`] applies to its next target and its path guide.
+//! (`idle_parks`, `idle_path_guide`, `idle_guide_spares_others`), and in which turn the
+//! targets count (`rack_targets_last`): the rules [`TargetFeatures`] applies to its next
+//! target and its path guide.
 
 use super::target_features::{TargetEntries, TargetFeatures};
+use bevy::math::Vec2;
 
 /// Squared distance from the other AGV at offset `(ox, oz)` to a target at `(x, z)`.
 fn squared_distance(ox: f32, oz: f32, x: f32, z: f32) -> f32 {
@@ -59,6 +61,28 @@ impl TargetFeatures {
                 .targets
                 .iter()
                 .any(|t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, true))
+    }
+
+    /// With `rack_targets_last`: whether an uncollected target stands on free floor.
+    pub(super) fn floor_targets_left(&self, raw: &[f32]) -> bool {
+        self.rack_targets_last
+            && self
+                .targets
+                .iter()
+                .any(|t| raw[t.collected] <= 0.5 && !self.over_a_rack(raw, t))
+    }
+
+    /// Whether target `t` is counted now: all are, except those over a rack's top while
+    /// `floor_first` (a floor target is left, with `rack_targets_last`).
+    pub(super) fn in_turn(&self, raw: &[f32], t: &TargetEntries, floor_first: bool) -> bool {
+        !floor_first || !self.over_a_rack(raw, t)
+    }
+
+    /// Whether target `t` stands over a rack's footprint (the path guide's plan).
+    pub(super) fn over_a_rack(&self, raw: &[f32], t: &TargetEntries) -> bool {
+        self.path
+            .as_ref()
+            .is_some_and(|guide| guide.over_a_rack(raw, Vec2::new(raw[t.dx], raw[t.dz])))
     }
 }
 

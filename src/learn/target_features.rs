@@ -372,7 +372,7 @@ impl TargetFeatures {
     pub fn flight_directions(&self, raw: &[f32]) -> Option<[[f32; 2]; 2]> {
         let flight = self.flight.as_ref()?;
         let next = self
-            .nearest_claimed(raw)
+            .nearest_claimed(raw, self.floor_targets_left(raw))
             .map(|(_, t)| [raw[t.dx], raw[t.dz]])
             .filter(|t| !flight.goal_in_range || flight.within_range(*t));
         let mut out = Vec::with_capacity(FlightEntries::LEN);
@@ -382,35 +382,17 @@ impl TargetFeatures {
 
     /// The next target: the nearest uncollected one this coalition may claim (the first
     /// of equals), with its direction and log distance from the AGV.
-    fn nearest_claimed(&self, raw: &[f32]) -> Option<([f32; 3], &TargetEntries)> {
-        let floor_first = self.floor_targets_left(raw);
+    /// `floor_first`: [`TargetFeatures::floor_targets_left`].
+    fn nearest_claimed(
+        &self,
+        raw: &[f32],
+        floor_first: bool,
+    ) -> Option<([f32; 3], &TargetEntries)> {
         self.targets
             .iter()
             .filter_map(|t| Some((Self::direction_and_distance(raw, t)?, t)))
             .filter(|(_, t)| self.is_claimed(raw, t) && self.in_turn(raw, t, floor_first))
             .min_by(|a, b| a.0[2].total_cmp(&b.0[2]))
-    }
-
-    /// With `rack_targets_last`: whether an uncollected target stands on free floor.
-    fn floor_targets_left(&self, raw: &[f32]) -> bool {
-        self.rack_targets_last
-            && self
-                .targets
-                .iter()
-                .any(|t| raw[t.collected] <= 0.5 && !self.over_a_rack(raw, t))
-    }
-
-    /// Whether target `t` is counted now: all are, except those over a rack's top while
-    /// `floor_first` (a floor target is left, with `rack_targets_last`).
-    fn in_turn(&self, raw: &[f32], t: &TargetEntries, floor_first: bool) -> bool {
-        !floor_first || !self.over_a_rack(raw, t)
-    }
-
-    /// Whether target `t` stands over a rack's footprint (the path guide's plan).
-    fn over_a_rack(&self, raw: &[f32], t: &TargetEntries) -> bool {
-        self.path
-            .as_ref()
-            .is_some_and(|guide| guide.over_a_rack(raw, Vec2::new(raw[t.dx], raw[t.dz])))
     }
 
     /// Appends the features of the raw observation `raw` to `out`.
@@ -422,7 +404,9 @@ impl TargetFeatures {
             any_left |= features.is_some();
             out.extend_from_slice(&features.unwrap_or([0.0; 3]));
         }
-        let nearest = self.nearest_claimed(raw);
+        // With `rack_targets_last`, once a row: whether the floor targets come first.
+        let floor_first = self.floor_targets_left(raw);
+        let nearest = self.nearest_claimed(raw, floor_first);
         // Nothing left to this coalition though targets are left: `idle` (claims.rs).
         let idle = nearest.is_none();
         let parked = self.idle_parks && idle && any_left;
@@ -457,7 +441,6 @@ impl TargetFeatures {
             if parked || self.spares_every_target_left(raw, idle, any_left) {
                 guide.append_arrived(raw, out);
             } else {
-                let floor_first = self.floor_targets_left(raw);
                 let counted = self
                     .targets
                     .iter()
