@@ -22,6 +22,21 @@ pub struct BcConfig {
     /// `auxiliary_steps` env steps (0: constant). 0 turns it off (the paper's setup).
     pub auxiliary_strength: f32,
     pub auxiliary_steps: u64,
+    /// The auxiliary regresses only the demo rows whose UAV is airborne (`uav/airborne`:
+    /// its lifts and flights), so the drive is left to the reward and GAIL; false: every
+    /// row. BC pretraining always reads every row.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub auxiliary_airborne_only: bool,
+}
+
+/// The demo rows (of `obs_dim` entries each) whose `uav/airborne` entry, at `airborne`,
+/// is set: what `auxiliary_airborne_only` clones.
+pub fn airborne_rows(obs: &[f32], obs_dim: usize, airborne: usize) -> Vec<usize> {
+    obs.chunks(obs_dim)
+        .enumerate()
+        .filter(|(_, row)| row[airborne] > 0.5)
+        .map(|(i, _)| i)
+        .collect()
 }
 
 impl Default for BcConfig {
@@ -33,6 +48,7 @@ impl Default for BcConfig {
             rollout_std: 0.1,
             auxiliary_strength: 0.0,
             auxiliary_steps: 0,
+            auxiliary_airborne_only: false,
         }
     }
 }
@@ -40,6 +56,14 @@ impl Default for BcConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_airborne_rows_are_those_whose_flag_is_set() {
+        // Three entries a row, the flag at 1: rows 1 and 3 fly.
+        let obs = [0.2, 0.0, 5.0, 0.1, 1.0, 5.0, 0.4, 0.0, 1.0, 0.3, 1.0, 0.0];
+        assert_eq!(airborne_rows(&obs, 3, 1), vec![1, 3]);
+        assert_eq!(airborne_rows(&obs, 3, 2), vec![0, 1, 2]);
+    }
     use crate::learn::nets::{Mlp, regress, tensor2, values};
     use crate::rng::Rng;
 

@@ -532,6 +532,20 @@ impl TrainConfig {
                     .to_string(),
             );
         }
+        if self.bc.auxiliary_airborne_only && self.bc.auxiliary_strength <= 0.0 {
+            return Err(
+                "bc.auxiliary_airborne_only picks the rows of the BC auxiliary; set \
+                 bc.auxiliary_strength above 0"
+                    .to_string(),
+            );
+        }
+        if self.demo_starts.fresh_episode_steps > 0 && self.demo_starts.is_off() {
+            return Err(
+                "demo_starts.fresh_episode_steps cuts the fresh episodes among demo-started \
+                 ones; set demo_starts.share above 0"
+                    .to_string(),
+            );
+        }
         if !self.demo_starts.is_off() && !self.model.needs_demos() {
             return Err(format!(
                 "demo_starts needs demos, which model {} does not read",
@@ -584,6 +598,7 @@ mod tests {
             widen_steps: 500,
             anchor_dockings: true,
             episode_steps: 1000,
+            fresh_episode_steps: 3000,
         };
         on.validate().unwrap();
         let back: TrainConfig = ron::from_str(&on.to_ron()).unwrap();
@@ -598,6 +613,19 @@ mod tests {
             ..TrainConfig::for_model(Model::PpoCma)
         };
         assert!(no_demos.validate().unwrap_err().contains("demo_starts"));
+        let fresh_cut_alone = TrainConfig {
+            demo_starts: DemoStartsConfig {
+                fresh_episode_steps: 3000,
+                ..DemoStartsConfig::default()
+            },
+            ..plain.clone()
+        };
+        assert!(
+            fresh_cut_alone
+                .validate()
+                .unwrap_err()
+                .contains("fresh_episode_steps")
+        );
         let unanchored = TrainConfig {
             demo_starts: DemoStartsConfig {
                 before_pickup: 0,

@@ -48,9 +48,15 @@ pub struct DemoStartsConfig {
     /// When above 0, an episode that starts from a demo state is cut (truncated: the value
     /// bootstrapped) this many env steps after its start, so that the states near the
     /// demo's events start episodes many times over instead of once per full episode;
-    /// 0: it runs to the scene's step limit. Fresh episodes always run to the limit.
+    /// 0: it runs to the scene's step limit.
     #[serde(default, skip_serializing_if = "is_zero_u32")]
     pub episode_steps: u32,
+    /// When above 0, an episode from a fresh layout is cut (truncated) this many env steps
+    /// after its start, so that fresh layouts start episodes as often as the demo's states
+    /// do instead of one per full failed episode; 0: it runs to the scene's step limit.
+    /// Evaluation always runs to the limit.
+    #[serde(default, skip_serializing_if = "is_zero_u32")]
+    pub fresh_episode_steps: u32,
 }
 
 fn is_zero_u32(v: &u32) -> bool {

@@ -32,9 +32,33 @@ pub struct VecEnv {
     taken: Vec<u32>,
     /// Demo states episodes may start from, and the share that does ([`VecEnv::set_demo_starts`]).
     starts: Option<(Arc<DemoStarts>, StartDraw)>,
-    /// When set, an episode that started from a demo state is cut (truncated, the value
-    /// bootstrapped) this many env steps after its start ([`VecEnv::set_demo_episode_steps`]).
-    demo_episode_steps: Option<u32>,
+    /// When set, training episodes are cut (truncated, the value bootstrapped) this many env
+    /// steps after their start ([`VecEnv::set_demo_episode_steps`],
+    /// [`VecEnv::set_fresh_episode_steps`]).
+    cuts: EpisodeCuts,
+}
+
+/// Where training episodes are cut short of the scene's step limit (truncated: the learner
+/// bootstraps there), counted in env steps from the episode's start; `None`: they run to
+/// the limit.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EpisodeCuts {
+    /// An episode that started from a demo state (counted after its replayed prefix).
+    pub demo: Option<u32>,
+    /// An episode from a fresh layout.
+    pub fresh: Option<u32>,
+}
+
+impl EpisodeCuts {
+    /// Whether an episode at env step `step`, begun after `prefix` replayed demo steps (from
+    /// a demo state when `from_demo`), has run its length.
+    fn reached(&self, from_demo: bool, prefix: u32, step: u32) -> bool {
+        let (limit, begun) = match from_demo {
+            true => (self.demo, prefix),
+            false => (self.fresh, 0),
+        };
+        limit.is_some_and(|n| step >= begun + n)
+    }
 }
 
 struct Slot {
@@ -108,21 +132,20 @@ impl Slot {
     /// Holds `actions` (one per coalition) for up to `period` steps
     /// ([`Env::step_held_all`]), resets a finished env, writes the observations to `out`;
     /// the steps taken. The transitions are in the env's [`Env::transitions`], or in `ended`.
-    /// An episode from a demo state that has run `demo_episode_steps` since its start is
-    /// cut there: its transitions read truncated.
+    /// An episode that has run its length under `cuts` since its start is cut there: its
+    /// transitions read truncated.
     fn step_held(
         &mut self,
         actions: &[Action],
         period: u32,
         starts: Option<(&DemoStarts, StartDraw)>,
-        demo_episode_steps: Option<u32>,
+        cuts: EpisodeCuts,
         out: &mut [f32],
     ) -> u32 {
         let taken = self.env.step_held_all(actions, period);
         let t = self.env.transitions()[0];
         let cut = !(t.terminated || t.truncated)
-            && self.demo_seed.is_some()
-            && demo_episode_steps.is_some_and(|n| t.episode.step >= self.demo_prefix + n);
+            && cuts.reached(self.demo_seed.is_some(), self.demo_prefix, t.episode.step);
         if t.terminated || t.truncated || cut {
             self.final_obs = Some(self.env.observations().to_vec());
             let cut_transitions = cut.then(|| {
@@ -188,7 +211,7 @@ impl VecEnv {
             repeated: Vec::with_capacity(n * coalitions),
             taken: Vec::with_capacity(n),
             starts: None,
-            demo_episode_steps: None,
+            cuts: EpisodeCuts::default(),
         }
     }
 
@@ -214,9 +237,16 @@ impl VecEnv {
     /// From now on, an episode that started from a demo state is cut after `steps` env
     /// steps from its start (truncated: the learner bootstraps there), so the starts near
     /// the demo's events are drawn more often than its full episodes allow; `None`: they
-    /// run to the scene's step limit, as every other episode.
+    /// run to the scene's step limit.
     pub fn set_demo_episode_steps(&mut self, steps: Option<u32>) {
-        self.demo_episode_steps = steps;
+        self.cuts.demo = steps;
+    }
+
+    /// From now on, an episode from a fresh layout is cut after `steps` env steps (truncated),
+    /// so fresh layouts start episodes more often for the same env steps; `None`: they run
+    /// to the scene's step limit, as evaluation runs them.
+    pub fn set_fresh_episode_steps(&mut self, steps: Option<u32>) {
+        self.cuts.fresh = steps;
     }
 
     /// The number of instances (worlds).
@@ -355,12 +385,12 @@ impl VecEnv {
         let row = self.obs_len * c;
         let period = period.max(1);
         let starts = active(&self.starts);
-        let cut = self.demo_episode_steps;
+        let cuts = self.cuts;
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(row))
             .zip(actions.par_chunks(c))
-            .map(|((slot, out), actions)| slot.step_held(actions, period, starts, cut, out))
+            .map(|((slot, out), actions)| slot.step_held(actions, period, starts, cuts, out))
             .collect_into_vec(&mut self.taken);
         self.repeated.clear();
         for (slot, &taken) in self.envs.iter().zip(&self.taken) {

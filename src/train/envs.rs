@@ -130,6 +130,9 @@ impl WarehouseEnvs {
         self.vec_env.set_demo_draw(schedule.draw_at(env_steps));
         self.vec_env
             .set_demo_episode_steps((schedule.episode_steps > 0).then_some(schedule.episode_steps));
+        self.vec_env.set_fresh_episode_steps(
+            (schedule.fresh_episode_steps > 0).then_some(schedule.fresh_episode_steps),
+        );
         self.start_schedule = Some(schedule);
     }
 

@@ -202,3 +202,30 @@ fn an_episode_from_a_demo_state_is_cut_after_its_steps_and_the_cut_survives_a_sn
         assert_eq!(restored.observations(), vec_env.observations());
     }
 }
+
+#[test]
+fn a_fresh_episode_is_cut_after_its_own_steps_and_a_demo_started_one_is_not() {
+    use agvuav::sim::starts::DemoStarts;
+    let (_, episodes) = keyboard_episodes(1600);
+    let starts = Arc::new(DemoStarts::new(episodes).unwrap());
+    let s = Arc::new(scene("small.ron"));
+    // Held still, no episode of the small room ends by itself within 100 steps.
+    let still = vec![[0.0; 5]; 4];
+    for (share, cut_expected) in [(0.0, true), (1.0, false)] {
+        let mut vec_env = VecEnv::new(s.clone(), 4, 7);
+        vec_env.set_demo_starts(Some(starts.clone()), share);
+        vec_env.set_fresh_episode_steps(Some(60));
+        vec_env.reset();
+        let mut cut_after = [None; 4];
+        for k in 1..=20u32 {
+            for (i, (t, _)) in vec_env.step_repeated(&still, 5).iter().enumerate() {
+                if t.truncated && cut_after[i].is_none() {
+                    assert!(!t.terminated && !vec_env.ended_from_demo(i));
+                    cut_after[i] = Some(k * 5);
+                }
+            }
+        }
+        let expected = cut_expected.then_some(60);
+        assert_eq!(cut_after, [expected; 4], "share {share}");
+    }
+}

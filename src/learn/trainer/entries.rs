@@ -1,7 +1,36 @@
 //! How a config picks out observation and action entries: the observations it hides
-//! (names and `*` patterns) and the policy's initial standard deviation per action entry.
+//! (names and `*` patterns), the policy's initial standard deviation per action entry and
+//! the demo rows the BC auxiliary reads.
 
+use crate::learn::bc::airborne_rows;
 use crate::learn::config::TrainConfig;
+use crate::learn::envs::ExpertData;
+
+/// With `bc.auxiliary_airborne_only`, the demo rows whose UAV is airborne (`None`: the
+/// auxiliary reads every row); an error where the layout has no `uav/airborne` entry or
+/// the demos never lift the UAV.
+pub(super) fn bc_auxiliary_rows(
+    config: &TrainConfig,
+    names: &[String],
+    expert: &ExpertData,
+) -> Result<Option<Vec<usize>>, String> {
+    if !config.bc.auxiliary_airborne_only {
+        return Ok(None);
+    }
+    let airborne = names
+        .iter()
+        .position(|n| n == "uav/airborne")
+        .ok_or("bc.auxiliary_airborne_only reads uav/airborne, which this layout lacks")?;
+    let rows = airborne_rows(&expert.obs, names.len(), airborne);
+    if rows.is_empty() {
+        return Err(
+            "bc.auxiliary_airborne_only: no demo row has the UAV airborne, so the BC \
+             auxiliary would read nothing"
+                .into(),
+        );
+    }
+    Ok(Some(rows))
+}
 
 /// The policy's initial standard deviation of each of its `k` action entries:
 /// `initial_std_by_entry` where given (one per entry), else `initial_std` for all.
@@ -82,6 +111,27 @@ mod tests {
             let err = hide(&[typo]).unwrap_err();
             assert!(err.contains(typo), "{err}");
         }
+    }
+
+    #[test]
+    fn the_bc_auxiliary_reads_the_airborne_rows_only_when_asked() {
+        let names: Vec<String> = ["agv/x", "uav/airborne"].map(String::from).to_vec();
+        let expert = |flags: [f32; 3]| {
+            let obs = flags.iter().flat_map(|&f| [0.1, f]).collect();
+            ExpertData::demonstrated(obs, vec![0.0; 3], 1)
+        };
+        let mut config = TrainConfig::for_model(Model::PpoCmaGail);
+        let flying = expert([0.0, 1.0, 1.0]);
+        assert_eq!(bc_auxiliary_rows(&config, &names, &flying).unwrap(), None);
+        config.bc.auxiliary_airborne_only = true;
+        assert_eq!(
+            bc_auxiliary_rows(&config, &names, &flying).unwrap(),
+            Some(vec![1, 2])
+        );
+        let grounded = bc_auxiliary_rows(&config, &names, &expert([0.0; 3])).unwrap_err();
+        assert!(grounded.contains("no demo row"), "{grounded}");
+        let lacking = bc_auxiliary_rows(&config, &names[..1], &expert([1.0; 3])).unwrap_err();
+        assert!(lacking.contains("uav/airborne"), "{lacking}");
     }
 
     #[test]

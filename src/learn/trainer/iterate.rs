@@ -14,6 +14,7 @@ use crate::learn::policy::Policy;
 use crate::learn::report::{
     Diagnostics, IterationReport, RolloutDiagnostics, explained_variance_of,
 };
+use std::borrow::Cow;
 use std::time::Instant;
 
 /// The BC auxiliary's strength factor after `env_steps`: 1 fading linearly to 0 at
@@ -377,9 +378,28 @@ impl Trainer {
             Policy::Ppo(p) => p.config.learning_rate,
         };
         let lr = policy_lr * f64::from(bc.auxiliary_strength) * fade;
+        let (obs, actions) = match &self.bc_auxiliary_rows {
+            None => (
+                Cow::Borrowed(expert_obs),
+                Cow::Borrowed(&self.expert.actions[..]),
+            ),
+            Some(rows) => {
+                let (d, k) = (self.input_dim, self.act_dim);
+                let pick = |all: &[f32], w: usize| -> Vec<f32> {
+                    rows.iter()
+                        .flat_map(|&r| &all[r * w..(r + 1) * w])
+                        .copied()
+                        .collect()
+                };
+                (
+                    Cow::Owned(pick(expert_obs, d)),
+                    Cow::Owned(pick(&self.expert.actions, k)),
+                )
+            }
+        };
         Some(self.policy.clone_behaviour(
-            expert_obs,
-            &self.expert.actions,
+            &obs,
+            &actions,
             bc.minibatch,
             bc.updates,
             lr,

@@ -29,7 +29,7 @@ use super::weights::{load_trained, save_trained};
 use crate::floor_grid::FloorPlan;
 use crate::rng::Rng;
 use burn::optim::ModuleOptimizer;
-use entries::{hidden_entries, initial_stds};
+use entries::{bc_auxiliary_rows, hidden_entries, initial_stds};
 use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 use std::path::Path;
@@ -63,6 +63,8 @@ pub struct Trainer {
     /// With `release_choice` or `uav_velocity_gain`: how the policy's entries map onto
     /// the env's.
     uav_commands: Option<UavCommands>,
+    /// With `bc.auxiliary_airborne_only`: the demo rows the BC auxiliary regresses.
+    bc_auxiliary_rows: Option<Vec<usize>>,
     pub state: TrainerState,
 }
 
@@ -76,10 +78,13 @@ impl Trainer {
         expert: ExpertData,
         seed: u64,
     ) -> Result<Trainer, String> {
-        if !config.hidden_observations.is_empty() || config.target_directions {
+        if !config.hidden_observations.is_empty()
+            || config.target_directions
+            || config.bc.auxiliary_airborne_only
+        {
             return Err(
-                "hidden_observations and target_directions name layout entries: build the \
-                 trainer with Trainer::for_layout"
+                "hidden_observations, target_directions and bc.auxiliary_airborne_only name \
+                 layout entries: build the trainer with Trainer::for_layout"
                     .into(),
             );
         }
@@ -118,6 +123,7 @@ impl Trainer {
         }
         let derived = TargetFeatures::for_config(&config, names, floor)?;
         let uav_commands = UavCommands::for_config(&config, names)?;
+        let bc_auxiliary_rows = bc_auxiliary_rows(&config, names, &expert)?;
         let mut act_dim = env_act_dim;
         if let Some(commands) = &uav_commands {
             act_dim += commands.extra_entries();
@@ -138,6 +144,7 @@ impl Trainer {
             pretrain,
         )?;
         trainer.uav_commands = uav_commands;
+        trainer.bc_auxiliary_rows = bc_auxiliary_rows;
         Ok(trainer)
     }
 
@@ -233,6 +240,7 @@ impl Trainer {
             policy,
             expert,
             uav_commands: None,
+            bc_auxiliary_rows: None,
             obs_dim,
             input_dim: d,
             act_dim: k,
