@@ -206,7 +206,7 @@ fn an_episode_from_a_demo_state_is_cut_after_its_steps_and_the_cut_survives_a_sn
 #[test]
 fn a_fresh_episode_is_cut_after_its_own_steps_and_a_demo_started_one_is_not() {
     use agvuav::sim::starts::DemoStarts;
-    let (_, episodes) = keyboard_episodes(1600);
+    let (_, episodes) = keyboard_episodes(1700);
     let starts = Arc::new(DemoStarts::new(episodes).unwrap());
     let s = Arc::new(scene("small.ron"));
     // Held still, no episode of the small room ends by itself within 100 steps.
@@ -218,7 +218,8 @@ fn a_fresh_episode_is_cut_after_its_own_steps_and_a_demo_started_one_is_not() {
         vec_env.reset();
         let mut cut_after = [None; 4];
         for k in 1..=20u32 {
-            for (i, (t, _)) in vec_env.step_repeated(&still, 5).iter().enumerate() {
+            let stepped = vec_env.step_repeated(&still, 5).to_vec();
+            for (i, (t, _)) in stepped.iter().enumerate() {
                 if t.truncated && cut_after[i].is_none() {
                     assert!(!t.terminated && !vec_env.ended_from_demo(i));
                     cut_after[i] = Some(k * 5);
