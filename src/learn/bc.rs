@@ -56,14 +56,6 @@ impl Default for BcConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_airborne_rows_are_those_whose_flag_is_set() {
-        // Three entries a row, the flag at 1: rows 1 and 3 fly.
-        let obs = [0.2, 0.0, 5.0, 0.1, 1.0, 5.0, 0.4, 0.0, 1.0, 0.3, 1.0, 0.0];
-        assert_eq!(airborne_rows(&obs, 3, 1), vec![1, 3]);
-        assert_eq!(airborne_rows(&obs, 3, 2), vec![0, 1, 2]);
-    }
     use crate::learn::nets::{Mlp, regress, tensor2, values};
     use crate::rng::Rng;
 
@@ -116,5 +108,13 @@ mod tests {
                 assert!((got - w[r][c]).abs() < 0.02, "W[{r}][{c}] = {got}");
             }
         }
+    }
+
+    #[test]
+    fn the_airborne_rows_are_those_whose_flag_is_set() {
+        // Three entries a row, the flag at 1: rows 1 and 3 fly.
+        let obs = [0.2, 0.0, 5.0, 0.1, 1.0, 5.0, 0.4, 0.0, 1.0, 0.3, 1.0, 0.0];
+        assert_eq!(airborne_rows(&obs, 3, 1), vec![1, 3]);
+        assert_eq!(airborne_rows(&obs, 3, 2), vec![0, 1, 2]);
     }
 }
