@@ -202,6 +202,14 @@ pub struct TrainConfig {
     /// nearest of all); not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub rack_targets_last: bool,
+    /// With `path_guide`: where above 0, the policy's two AGV entries command the AGV's
+    /// velocity (units of its top speed) along the path guide's direction and across it,
+    /// instead of its acceleration along X and Z, sent to the env as
+    /// `clamp(gain · (wanted − observed), ±1)` ([`super::agv_commands`]); at most the
+    /// scene's deadbeat gain at the decision period. 0 (off) by default; not written
+    /// when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub agv_path_velocity_gain: f32,
     /// With `target_directions`, on a scene of several coalitions: three features more per
     /// other coalition, the unit direction and log distance of its AGV from this one's,
     /// which the observation gives over the floor's size (an AGV's 1.2 m is 0.024 of the
@@ -334,6 +342,7 @@ impl TrainConfig {
             uav_goal_frame: false,
             uav_goal_frame_in_range: false,
             rack_targets_last: false,
+            agv_path_velocity_gain: 0.0,
             coalition_directions: false,
             claimed_targets: false,
             claims_one_each: false,
@@ -471,6 +480,18 @@ impl TrainConfig {
                 "uav_velocity_gain must be 0 (off) or above, not {}",
                 self.uav_velocity_gain
             ));
+        }
+        if !(self.agv_path_velocity_gain.is_finite() && self.agv_path_velocity_gain >= 0.0) {
+            return Err(format!(
+                "agv_path_velocity_gain must be 0 (off) or above, not {}",
+                self.agv_path_velocity_gain
+            ));
+        }
+        if self.agv_path_velocity_gain > 0.0 && !self.path_guide {
+            return Err(
+                "agv_path_velocity_gain commands the AGV along the path guide: set path_guide too"
+                    .into(),
+            );
         }
         if !(0.0..=1.0).contains(&self.gae_lambda) {
             return Err(format!(

@@ -3,6 +3,7 @@
 //! (the paper's Fig. 1 task in [`toy`]).
 
 pub mod adam;
+pub mod agv_commands;
 pub mod batch;
 pub mod bc;
 pub mod checkpoint;

@@ -380,6 +380,50 @@ impl TargetFeatures {
         Some([[out[0], out[1]], [out[3], out[4]]])
     }
 
+    /// With the path guide: the unit direction its features give the AGV of raw
+    /// observation `raw` (zeros at the path's end, where it reads as arrived, or where no
+    /// counted target is reachable); `None` without the path guide.
+    pub fn path_direction(&self, raw: &[f32]) -> Option<[f32; 2]> {
+        let guide = self.path.as_ref()?;
+        let any_left = self
+            .targets
+            .iter()
+            .any(|t| Self::direction_and_distance(raw, t).is_some());
+        let floor_first = self.floor_targets_left(raw);
+        let idle = self.nearest_claimed(raw, floor_first).is_none();
+        Some(match self.guided_to(raw, floor_first, idle, any_left) {
+            Some(counted) => {
+                let [x, z, _] = guide.features(raw, counted);
+                [x, z]
+            }
+            None => [0.0, 0.0],
+        })
+    }
+
+    /// The floor offsets of the targets the path guide leads to from raw observation
+    /// `raw`; `None` where it reads as arrived (`idle_parks` with nothing left to this
+    /// coalition, or sparing every target left). `idle`: no next target is this
+    /// coalition's; `any_left`: some target is uncollected.
+    fn guided_to<'a>(
+        &'a self,
+        raw: &'a [f32],
+        floor_first: bool,
+        idle: bool,
+        any_left: bool,
+    ) -> Option<impl Iterator<Item = Vec2> + 'a> {
+        let parked = self.idle_parks && idle && any_left;
+        if parked || self.spares_every_target_left(raw, idle, any_left) {
+            return None;
+        }
+        Some(
+            self.targets
+                .iter()
+                .filter(move |t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, idle))
+                .filter(move |t| self.in_turn(raw, t, floor_first))
+                .map(|t| Vec2::new(raw[t.dx], raw[t.dz])),
+        )
+    }
+
     /// The next target: the nearest uncollected one this coalition may claim (the first
     /// of equals), with its direction and log distance from the AGV.
     /// `floor_first`: [`TargetFeatures::floor_targets_left`].
@@ -438,16 +482,9 @@ impl TargetFeatures {
             }
         }
         if let Some(guide) = &self.path {
-            if parked || self.spares_every_target_left(raw, idle, any_left) {
-                guide.append_arrived(raw, out);
-            } else {
-                let counted = self
-                    .targets
-                    .iter()
-                    .filter(|t| raw[t.collected] <= 0.5 && self.guide_counts(raw, t, idle))
-                    .filter(|t| self.in_turn(raw, t, floor_first))
-                    .map(|t| Vec2::new(raw[t.dx], raw[t.dz]));
-                guide.append(raw, counted, out);
+            match self.guided_to(raw, floor_first, idle, any_left) {
+                Some(counted) => guide.append(raw, counted, out),
+                None => guide.append_arrived(raw, out),
             }
         }
         if let Some(flight) = &self.flight {
@@ -588,6 +625,62 @@ mod tests {
         };
         let err = TargetFeatures::for_config(&unguided, &names, Some(plan)).unwrap_err();
         assert!(err.contains("path_guide"), "{err}");
+    }
+
+    #[test]
+    fn the_path_direction_is_the_path_guides_features_direction() {
+        let names = names(&[
+            "agv/x",
+            "agv/z",
+            "target/green/dx",
+            "target/green/dz",
+            "target/green/dy",
+            "target/green/collected",
+        ]);
+        let config = TrainConfig {
+            target_directions: true,
+            next_target: true,
+            path_guide: true,
+            ..TrainConfig::default()
+        };
+        // A 4 × 2 m rack at (5, 0) on a 40 × 40 m floor, between the AGV at the middle and
+        // green 10 m along +X: the path leaves sideways, not straight at green.
+        let plan = FloorPlan {
+            size_x_m: 40.0,
+            size_z_m: 40.0,
+            agv_half_m: (0.6, 0.6),
+            racks: vec![crate::scene::Rack {
+                name: "A".into(),
+                center_m: (3.0, 0.0),
+                size_m: [2.0, 4.0, 6.0],
+            }],
+            uav_range_m: None,
+        };
+        let features = TargetFeatures::for_config(&config, &names, Some(plan)).unwrap();
+        let raw = [0.0, 0.0, 0.25, 0.0, 0.0, 0.0];
+        let mut out = Vec::new();
+        features.append(&raw, &mut out);
+        // After green's three and the next target's four: the path guide's direction.
+        let dir = features.path_direction(&raw).unwrap();
+        assert_eq!(dir, [out[7], out[8]]);
+        assert!(
+            dir[1].abs() > 0.3,
+            "around the rack, not through it: {dir:?}"
+        );
+        // Green collected: nothing to lead to, no direction.
+        let done = [0.0, 0.0, 0.25, 0.0, 0.0, 1.0];
+        assert_eq!(features.path_direction(&done), Some([0.0, 0.0]));
+        // Without the path guide there is none.
+        let unguided = TargetFeatures::for_config(
+            &TrainConfig {
+                path_guide: false,
+                ..config
+            },
+            &names,
+            None,
+        )
+        .unwrap();
+        assert_eq!(unguided.path_direction(&raw), None);
     }
 
     #[test]

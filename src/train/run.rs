@@ -420,6 +420,16 @@ fn fresh_trainer(options: &TrainOptions, layout: &ObsLayout) -> Result<Trainer, 
             config.uav_velocity_gain, config.decision_period
         ));
     }
+    let agv_deadbeat =
+        crate::learn::agv_commands::deadbeat_gain(&options.scene, config.decision_period);
+    if config.agv_path_velocity_gain > agv_deadbeat * (1.0 + 1e-4) {
+        return Err(format!(
+            "agv_path_velocity_gain {} is above this scene's deadbeat gain {agv_deadbeat:.4} at \
+             decision period {} (the AGV's top speed over its acceleration times the decision's \
+             seconds): the held command would overshoot the velocity it asks for",
+            config.agv_path_velocity_gain, config.decision_period
+        ));
+    }
     let expert = load_experts_limited(&options.demos, layout, options.demo_steps)?;
     std::fs::create_dir_all(&options.out)
         .map_err(|e| format!("cannot create {}: {e}", options.out.display()))?;

@@ -15,6 +15,7 @@
 //! continues exactly where the saved one stopped. One iteration, stage by stage, is
 //! [`iterate`]: collect → imitation rewards → critic → advantages → policy update → BC.
 
+use super::agv_commands::AgvCommands;
 use super::config::{Model, TrainConfig};
 use super::envs::ExpertData;
 use super::gail::Discriminator;
@@ -63,6 +64,8 @@ pub struct Trainer {
     /// With `release_choice` or `uav_velocity_gain`: how the policy's entries map onto
     /// the env's.
     uav_commands: Option<UavCommands>,
+    /// With `agv_path_velocity_gain`: how the policy's AGV entries map onto the env's.
+    agv_commands: Option<AgvCommands>,
     /// With `bc.auxiliary_airborne_only`: the demo rows the BC auxiliary regresses.
     bc_auxiliary_rows: Option<Vec<usize>>,
     pub state: TrainerState,
@@ -123,6 +126,7 @@ impl Trainer {
         }
         let derived = TargetFeatures::for_config(&config, names, floor)?;
         let uav_commands = UavCommands::for_config(&config, names)?;
+        let agv_commands = AgvCommands::for_config(&config, names)?;
         let bc_auxiliary_rows = bc_auxiliary_rows(&config, names, &expert)?;
         let mut act_dim = env_act_dim;
         if let Some(commands) = &uav_commands {
@@ -131,6 +135,15 @@ impl Trainer {
                 commands.policy_actions(&expert.obs, names.len(), &expert.actions, |row| {
                     derived.flight_directions(row)
                 });
+        }
+        if let Some(commands) = &agv_commands {
+            commands.map_policy_rows(
+                &expert.obs,
+                names.len(),
+                &mut expert.actions,
+                act_dim,
+                |row| derived.path_direction(row).unwrap_or_default(),
+            );
         }
         let mut trainer = Trainer::build(
             config,
@@ -144,6 +157,7 @@ impl Trainer {
             pretrain,
         )?;
         trainer.uav_commands = uav_commands;
+        trainer.agv_commands = agv_commands;
         trainer.bc_auxiliary_rows = bc_auxiliary_rows;
         Ok(trainer)
     }
@@ -158,6 +172,7 @@ impl Trainer {
     ) -> Result<Trainer, String> {
         let derived = TargetFeatures::for_config(&config, names, None)?;
         let uav_commands = UavCommands::for_config(&config, names)?;
+        let agv_commands = AgvCommands::for_config(&config, names)?;
         let mut trainer = Trainer::build(
             config,
             names.len(),
@@ -170,6 +185,7 @@ impl Trainer {
             false,
         )?;
         trainer.uav_commands = uav_commands;
+        trainer.agv_commands = agv_commands;
         Ok(trainer)
     }
 
@@ -240,6 +256,7 @@ impl Trainer {
             policy,
             expert,
             uav_commands: None,
+            agv_commands: None,
             bc_auxiliary_rows: None,
             obs_dim,
             input_dim: d,
@@ -312,17 +329,28 @@ impl Trainer {
     }
 
     /// The env's actions for the policy's (clipped) `actions` taken on the raw
-    /// observations `raw_obs`: the same, unless `release_choice` or `uav_velocity_gain`
-    /// maps them.
+    /// observations `raw_obs`: the same, unless `release_choice`, `uav_velocity_gain` or
+    /// `agv_path_velocity_gain` maps them.
     pub fn env_actions<'a>(&self, raw_obs: &[f32], actions: &'a [f32]) -> Cow<'a, [f32]> {
-        match &self.uav_commands {
+        let mut env = match &self.uav_commands {
             Some(commands) => {
                 Cow::Owned(commands.env_actions(raw_obs, self.obs_dim, actions, |row| {
                     self.state.norm.derived.flight_directions(row)
                 }))
             }
             None => Cow::Borrowed(actions),
+        };
+        if let Some(commands) = &self.agv_commands {
+            let env_dim = env.len() / (raw_obs.len() / self.obs_dim).max(1);
+            commands.map_env_rows(raw_obs, self.obs_dim, env.to_mut(), env_dim, |row| {
+                self.state
+                    .norm
+                    .derived
+                    .path_direction(row)
+                    .unwrap_or_default()
+            });
         }
+        env
     }
 
     /// The policy's mean and variance for raw observations (normalised here).
@@ -625,6 +653,64 @@ mod tests {
             err.contains("release_choice") && err.contains("Free"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn the_agv_path_frame_reads_the_demos_as_its_own_and_maps_back() {
+        let scene = crate::scene::Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron"))
+            .unwrap();
+        let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+        let names = layout.names();
+        let mut env = crate::sim::env::Env::new(std::sync::Arc::new(scene.clone()));
+        env.reset_in_place(3);
+        let obs = env.observation_of(0).to_vec();
+        // One demo step at the layout's start: full throttle along +X.
+        let demo_action = vec![1.0, 0.0, 0.0, 0.0, 0.0];
+        let expert = ExpertData::demonstrated(obs.clone(), demo_action.clone(), 5);
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            target_directions: true,
+            next_target: true,
+            path_guide: true,
+            agv_path_velocity_gain: 3.2,
+            ..TrainConfig::for_model(Model::PpoCmaGail)
+        };
+        let plan = Some(FloorPlan::of_scene(&scene));
+        let trainer =
+            Trainer::for_layout(config.clone(), &names, 5, expert, 1, false, plan).unwrap();
+        let dir = trainer.state.norm.derived.path_direction(&obs).unwrap();
+        assert!(
+            (dir[0] * dir[0] + dir[1] * dir[1] - 1.0).abs() < 1e-5,
+            "{dir:?}"
+        );
+        // At rest the key asks for 1 / 3.2 of the top speed along +X: along the path
+        // `dir[0] / 3.2`, across it `−dir[1] / 3.2`.
+        let read = &trainer.expert.actions;
+        assert!((read[0] - dir[0] / 3.2).abs() < 1e-5, "{read:?} {dir:?}");
+        assert!((read[1] + dir[1] / 3.2).abs() < 1e-5, "{read:?} {dir:?}");
+        assert_eq!(read[2..], demo_action[2..]);
+        // The policy's reading, sent back, is the demo's command; the UAV's entries pass.
+        let sent = trainer.env_actions(&obs, read);
+        assert!(
+            (sent[0] - 1.0).abs() < 1e-5 && sent[1].abs() < 1e-5,
+            "{sent:?}"
+        );
+        // Forward at half speed from rest: 3.2 · 0.5 along the path, clipped to ±1.
+        let forward = trainer.env_actions(&obs, &[0.5, 0.0, 0.3, 0.0, 0.0]);
+        let want = [
+            (1.6 * dir[0]).clamp(-1.0, 1.0),
+            (1.6 * dir[1]).clamp(-1.0, 1.0),
+        ];
+        assert!((forward[0] - want[0]).abs() < 1e-5 && (forward[1] - want[1]).abs() < 1e-5);
+        assert_eq!(forward[2], 0.3);
+        // The frame is the path guide's: refused without it.
+        let unguided = TrainConfig {
+            path_guide: false,
+            ..config
+        };
+        let err = Trainer::for_inference(unguided, &names, 5).err().unwrap();
+        assert!(err.contains("path_guide"), "{err}");
     }
 
     #[test]
