@@ -164,7 +164,7 @@ pub struct TrainConfig {
     pub path_guide_far: bool,
     /// With `next_target`, on a scene whose UAV flies (`Free`): six features more, the
     /// direction and log distance of the next target and of the UAV's own AGV, both seen
-    /// from the UAV ([`super::target_features::FlightEntries`]), which the observation gives only as
+    /// from the UAV ([`super::flight_guide::FlightEntries`]), which the observation gives only as
     /// offsets from the AGV over the floor's size and the UAV's offset over its range.
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]

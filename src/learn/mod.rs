@@ -10,6 +10,7 @@ pub mod checkpoint;
 pub mod claims;
 pub mod config;
 pub mod envs;
+pub mod flight_guide;
 pub mod fused;
 pub mod gae;
 pub mod gail;
