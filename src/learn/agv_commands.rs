@@ -117,9 +117,9 @@ impl AgvCommands {
         act_dim: usize,
         dir: impl Fn(&[f32]) -> [f32; 2],
     ) {
-        for (o, a) in obs.chunks(obs_dim).zip(actions.chunks_mut(act_dim)) {
-            [a[0], a[1]] = self.env_entries(o, [a[0], a[1]], dir(o));
-        }
+        map_rows(obs, obs_dim, actions, act_dim, |o, a| {
+            self.env_entries(o, a, dir(o))
+        });
     }
 
     /// [`AgvCommands::policy_entries`] over rows, in place (a demo's actions).
@@ -131,9 +131,22 @@ impl AgvCommands {
         act_dim: usize,
         dir: impl Fn(&[f32]) -> [f32; 2],
     ) {
-        for (o, a) in obs.chunks(obs_dim).zip(actions.chunks_mut(act_dim)) {
-            [a[0], a[1]] = self.policy_entries(o, [a[0], a[1]], dir(o));
-        }
+        map_rows(obs, obs_dim, actions, act_dim, |o, a| {
+            self.policy_entries(o, a, dir(o))
+        });
+    }
+}
+
+/// Replaces each row's first two action entries by `map(its observation, them)`.
+fn map_rows(
+    obs: &[f32],
+    obs_dim: usize,
+    actions: &mut [f32],
+    act_dim: usize,
+    map: impl Fn(&[f32], [f32; 2]) -> [f32; 2],
+) {
+    for (o, a) in obs.chunks(obs_dim).zip(actions.chunks_mut(act_dim)) {
+        [a[0], a[1]] = map(o, [a[0], a[1]]);
     }
 }
 

@@ -485,6 +485,21 @@ mod tests {
         assert!(err.contains("several coalitions"), "{err}");
     }
 
+    /// A 40 × 40 m floor with one rack, `size` (X, height, Z) centred at `center`.
+    fn floor_with_rack(center: (f32, f32), size: [f32; 3]) -> FloorPlan {
+        FloorPlan {
+            size_x_m: 40.0,
+            size_z_m: 40.0,
+            agv_half_m: (0.6, 0.6),
+            racks: vec![crate::scene::Rack {
+                name: "A".into(),
+                center_m: center,
+                size_m: size,
+            }],
+            uav_range_m: None,
+        }
+    }
+
     #[test]
     fn with_rack_targets_last_the_floor_targets_come_first_and_then_the_racks() {
         let names = names(&[
@@ -507,17 +522,7 @@ mod tests {
             ..TrainConfig::default()
         };
         // A 4 × 2 m rack at (5, 0) on a 40 × 40 m floor; the AGV at the middle.
-        let plan = FloorPlan {
-            size_x_m: 40.0,
-            size_z_m: 40.0,
-            agv_half_m: (0.6, 0.6),
-            racks: vec![crate::scene::Rack {
-                name: "A".into(),
-                center_m: (5.0, 0.0),
-                size_m: [4.0, 4.0, 2.0],
-            }],
-            uav_range_m: None,
-        };
+        let plan = floor_with_rack((5.0, 0.0), [4.0, 4.0, 2.0]);
         let last = TargetFeatures::for_config(&config, &names, Some(plan.clone())).unwrap();
         let nearest = TargetFeatures::for_config(
             &TrainConfig {
@@ -576,19 +581,9 @@ mod tests {
             path_guide: true,
             ..TrainConfig::default()
         };
-        // A 4 × 2 m rack at (5, 0) on a 40 × 40 m floor, between the AGV at the middle and
+        // A 2 × 6 m rack at (3, 0) on a 40 × 40 m floor, between the AGV at the middle and
         // green 10 m along +X: the path leaves sideways, not straight at green.
-        let plan = FloorPlan {
-            size_x_m: 40.0,
-            size_z_m: 40.0,
-            agv_half_m: (0.6, 0.6),
-            racks: vec![crate::scene::Rack {
-                name: "A".into(),
-                center_m: (3.0, 0.0),
-                size_m: [2.0, 4.0, 6.0],
-            }],
-            uav_range_m: None,
-        };
+        let plan = floor_with_rack((3.0, 0.0), [2.0, 4.0, 6.0]);
         let features = TargetFeatures::for_config(&config, &names, Some(plan)).unwrap();
         let raw = [0.0, 0.0, 0.25, 0.0, 0.0, 0.0];
         let mut out = Vec::new();
