@@ -41,6 +41,18 @@ pub struct FloorPlan {
     /// its offset entries for `flight_guide`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uav_range_m: Option<f32>,
+    /// The AGV's top speed and acceleration, which the safety field
+    /// (`agv_safety_margin_m`) brakes by. Absent in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agv_motion: Option<AgvMotion>,
+}
+
+/// How fast the AGV goes and turns its velocity.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgvMotion {
+    pub top_speed_mps: f32,
+    pub max_accel_mps2: f32,
 }
 
 impl FloorPlan {
@@ -52,7 +64,44 @@ impl FloorPlan {
             agv_half_m: (scene.agv.half_extents_m[0], scene.agv.half_extents_m[2]),
             racks: scene.racks.clone(),
             uav_range_m: scene.uav.mode.range_m(),
+            agv_motion: Some(AgvMotion {
+                top_speed_mps: scene.agv.max_speed_mps,
+                max_accel_mps2: scene.agv.max_accel_mps2,
+            }),
         }
+    }
+
+    /// Each wall's and rack's gap to the AGV's footprint centred at `agv` (metres, 0 where
+    /// they touch or overlap) and the unit direction from the AGV towards it (for an
+    /// overlapping rack, towards its nearer face).
+    pub fn obstacle_gaps(&self, agv: Vec2) -> impl Iterator<Item = (f32, Vec2)> + '_ {
+        let half = Vec2::new(self.agv_half_m.0, self.agv_half_m.1);
+        let room = Vec2::new(self.size_x_m, self.size_z_m) / 2.0;
+        let walls = [
+            (room.x - half.x - agv.x, Vec2::X),
+            (room.x - half.x + agv.x, Vec2::NEG_X),
+            (room.y - half.y - agv.y, Vec2::Y),
+            (room.y - half.y + agv.y, Vec2::NEG_Y),
+        ];
+        let racks = self.racks.iter().map(move |r| {
+            let from_rack = agv - Vec2::new(r.center_m.0, r.center_m.1);
+            let reach = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0 + half;
+            // Per axis, how far the footprint is outside the rack (negative: overlapping).
+            let outside = from_rack.abs() - reach;
+            let sign = Vec2::new(from_rack.x.signum(), from_rack.y.signum());
+            if outside.x > 0.0 || outside.y > 0.0 {
+                let gap = outside.max(Vec2::ZERO);
+                (gap.length(), -(gap * sign).normalize_or_zero())
+            } else if outside.x > outside.y {
+                (0.0, Vec2::new(-sign.x, 0.0))
+            } else {
+                (0.0, Vec2::new(0.0, -sign.y))
+            }
+        });
+        walls
+            .into_iter()
+            .map(|(gap, dir)| (gap.max(0.0), dir))
+            .chain(racks)
     }
 }
 
@@ -455,6 +504,7 @@ mod tests {
             agv_half_m: (0.35, 0.35),
             racks,
             uav_range_m: None,
+            agv_motion: None,
         })
     }
 

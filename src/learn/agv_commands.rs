@@ -29,6 +29,8 @@ pub struct AgvCommands {
     vx: usize,
     vz: usize,
     gain: f32,
+    /// The safety field's margin (`agv_safety_margin_m`; 0: none).
+    pub safety_margin_m: f32,
 }
 
 impl AgvCommands {
@@ -53,6 +55,7 @@ impl AgvCommands {
             vx: find("agv/vx")?,
             vz: find("agv/vz")?,
             gain: config.agv_path_velocity_gain,
+            safety_margin_m: config.agv_safety_margin_m,
         }))
     }
 
@@ -77,9 +80,16 @@ impl AgvCommands {
     }
 
     /// The env's two AGV entries for the policy's `a` (clipped to ±1) taken on the raw
-    /// observation `obs`, where the guide's direction is `dir`.
-    pub fn env_entries(&self, obs: &[f32], a: [f32; 2], dir: [f32; 2]) -> [f32; 2] {
-        let w = Self::wanted(a, dir);
+    /// observation `obs`, where the guide's direction is `dir`; `limit` takes the wanted
+    /// velocity to what the safety field lets through (or keeps it).
+    pub fn env_entries(
+        &self,
+        obs: &[f32],
+        a: [f32; 2],
+        dir: [f32; 2],
+        limit: impl Fn([f32; 2]) -> [f32; 2],
+    ) -> [f32; 2] {
+        let w = limit(Self::wanted(a, dir));
         [
             (self.gain * (w[0] - obs[self.vx])).clamp(-1.0, 1.0),
             (self.gain * (w[1] - obs[self.vz])).clamp(-1.0, 1.0),
@@ -108,7 +118,7 @@ impl AgvCommands {
 
     /// [`AgvCommands::env_entries`] over rows, in place: `obs` of `obs_dim` entries a
     /// row, `actions` of `act_dim` a row (the AGV's first); `dir` gives a row's guide
-    /// direction.
+    /// direction, `limit` its safety field's cut of a wanted velocity.
     pub fn map_env_rows(
         &self,
         obs: &[f32],
@@ -116,9 +126,10 @@ impl AgvCommands {
         actions: &mut [f32],
         act_dim: usize,
         dir: impl Fn(&[f32]) -> [f32; 2],
+        limit: impl Fn(&[f32], [f32; 2]) -> [f32; 2],
     ) {
         map_rows(obs, obs_dim, actions, act_dim, |o, a| {
-            self.env_entries(o, a, dir(o))
+            self.env_entries(o, a, dir(o), |w| limit(o, w))
         });
     }
 
@@ -162,7 +173,12 @@ mod tests {
     use super::*;
 
     fn commands(gain: f32) -> AgvCommands {
-        AgvCommands { vx: 0, vz: 1, gain }
+        AgvCommands {
+            vx: 0,
+            vz: 1,
+            gain,
+            safety_margin_m: 0.0,
+        }
     }
 
     #[test]
@@ -171,23 +187,37 @@ mod tests {
         let still = [0.0, 0.0];
         // The guide leads along +Z: forward at half speed asks for v = (0, 0.5), so the
         // env's entries are 2 · (0 − 0) and 2 · (0.5 − 0), clipped.
-        assert_eq!(c.env_entries(&still, [0.5, 0.0], [0.0, 1.0]), [0.0, 1.0]);
+        assert_eq!(
+            c.env_entries(&still, [0.5, 0.0], [0.0, 1.0], |w| w),
+            [0.0, 1.0]
+        );
         // Left of +Z is −X: a quarter of the top speed across, at rest, is −0.5 on X.
-        assert_eq!(c.env_entries(&still, [0.0, 0.25], [0.0, 1.0]), [-0.5, 0.0]);
+        assert_eq!(
+            c.env_entries(&still, [0.0, 0.25], [0.0, 1.0], |w| w),
+            [-0.5, 0.0]
+        );
         // At the wanted velocity the command is 0; moving faster than asked, it brakes.
         assert_eq!(
-            c.env_entries(&[0.0, 0.5], [0.5, 0.0], [0.0, 1.0]),
+            c.env_entries(&[0.0, 0.5], [0.5, 0.0], [0.0, 1.0], |w| w),
             [0.0, 0.0]
         );
         assert_eq!(
-            c.env_entries(&[0.0, 0.8], [0.5, 0.0], [0.0, 1.0]),
+            c.env_entries(&[0.0, 0.8], [0.5, 0.0], [0.0, 1.0], |w| w),
             [0.0, -0.6]
         );
         // Both entries at 1 ask for the top speed (length 1), not √2 of it.
         let [x, z] = AgvCommands::wanted([1.0, 1.0], [1.0, 0.0]);
         assert!((x - 0.5f32.sqrt()).abs() < 1e-6 && (z - 0.5f32.sqrt()).abs() < 1e-6);
         // No direction (the path's end): the floor's X and Z.
-        assert_eq!(c.env_entries(&still, [0.1, -0.2], [0.0, 0.0]), [0.2, -0.4]);
+        assert_eq!(
+            c.env_entries(&still, [0.1, -0.2], [0.0, 0.0], |w| w),
+            [0.2, -0.4]
+        );
+        // The safety field's cut comes before the command: a field that lets through
+        // only a tenth of the wanted velocity asks 2 · (0.05 − 0) along +Z.
+        let tenth = |w: [f32; 2]| [w[0] * 0.1, w[1] * 0.1];
+        let [x, z] = c.env_entries(&still, [0.5, 0.0], [0.0, 1.0], tenth);
+        assert!(x.abs() < 1e-6 && (z - 0.1).abs() < 1e-6, "{x} {z}");
     }
 
     #[test]
@@ -199,7 +229,7 @@ mod tests {
             ([0.0, 0.0], [-0.4, 0.1]),
             ([0.3, 0.3], [0.5, -0.5]),
         ] {
-            let env = c.env_entries(&obs, a, dir);
+            let env = c.env_entries(&obs, a, dir, |w| w);
             let back = c.policy_entries(&obs, env, dir);
             assert!(
                 (back[0] - a[0]).abs() < 1e-5 && (back[1] - a[1]).abs() < 1e-5,
@@ -232,7 +262,8 @@ mod tests {
             AgvCommands {
                 vx: 2,
                 vz: 3,
-                gain: 3.0
+                gain: 3.0,
+                safety_margin_m: 0.0,
             }
         );
         config.agv_path_velocity_gain = 0.0;

@@ -210,6 +210,12 @@ pub struct TrainConfig {
     /// when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub agv_path_velocity_gain: f32,
+    /// With `agv_path_velocity_gain`: where above 0, the AGV's safety field keeps it this
+    /// many metres off every rack and wall: of the velocity the policy wants, what
+    /// approaches one faster than the AGV brakes is taken off ([`super::safety_field`]).
+    /// 0 (off) by default; not written when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub agv_safety_margin_m: f32,
     /// With `target_directions`, on a scene of several coalitions: three features more per
     /// other coalition, the unit direction and log distance of its AGV from this one's,
     /// which the observation gives over the floor's size (an AGV's 1.2 m is 0.024 of the
@@ -343,6 +349,7 @@ impl TrainConfig {
             uav_goal_frame_in_range: false,
             rack_targets_last: false,
             agv_path_velocity_gain: 0.0,
+            agv_safety_margin_m: 0.0,
             coalition_directions: false,
             claimed_targets: false,
             claims_one_each: false,
@@ -490,6 +497,18 @@ impl TrainConfig {
         if self.agv_path_velocity_gain > 0.0 && !self.path_guide {
             return Err(
                 "agv_path_velocity_gain commands the AGV along the path guide: set path_guide too"
+                    .into(),
+            );
+        }
+        if !(self.agv_safety_margin_m.is_finite() && self.agv_safety_margin_m >= 0.0) {
+            return Err(format!(
+                "agv_safety_margin_m must be 0 (off) or above, not {}",
+                self.agv_safety_margin_m
+            ));
+        }
+        if self.agv_safety_margin_m > 0.0 && self.agv_path_velocity_gain == 0.0 {
+            return Err(
+                "agv_safety_margin_m limits the velocity the policy commands: set agv_path_velocity_gain too"
                     .into(),
             );
         }

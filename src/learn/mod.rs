@@ -22,6 +22,7 @@ pub mod policy;
 pub mod ppo;
 pub mod ppo_cma;
 pub mod report;
+pub mod safety_field;
 pub mod shards;
 pub mod store;
 pub mod target_features;

@@ -120,10 +120,14 @@ impl PathGuide {
         })
     }
 
-    /// Takes the plan of `loaded` (a checkpoint's guide) where this one has none.
+    /// Takes the plan of `loaded` (a checkpoint's guide) where this one has none; where
+    /// the loaded plan has no AGV motion (a checkpoint from before it), drops this one's,
+    /// so such a run resumes as it was written.
     pub fn adopt_plan(&mut self, loaded: &PathGuide) {
-        if self.plan.is_none() {
-            self.plan = loaded.plan.clone();
+        match (&mut self.plan, &loaded.plan) {
+            (None, _) => self.plan = loaded.plan.clone(),
+            (Some(mine), Some(theirs)) if theirs.agv_motion.is_none() => mine.agv_motion = None,
+            _ => {}
         }
     }
 
@@ -224,38 +228,32 @@ impl PathGuide {
         let (gap, toward) = nearest_obstacle(plan, agv);
         [toward.x, toward.y, (gap + Self::GAP_FLOOR_M).ln()]
     }
+
+    /// `wanted` (the AGV's velocity over the floor, units of its top speed) as the safety
+    /// field `margin_m` lets it through at the AGV of raw observation `raw`
+    /// ([`super::safety_field`]).
+    pub fn safe_velocity(&self, raw: &[f32], wanted: [f32; 2], margin_m: f32) -> [f32; 2] {
+        let Some(plan) = &self.plan else {
+            panic!(
+                "agv_safety_margin_m: a trainer without a floor plan acted; load a checkpoint first"
+            )
+        };
+        let Some(motion) = plan.agv_motion else {
+            panic!(
+                "agv_safety_margin_m: the floor plan has no AGV motion (a checkpoint from before it)"
+            )
+        };
+        let floor = Vec2::new(plan.size_x_m, plan.size_z_m);
+        let agv = Vec2::new(raw[self.agv.0], raw[self.agv.1]) * floor / 2.0;
+        let w = super::safety_field::limit_approach(plan, motion, margin_m, agv, wanted.into());
+        [w.x, w.y]
+    }
 }
 
 /// The gap between the AGV's footprint at `agv` and the nearest wall or rack of `plan`,
 /// and the unit direction towards it.
 fn nearest_obstacle(plan: &FloorPlan, agv: Vec2) -> (f32, Vec2) {
-    let half = Vec2::new(plan.agv_half_m.0, plan.agv_half_m.1);
-    let room = Vec2::new(plan.size_x_m, plan.size_z_m) / 2.0;
-    let walls = [
-        (room.x - half.x - agv.x, Vec2::X),
-        (room.x - half.x + agv.x, Vec2::NEG_X),
-        (room.y - half.y - agv.y, Vec2::Y),
-        (room.y - half.y + agv.y, Vec2::NEG_Y),
-    ];
-    let racks = plan.racks.iter().map(|r| {
-        let from_rack = agv - Vec2::new(r.center_m.0, r.center_m.1);
-        let reach = Vec2::new(r.size_m[0], r.size_m[2]) / 2.0 + half;
-        // Per axis, how far the footprint is outside the rack (negative: overlapping).
-        let outside = from_rack.abs() - reach;
-        let sign = Vec2::new(from_rack.x.signum(), from_rack.y.signum());
-        if outside.x > 0.0 || outside.y > 0.0 {
-            let gap = outside.max(Vec2::ZERO);
-            (gap.length(), -(gap * sign).normalize_or_zero())
-        } else if outside.x > outside.y {
-            (0.0, Vec2::new(-sign.x, 0.0))
-        } else {
-            (0.0, Vec2::new(0.0, -sign.y))
-        }
-    });
-    walls
-        .into_iter()
-        .map(|(gap, dir)| (gap.max(0.0), dir))
-        .chain(racks)
+    plan.obstacle_gaps(agv)
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .expect("four walls")
 }
@@ -308,6 +306,21 @@ mod tests {
     /// The raw `agv/x`, `agv/z` of a floor point, and the offset to another.
     fn at(p: Vec2, floor: Vec2) -> [f32; 2] {
         [p.x / (floor.x / 2.0), p.y / (floor.y / 2.0)]
+    }
+
+    #[test]
+    fn a_checkpoint_from_before_the_agv_motion_is_adopted_without_it() {
+        let (mut fresh, _) = guide();
+        let mut old = fresh.clone();
+        old.plan.as_mut().unwrap().agv_motion = None;
+        assert_ne!(fresh, old);
+        fresh.adopt_plan(&old);
+        assert_eq!(fresh, old);
+        // A plan with it stays as it is.
+        let (mut fresh, _) = guide();
+        let (written, _) = guide();
+        fresh.adopt_plan(&written);
+        assert!(fresh.plan.unwrap().agv_motion.is_some());
     }
 
     #[test]

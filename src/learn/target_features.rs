@@ -497,6 +497,7 @@ mod tests {
                 size_m: size,
             }],
             uav_range_m: None,
+            agv_motion: None,
         }
     }
 
@@ -633,6 +634,7 @@ mod tests {
             agv_half_m: (0.6, 0.6),
             racks: Vec::new(),
             uav_range_m: Some(12.0),
+            agv_motion: None,
         };
         let features = TargetFeatures::for_config(&config, &names, Some(plan.clone())).unwrap();
         assert_eq!(features.len(), 3 + 4 + 6);
@@ -682,6 +684,7 @@ mod tests {
         // Tethered, or without next_target, it is refused with the reason.
         let tethered = FloorPlan {
             uav_range_m: None,
+            agv_motion: None,
             ..plan
         };
         let err = TargetFeatures::for_config(&config, &names, Some(tethered)).unwrap_err();

@@ -215,6 +215,7 @@ mod tests {
             agv_half_m: (0.35, 0.35),
             racks: Vec::new(),
             uav_range_m: Some(range_m),
+            agv_motion: None,
         });
         let centers = vec![
             Vec2::new(0.0, -6.0),

@@ -342,13 +342,22 @@ impl Trainer {
         };
         if let Some(commands) = &self.agv_commands {
             let env_dim = env.len() / (raw_obs.len() / self.obs_dim).max(1);
-            commands.map_env_rows(raw_obs, self.obs_dim, env.to_mut(), env_dim, |row| {
-                self.state
-                    .norm
-                    .derived
-                    .path_direction(row)
-                    .unwrap_or_default()
-            });
+            let derived = &self.state.norm.derived;
+            let guide = derived
+                .path
+                .as_ref()
+                .filter(|_| commands.safety_margin_m > 0.0);
+            commands.map_env_rows(
+                raw_obs,
+                self.obs_dim,
+                env.to_mut(),
+                env_dim,
+                |row| derived.path_direction(row).unwrap_or_default(),
+                |row, wanted| match guide {
+                    Some(g) => g.safe_velocity(row, wanted, commands.safety_margin_m),
+                    None => wanted,
+                },
+            );
         }
         env
     }
@@ -711,6 +720,81 @@ mod tests {
         };
         let err = Trainer::for_inference(unguided, &names, 5).err().unwrap();
         assert!(err.contains("path_guide"), "{err}");
+    }
+
+    #[test]
+    fn the_safety_field_cuts_the_agv_command_into_a_rack_and_leaves_it_elsewhere() {
+        let scene = crate::scene::Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron"))
+            .unwrap();
+        let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
+        let names = layout.names();
+        let mut env = crate::sim::env::Env::new(std::sync::Arc::new(scene.clone()));
+        env.reset_in_place(3);
+        let mut obs = env.observation_of(0).to_vec();
+        let at = |name: &str| names.iter().position(|n| n == name).unwrap();
+        // The AGV at rest 0.3 m off rack B2's +Z side (B2: 8 × 2 m at the centre).
+        obs[at("agv/x")] = 0.0;
+        obs[at("agv/z")] = (1.0 + 0.6 + 0.3) / (scene.room.size_z_m / 2.0);
+        obs[at("agv/vx")] = 0.0;
+        obs[at("agv/vz")] = 0.0;
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            target_directions: true,
+            next_target: true,
+            path_guide: true,
+            agv_path_velocity_gain: 3.2,
+            agv_safety_margin_m: 0.1,
+            ..TrainConfig::for_model(Model::PpoCmaGail)
+        };
+        let plan = Some(FloorPlan::of_scene(&scene));
+        let expert = ExpertData::demonstrated(obs.clone(), vec![0.0; 5], 5);
+        let safe = Trainer::for_layout(
+            config.clone(),
+            &names,
+            5,
+            expert.clone(),
+            1,
+            false,
+            plan.clone(),
+        )
+        .unwrap();
+        let free = TrainConfig {
+            agv_safety_margin_m: 0.0,
+            ..config
+        };
+        let free = Trainer::for_layout(free, &names, 5, expert, 1, false, plan).unwrap();
+        // The policy's entries for the top speed towards −Z (into the rack) in the guide's
+        // frame: along `d` its −Z part, across it (left, `(−d.z, d.x)`) its −Z part.
+        let d = safe.state.norm.derived.path_direction(&obs).unwrap();
+        let into = [-d[1], -d[0], 0.0, 0.0, 0.0];
+        let unlimited = free.env_actions(&obs, &into);
+        assert!(
+            unlimited[0].abs() < 1e-5 && (unlimited[1] + 1.0).abs() < 1e-5,
+            "{unlimited:?}"
+        );
+        // With the field: (0.3 − 0.1) / 0.8 = 0.25 m/s, 1/16 of the top speed, so the
+        // command is 3.2 · (−1/16) = −0.2 on Z.
+        let limited = safe.env_actions(&obs, &into);
+        assert!(
+            limited[0].abs() < 1e-5 && (limited[1] + 0.2).abs() < 1e-5,
+            "{limited:?}"
+        );
+        // Along the side (+X) the field lets the top speed through.
+        let along = [d[0], -d[1], 0.0, 0.0, 0.0];
+        assert_eq!(
+            *safe.env_actions(&obs, &along),
+            *free.env_actions(&obs, &along)
+        );
+        // The margin needs the AGV's velocity commands.
+        let bare = TrainConfig {
+            agv_path_velocity_gain: 0.0,
+            agv_safety_margin_m: 0.1,
+            path_guide: true,
+            ..TrainConfig::for_model(Model::PpoCmaGail)
+        };
+        let err = bare.validate().unwrap_err();
+        assert!(err.contains("agv_path_velocity_gain"), "{err}");
     }
 
     #[test]
