@@ -280,6 +280,11 @@ pub struct EvalArgs {
     /// Sample actions from the policy's Gaussian (as in training) instead of its mean.
     #[arg(long)]
     pub stochastic: bool,
+    /// The AGV's safety field at this margin (metres; 0: off) whatever the checkpoint's
+    /// config says, for a policy that commands the AGV along its path
+    /// (`agv_path_velocity_gain`): what the field alone does to a policy trained without.
+    #[arg(long, requires = "checkpoint")]
+    pub agv_safety_margin: Option<f32>,
     /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
     #[arg(long)]
     pub scene: Option<PathBuf>,
@@ -316,6 +321,7 @@ impl EvalArgs {
             flights,
             decision_period,
             stochastic,
+            agv_safety_margin,
             scene,
             episodes,
             seed,
@@ -330,7 +336,13 @@ impl EvalArgs {
         let _ = random;
         let (scene, policy) = match checkpoint {
             Some(dir) => {
-                let (_, scene, policy) = load_policy(&dir, scene)?;
+                let (_, scene, mut policy) = load_policy(&dir, scene)?;
+                if let Some(margin) = agv_safety_margin {
+                    policy
+                        .trainer
+                        .set_agv_safety_margin(margin, &scene)
+                        .map_err(|e| format!("error: --agv-safety-margin: {e}"))?;
+                }
                 (scene, Some(policy))
             }
             None => (

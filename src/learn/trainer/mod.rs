@@ -362,6 +362,32 @@ impl Trainer {
         env
     }
 
+    /// Sets the AGV's safety field to `margin_m` (0: off) on a trainer that commands the
+    /// AGV along its path, taking the AGV's motion from `scene` where the checkpoint's
+    /// floor plan has none (`eval --agv-safety-margin`).
+    pub fn set_agv_safety_margin(
+        &mut self,
+        margin_m: f32,
+        scene: &crate::scene::Scene,
+    ) -> Result<(), String> {
+        let config = TrainConfig {
+            agv_safety_margin_m: margin_m,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        let (Some(commands), Some(guide)) =
+            (&mut self.agv_commands, &mut self.state.norm.derived.path)
+        else {
+            return Err("the policy does not command the AGV along its path".into());
+        };
+        commands.safety_margin_m = margin_m;
+        if let Some(plan) = &mut guide.plan {
+            plan.agv_motion = plan.agv_motion.or(FloorPlan::of_scene(scene).agv_motion);
+        }
+        self.config = config;
+        Ok(())
+    }
+
     /// The policy's mean and variance for raw observations (normalised here).
     pub fn act(&self, raw_obs: &[f32]) -> (Vec<f32>, Vec<f32>) {
         let n = raw_obs.len() / self.obs_dim;
@@ -786,6 +812,10 @@ mod tests {
             *safe.env_actions(&obs, &along),
             *free.env_actions(&obs, &along)
         );
+        // `eval --agv-safety-margin` switches it on for a policy trained without.
+        let mut switched = free;
+        switched.set_agv_safety_margin(0.1, &scene).unwrap();
+        assert_eq!(*switched.env_actions(&obs, &into), *limited);
         // The margin needs the AGV's velocity commands.
         let bare = TrainConfig {
             agv_path_velocity_gain: 0.0,
