@@ -340,6 +340,12 @@ impl FloorGrid {
         self.nx * self.nz
     }
 
+    /// The field index of the cell holding `p`.
+    pub fn cells_to_index(&self, p: Vec2) -> usize {
+        let (i, j) = self.cell_of(p);
+        j * self.nx + i
+    }
+
     /// The centre of the cell a field's entry `index` stands for. Grids of one floor
     /// (the AGV's, the UAV's at any level) number their cells alike.
     pub fn cell_center(&self, index: usize) -> Vec2 {
@@ -384,14 +390,43 @@ impl FloorGrid {
     /// stand below (on a rack's top) counts from its [`FloorGrid::ground_goal`].
     fn dijkstra_from(&self, to: Vec2, limit: f32, weigh_clearance: bool) -> Vec<f32> {
         let start = self.cell_of(self.ground_goal(to).unwrap_or(to));
+        self.dijkstra(&[(start, 0.0)], start, limit, weigh_clearance)
+    }
+
+    /// The cost (as [`FloorGrid::plan`] counts it) of the cheapest way from every cell to
+    /// one of `sources` (field indices of free cells; others are left out) and on at that
+    /// source's own cost: a Dijkstra from them all. Infinite everywhere without a source.
+    pub fn costs_to_any(&self, sources: &[(usize, f32)]) -> Vec<f32> {
+        let starts: Vec<((usize, usize), f32)> = sources
+            .iter()
+            .map(|&(i, cost)| ((i % self.nx, i / self.nx), cost))
+            .filter(|&(cell, _)| self.free(cell))
+            .collect();
+        match starts.first() {
+            Some(&(goal, _)) => self.dijkstra(&starts, goal, f32::INFINITY, true),
+            None => vec![f32::INFINITY; self.nx * self.nz],
+        }
+    }
+
+    /// Dijkstra from `starts` (cells with the cost they begin at); `goal` is the cell a
+    /// move may enter in the soft margin ([`FloorGrid::steps`]).
+    fn dijkstra(
+        &self,
+        starts: &[((usize, usize), f32)],
+        goal: (usize, usize),
+        limit: f32,
+        weigh_clearance: bool,
+    ) -> Vec<f32> {
+        let start = goal;
         let index = |c: (usize, usize)| c.1 * self.nx + c.0;
         let mut best = vec![f32::INFINITY; self.nx * self.nz];
         let mut open = BinaryHeap::new();
-        best[index(start)] = 0.0;
-        open.push(Open {
-            f: 0.0,
-            cell: start,
-        });
+        for &(cell, f) in starts {
+            if f < best[index(cell)] {
+                best[index(cell)] = f;
+                open.push(Open { f, cell });
+            }
+        }
         while let Some(Open { f, cell }) = open.pop() {
             if f > best[index(cell)] {
                 continue;
@@ -496,6 +531,29 @@ impl PartialOrd for Open {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_field_from_several_sources_is_the_cheapest_of_them_on_their_own_costs() {
+        let grid = plan(Vec::new());
+        let index = |p: Vec2| grid.cells_to_index(p);
+        let (a, b) = (Vec2::new(-5.0, 0.0), Vec2::new(5.0, 0.0));
+        let costs = grid.costs_to_any(&[(index(a), 0.0), (index(b), 4.0)]);
+        assert_eq!(grid.cost_at(&costs, a), 0.0);
+        assert_eq!(grid.cost_at(&costs, b), 4.0);
+        // Midway, 5 m from each: a's 5 beats b's 4 + 5.
+        let mid = grid.cost_at(&costs, Vec2::new(0.0, 0.0));
+        assert!((mid - 5.0).abs() < 0.3, "{mid}");
+        // 1 m from b: b's 4 + 1 beats a's 9.
+        let near_b = grid.cost_at(&costs, Vec2::new(4.0, 0.0));
+        assert!((near_b - 5.0).abs() < 0.3, "{near_b}");
+        // One source is the one-goal field.
+        let one = grid.costs_to_any(&[(index(a), 0.0)]);
+        assert_eq!(
+            one,
+            grid.costs_to(grid.cell_center(index(a)), f32::INFINITY)
+        );
+        assert!(grid.costs_to_any(&[]).iter().all(|c| c.is_infinite()));
+    }
 
     fn plan(racks: Vec<Rack>) -> FloorGrid {
         FloorGrid::of_plan(&FloorPlan {

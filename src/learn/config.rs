@@ -162,6 +162,14 @@ pub struct TrainConfig {
     /// ([`super::path_guide`]). Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub path_guide_far: bool,
+    /// With `path_guide`, on a scene whose UAV flies: where two or more targets are left
+    /// and all stand over racks, the path guide leads to the floor cell from which one
+    /// flight takes them all (within the UAV's range, less 0.5 m, of each; the drive
+    /// there and the flight to the nearest weighed), where the planner's final flight
+    /// chain stages, instead of to the nearest one's foot ([`super::path_guide`]). Off by
+    /// default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub chain_staging: bool,
     /// With `next_target`, on a scene whose UAV flies (`Free`): six features more, the
     /// direction and log distance of the next target and of the UAV's own AGV, both seen
     /// from the UAV ([`super::flight_guide::FlightEntries`]), which the observation gives only as
@@ -342,6 +350,7 @@ impl TrainConfig {
             path_guide: false,
             obstacle_guide: false,
             path_guide_far: false,
+            chain_staging: false,
             flight_guide: false,
             release_choice: false,
             uav_velocity_gain: 0.0,

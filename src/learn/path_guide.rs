@@ -22,6 +22,13 @@ pub const LOOK_AHEAD_CELLS: usize = 6;
 /// Grid moves of the far look-ahead (`path_guide_far`, ≈ 6 m): about the AGV's stopping
 /// distance from its top speed, so the turn after next shows before it must brake.
 pub const FAR_LOOK_AHEAD_CELLS: usize = 24;
+/// A metre the UAV flies weighs as this many driven (`chain`): on the shelves scene the
+/// airborne coalition's 0.07 a step at the UAV's ≈ 1.6 m/s cruise against the AGV's 0.01
+/// at its ≈ 3 m/s is ≈ 13.
+pub const FLIGHT_METRE_COST: f32 = 10.0;
+/// The chain's staging keeps this far inside the UAV's range of each target, metres, as
+/// the planner's does.
+pub const CHAIN_RANGE_MARGIN_M: f32 = 0.5;
 /// Memory the cost fields may take (one per target cell seen) before the oldest half go:
 /// 1,600 fields of the paper scene's 200 × 200 grid. PPO-CMA renormalises its history of
 /// past iterations every iteration, so a run whose episodes end fast asks again for the
@@ -47,6 +54,11 @@ pub struct PathGuide {
     /// [`FAR_LOOK_AHEAD_CELLS`] moves on. Absent in checkpoints from before it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub far: bool,
+    /// `chain_staging`: where two or more targets are left and all stand over racks, the
+    /// guide leads to where the UAV's one flight takes them all
+    /// ([`PathGuide::chain_sources`]). Absent in checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub chain: bool,
     #[serde(skip)]
     cache: FieldCache,
 }
@@ -57,6 +69,7 @@ impl PartialEq for PathGuide {
             && self.agv == other.agv
             && self.obstacles == other.obstacles
             && self.far == other.far
+            && self.chain == other.chain
     }
 }
 
@@ -69,6 +82,9 @@ struct Fields {
     grid: Option<Arc<FloorGrid>>,
     /// Each target cell's field and when it was last asked for ([`Fields::clock`]).
     by_cell: HashMap<(i32, i32), (Arc<Vec<f32>>, u64)>,
+    /// Each set of rack targets' staging field (`chain`), by their cells; `None` where no
+    /// floor cell is in range of them all.
+    by_chain: HashMap<Vec<(i32, i32)>, (Option<Arc<Vec<f32>>>, u64)>,
     clock: u64,
 }
 
@@ -102,6 +118,7 @@ impl PathGuide {
             agv: (find("agv/x")?, find("agv/z")?),
             obstacles: false,
             far: false,
+            chain: false,
             cache: FieldCache::default(),
         })
     }
@@ -180,13 +197,26 @@ impl PathGuide {
             .grid
             .get_or_insert_with(|| Arc::new(FloorGrid::of_plan(plan)))
             .clone();
-        let best = offsets
-            .filter_map(|offset| {
-                let field = fields.field(&grid, agv + offset * floor);
-                grid.path_ahead(&field, agv, LOOK_AHEAD_CELLS)
-                    .map(|(ahead, cost)| (ahead, cost, field))
-            })
-            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let offsets: Vec<Vec2> = offsets.collect();
+        let chained =
+            self.chain && offsets.len() >= 2 && offsets.iter().all(|&o| self.over_a_rack(raw, o));
+        let staging = plan.uav_range_m.filter(|_| chained).and_then(|range| {
+            let targets: Vec<Vec2> = offsets.iter().map(|&o| agv + o * floor).collect();
+            fields.chain_field(&grid, &targets, range - CHAIN_RANGE_MARGIN_M)
+        });
+        let best = match staging {
+            Some(field) => grid
+                .path_ahead(&field, agv, LOOK_AHEAD_CELLS)
+                .map(|(ahead, cost)| (ahead, cost, field)),
+            None => offsets
+                .iter()
+                .filter_map(|&offset| {
+                    let field = fields.field(&grid, agv + offset * floor);
+                    grid.path_ahead(&field, agv, LOOK_AHEAD_CELLS)
+                        .map(|(ahead, cost)| (ahead, cost, field))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1)),
+        };
         // Over its own length (not `normalize_or_zero`'s reciprocal, a last bit apart), as
         // the shipped policies were trained.
         let towards = |point: Vec2| {
@@ -279,6 +309,53 @@ impl Fields {
         field
     }
 
+    /// The staging field of rack targets at `targets` (floor points): from every cell, the
+    /// drive's cost to a free cell within `reach` of them all and on, at that cell, a
+    /// flight to the nearest of them at [`FLIGHT_METRE_COST`] a metre (less the least
+    /// such flight: 0 where the flight is shortest). The planner's final flight chain
+    /// stages so (`crate::planner`, its `chain`), from its own timing of the flight.
+    /// `None` where no cell is in range of them all.
+    fn chain_field(
+        &mut self,
+        grid: &FloorGrid,
+        targets: &[Vec2],
+        reach: f32,
+    ) -> Option<Arc<Vec<f32>>> {
+        let mut key: Vec<(i32, i32)> = targets
+            .iter()
+            .map(|t| ((t.x / CELL_M).floor() as i32, (t.y / CELL_M).floor() as i32))
+            .collect();
+        key.sort_unstable();
+        self.clock += 1;
+        if let Some((f, used)) = self.by_chain.get_mut(&key) {
+            *used = self.clock;
+            return f.clone();
+        }
+        let flights: Vec<(usize, f32)> = (0..grid.cells())
+            .filter_map(|i| {
+                let at = grid.cell_center(i);
+                let far = targets.iter().map(|t| at.distance(*t)).fold(0.0, f32::max);
+                let near = targets
+                    .iter()
+                    .map(|t| at.distance(*t))
+                    .fold(f32::INFINITY, f32::min);
+                (far <= reach).then_some((i, near))
+            })
+            .collect();
+        let least = flights.iter().map(|f| f.1).fold(f32::INFINITY, f32::min);
+        let sources: Vec<(usize, f32)> = flights
+            .iter()
+            .map(|&(i, near)| (i, FLIGHT_METRE_COST * (near - least)))
+            .collect();
+        let field = grid.costs_to_any(&sources);
+        let field = field.iter().any(|c| c.is_finite()).then(|| Arc::new(field));
+        if self.by_chain.len() >= MIN_CACHED_FIELDS {
+            self.by_chain.clear();
+        }
+        self.by_chain.insert(key, (field.clone(), self.clock));
+        field
+    }
+
     /// Drops the half of the fields asked for longest ago; the demos' targets and the
     /// running episodes' are asked for every iteration and stay.
     fn forget_older_half(&mut self) {
@@ -321,6 +398,80 @@ mod tests {
         let (written, _) = guide();
         fresh.adopt_plan(&written);
         assert!(fresh.plan.unwrap().agv_motion.is_some());
+    }
+
+    /// Where the walk down `field` from `from` ends.
+    fn walk_down(grid: &FloorGrid, field: &[f32], from: Vec2) -> Vec2 {
+        let mut at = from;
+        for _ in 0..400 {
+            match grid.path_ahead(field, at, 1) {
+                Some((next, _)) if next.distance(at) > 1e-4 => at = next,
+                _ => break,
+            }
+        }
+        at
+    }
+
+    #[test]
+    fn two_rack_targets_out_of_one_range_from_either_foot_stage_the_chain_between_them() {
+        // The shelves floor; one target on rack A2 (x in [−4, 4], z in [−13, −11]) nearer
+        // its far side, one on B2 (z in [−1, 1]), 13.3 m apart: from the AGV south of A2
+        // the first target's foot is on A2's far side, 14 m from the other, past the
+        // UAV's 12 m range.
+        let scene = Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron")).unwrap();
+        let plan = FloorPlan::of_scene(&scene);
+        let grid = FloorGrid::of_plan(&plan);
+        let (a2, b2) = (Vec2::new(3.4, -12.6), Vec2::new(-0.1, 0.3));
+        let agv = Vec2::new(8.0, -16.0);
+        let mut fields = Fields::default();
+        let foot = walk_down(&grid, &fields.field(&grid, a2), agv);
+        assert!(
+            foot.distance(a2) < 2.0 && foot.distance(b2) > 12.0,
+            "{foot}"
+        );
+        // The chain's field leads where one flight reaches both, 0.5 m inside the range.
+        let reach = 12.0 - CHAIN_RANGE_MARGIN_M;
+        let staging = fields.chain_field(&grid, &[a2, b2], reach).unwrap();
+        let end = walk_down(&grid, &staging, agv);
+        let slack = CELL_M;
+        assert!(
+            end.distance(a2) <= reach + slack && end.distance(b2) <= reach + slack,
+            "{end}"
+        );
+        // The walk ends where only the flight is left to pay, on this side of A2 (the
+        // foot it would have stood at is 14 m from B2's target).
+        let flight = end.distance(a2).min(end.distance(b2));
+        assert!(
+            grid.cost_at(&staging, end) <= FLIGHT_METRE_COST * flight,
+            "{end}"
+        );
+        assert!(end.y > -11.0, "{end}");
+        // No cell in range of targets 30 m apart: no chain field.
+        let far = Vec2::new(-14.0, 12.0);
+        assert!(
+            fields
+                .chain_field(&grid, &[a2, far + Vec2::new(0.0, 10.0)], reach)
+                .is_none()
+        );
+        // The guide's features take the chain's field only with `chain` on.
+        let names: Vec<String> = ["agv/x", "agv/z"].iter().map(|n| n.to_string()).collect();
+        let mut guide = PathGuide::new(Some(plan.clone()), &names).unwrap();
+        let floor = Vec2::new(plan.size_x_m, plan.size_z_m);
+        let offsets = [(a2 - agv) / floor, (b2 - agv) / floor];
+        let raw = at(agv, floor);
+        let nearest = guide.features(&raw, offsets.into_iter());
+        guide.chain = true;
+        let chained = guide.features(&raw, offsets.into_iter());
+        let (ahead, cost) = grid.path_ahead(&staging, agv, LOOK_AHEAD_CELLS).unwrap();
+        let towards = (ahead - agv).normalize();
+        assert!((chained[0] - towards.x).abs() < 1e-5 && (chained[1] - towards.y).abs() < 1e-5);
+        assert!((chained[2] - (cost + 0.01).ln()).abs() < 1e-5);
+        assert_ne!(nearest, chained);
+        // One target left: its own field, chain or not.
+        let one = [(a2 - agv) / floor];
+        let alone = guide.features(&raw, one.into_iter());
+        guide.chain = false;
+        assert_eq!(guide.features(&raw, one.into_iter()), alone);
     }
 
     #[test]

@@ -157,6 +157,7 @@ impl TargetFeatures {
         for (on, name) in [
             (config.obstacle_guide, "obstacle_guide"),
             (config.path_guide_far, "path_guide_far"),
+            (config.chain_staging, "chain_staging"),
             (config.idle_path_guide, "idle_path_guide"),
         ] {
             if on && !config.path_guide {
@@ -214,6 +215,7 @@ impl TargetFeatures {
                 let mut guide = PathGuide::new(floor, names)?;
                 guide.obstacles = config.obstacle_guide;
                 guide.far = config.path_guide_far;
+                guide.chain = config.chain_staging;
                 features.path = Some(guide);
             }
             Ok(features)
