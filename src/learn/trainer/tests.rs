@@ -179,19 +179,21 @@ fn release_choice_gives_the_policy_a_sixth_entry_and_reads_the_demos_as_its_own(
     );
 }
 
-#[test]
-fn the_agv_path_frame_reads_the_demos_as_its_own_and_maps_back() {
+/// The shelves scene, its observation's entry names and the observation at the start of
+/// layout 3.
+fn shelves_start() -> (crate::scene::Scene, Vec<String>, Vec<f32>) {
     let scene =
         crate::scene::Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron")).unwrap();
-    let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
-    let names = layout.names();
+    let names = crate::sim::obs::ObsLayout::for_scene(&scene).names();
     let mut env = crate::sim::env::Env::new(std::sync::Arc::new(scene.clone()));
     env.reset_in_place(3);
     let obs = env.observation_of(0).to_vec();
-    // One demo step at the layout's start: full throttle along +X.
-    let demo_action = vec![1.0, 0.0, 0.0, 0.0, 0.0];
-    let expert = ExpertData::demonstrated(obs.clone(), demo_action.clone(), 5);
-    let config = TrainConfig {
+    (scene, names, obs)
+}
+
+/// A small ppo-cma-gail config that commands the AGV along its path at gain 3.2.
+fn agv_path_frame_config() -> TrainConfig {
+    TrainConfig {
         policy_hidden: vec![8],
         value_hidden: vec![8],
         target_directions: true,
@@ -199,7 +201,16 @@ fn the_agv_path_frame_reads_the_demos_as_its_own_and_maps_back() {
         path_guide: true,
         agv_path_velocity_gain: 3.2,
         ..TrainConfig::for_model(Model::PpoCmaGail)
-    };
+    }
+}
+
+#[test]
+fn the_agv_path_frame_reads_the_demos_as_its_own_and_maps_back() {
+    let (scene, names, obs) = shelves_start();
+    // One demo step at the layout's start: full throttle along +X.
+    let demo_action = vec![1.0, 0.0, 0.0, 0.0, 0.0];
+    let expert = ExpertData::demonstrated(obs.clone(), demo_action.clone(), 5);
+    let config = agv_path_frame_config();
     let plan = Some(FloorPlan::of_scene(&scene));
     let trainer = Trainer::for_layout(config.clone(), &names, 5, expert, 1, false, plan).unwrap();
     let dir = trainer.state.norm.derived.path_direction(&obs).unwrap();
@@ -238,13 +249,7 @@ fn the_agv_path_frame_reads_the_demos_as_its_own_and_maps_back() {
 
 #[test]
 fn the_safety_field_cuts_the_agv_command_into_a_rack_and_leaves_it_elsewhere() {
-    let scene =
-        crate::scene::Scene::load(std::path::Path::new("scenes/warehouse-shelves.ron")).unwrap();
-    let layout = crate::sim::obs::ObsLayout::for_scene(&scene);
-    let names = layout.names();
-    let mut env = crate::sim::env::Env::new(std::sync::Arc::new(scene.clone()));
-    env.reset_in_place(3);
-    let mut obs = env.observation_of(0).to_vec();
+    let (scene, names, mut obs) = shelves_start();
     let at = |name: &str| names.iter().position(|n| n == name).unwrap();
     // The AGV at rest 0.3 m off rack B2's +Z side (B2: 8 × 2 m at the centre).
     obs[at("agv/x")] = 0.0;
@@ -252,14 +257,8 @@ fn the_safety_field_cuts_the_agv_command_into_a_rack_and_leaves_it_elsewhere() {
     obs[at("agv/vx")] = 0.0;
     obs[at("agv/vz")] = 0.0;
     let config = TrainConfig {
-        policy_hidden: vec![8],
-        value_hidden: vec![8],
-        target_directions: true,
-        next_target: true,
-        path_guide: true,
-        agv_path_velocity_gain: 3.2,
         agv_safety_margin_m: 0.1,
-        ..TrainConfig::for_model(Model::PpoCmaGail)
+        ..agv_path_frame_config()
     };
     let plan = Some(FloorPlan::of_scene(&scene));
     let expert = ExpertData::demonstrated(obs.clone(), vec![0.0; 5], 5);
