@@ -417,7 +417,6 @@ impl FloorGrid {
         limit: f32,
         weigh_clearance: bool,
     ) -> Vec<f32> {
-        let start = goal;
         let index = |c: (usize, usize)| c.1 * self.nx + c.0;
         let mut best = vec![f32::INFINITY; self.nx * self.nz];
         let mut open = BinaryHeap::new();
@@ -431,7 +430,7 @@ impl FloorGrid {
             if f > best[index(cell)] {
                 continue;
             }
-            for (next, step) in self.steps(cell, start) {
+            for (next, step) in self.steps(cell, goal) {
                 // Moves are symmetric but for the cost of the cell entered: charge the
                 // cell left, as the path from `next` towards `to` does.
                 let weight = if weigh_clearance {
@@ -454,8 +453,7 @@ impl FloorGrid {
 
     /// [`FloorGrid::costs_to`]'s entry for the cell holding `p`.
     pub fn cost_at(&self, costs: &[f32], p: Vec2) -> f32 {
-        let (i, j) = self.cell_of(p);
-        costs[j * self.nx + i]
+        costs[self.cells_to_index(p)]
     }
 
     /// Where the cheapest path from `p` down `field` (a [`FloorGrid::costs_to`] or

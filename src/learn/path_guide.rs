@@ -56,7 +56,7 @@ pub struct PathGuide {
     pub far: bool,
     /// `chain_staging`: where two or more targets are left and all stand over racks, the
     /// guide leads to where the UAV's one flight takes them all
-    /// ([`PathGuide::chain_sources`]). Absent in checkpoints from before it.
+    /// ([`Fields::chain_field`]). Absent in checkpoints from before it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub chain: bool,
     #[serde(skip)]
@@ -185,7 +185,12 @@ impl PathGuide {
     }
 
     /// The path's features, and the far point's direction with `far`.
-    fn path_features(&self, raw: &[f32], offsets: impl Iterator<Item = Vec2>, out: &mut Vec<f32>) {
+    fn path_features(
+        &self,
+        raw: &[f32],
+        mut offsets: impl Iterator<Item = Vec2>,
+        out: &mut Vec<f32>,
+    ) {
         let Some(plan) = &self.plan else {
             panic!("path_guide: a trainer without a floor plan acted; load a checkpoint first")
         };
@@ -197,25 +202,32 @@ impl PathGuide {
             .grid
             .get_or_insert_with(|| Arc::new(FloorGrid::of_plan(plan)))
             .clone();
-        let offsets: Vec<Vec2> = offsets.collect();
-        let chained =
-            self.chain && offsets.len() >= 2 && offsets.iter().all(|&o| self.over_a_rack(raw, o));
-        let staging = plan.uav_range_m.filter(|_| chained).and_then(|range| {
-            let targets: Vec<Vec2> = offsets.iter().map(|&o| agv + o * floor).collect();
-            fields.chain_field(&grid, &targets, range - CHAIN_RANGE_MARGIN_M)
-        });
-        let best = match staging {
-            Some(field) => grid
-                .path_ahead(&field, agv, LOOK_AHEAD_CELLS)
-                .map(|(ahead, cost)| (ahead, cost, field)),
-            None => offsets
-                .iter()
-                .filter_map(|&offset| {
+        let nearest = |fields: &mut Fields, offsets: &mut dyn Iterator<Item = Vec2>| {
+            offsets
+                .filter_map(|offset| {
                     let field = fields.field(&grid, agv + offset * floor);
                     grid.path_ahead(&field, agv, LOOK_AHEAD_CELLS)
                         .map(|(ahead, cost)| (ahead, cost, field))
                 })
-                .min_by(|a, b| a.1.total_cmp(&b.1)),
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+        };
+        // Only `chain` reads the offsets twice (whether all stand over racks, then their
+        // fields), so only it collects them.
+        let best = if self.chain {
+            let listed: Vec<Vec2> = offsets.collect();
+            let chained = listed.len() >= 2 && listed.iter().all(|&o| self.over_a_rack(raw, o));
+            let staging = plan.uav_range_m.filter(|_| chained).and_then(|range| {
+                let targets: Vec<Vec2> = listed.iter().map(|&o| agv + o * floor).collect();
+                fields.chain_field(&grid, &targets, range - CHAIN_RANGE_MARGIN_M)
+            });
+            match staging {
+                Some(field) => grid
+                    .path_ahead(&field, agv, LOOK_AHEAD_CELLS)
+                    .map(|(ahead, cost)| (ahead, cost, field)),
+                None => nearest(&mut fields, &mut listed.into_iter()),
+            }
+        } else {
+            nearest(&mut fields, &mut offsets)
         };
         // Over its own length (not `normalize_or_zero`'s reciprocal, a last bit apart), as
         // the shipped policies were trained.
