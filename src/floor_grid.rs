@@ -12,6 +12,10 @@ use std::collections::BinaryHeap;
 pub const CELL_M: f32 = 0.25;
 /// Cells whose AGV footprint comes closer than this to a rack or wall are blocked, metres.
 pub const HARD_CLEARANCE_M: f32 = 0.2;
+/// The step [`FloorPlan::sees`] samples a straight line at, metres.
+const SIGHT_STEP_M: f32 = 0.05;
+/// The gap to every rack and wall a line in sight keeps ([`FloorPlan::sees`]), metres.
+pub const SIGHT_GAP_M: f32 = 0.1;
 /// Below this clearance a cell costs extra, so paths keep their distance when they can.
 pub const SOFT_CLEARANCE_M: f32 = 1.2;
 /// How strongly the planner avoids low clearance (extra cost at zero clearance, × length).
@@ -102,6 +106,21 @@ impl FloorPlan {
             .into_iter()
             .map(|(gap, dir)| (gap.max(0.0), dir))
             .chain(racks)
+    }
+
+    /// Whether the AGV's footprint moves from `from` to `to` in a straight line keeping
+    /// its distance: every 5 cm, a gap to each rack and wall of at least
+    /// [`SIGHT_GAP_M`], or, where it stands nearer already, of what it has at `from` (less
+    /// 1 cm), so from beside a face only a line along it or away from it is in sight.
+    pub fn sees(&self, from: Vec2, to: Vec2) -> bool {
+        let least = |at: Vec2| {
+            self.obstacle_gaps(at)
+                .map(|(gap, _)| gap)
+                .fold(f32::INFINITY, f32::min)
+        };
+        let kept = least(from).min(SIGHT_GAP_M) - 0.01;
+        let n = (from.distance(to) / SIGHT_STEP_M).ceil().max(1.0) as usize;
+        (1..=n).all(|k| least(from.lerp(to, k as f32 / n as f32)) >= kept.max(1e-3))
     }
 }
 
@@ -463,27 +482,89 @@ impl FloorGrid {
     /// straight line to it. Each move goes to the neighbour with the lowest value and the
     /// walk stops at the goal. `None` when no path leads from `p`.
     pub fn path_ahead(&self, field: &[f32], p: Vec2, cells: usize) -> Option<(Vec2, f32)> {
+        let (start, at_p) = self.walk_start(field, p)?;
+        let walk = self.walk_from(field, start, cells);
+        Some((
+            self.center(*walk.last().expect("a walk holds its start")),
+            at_p,
+        ))
+    }
+
+    /// [`FloorGrid::path_ahead`], but the point is the farthest cell of the walk that
+    /// `sees` (whether the AGV moves from `p` to a point in a straight line without
+    /// touching, [`FloorPlan::sees`]) reaches, so near a rack the direction runs along its
+    /// face instead of across the corner the path turns round; where `p`'s own cell is
+    /// blocked (closer to a rack or wall than [`HARD_CLEARANCE_M`]: an AGV hugging a
+    /// face), the walk starts from the cheapest cell within 1 m in sight. The value is
+    /// [`FloorGrid::path_ahead`]'s; where no cell is in sight, so is the walk.
+    pub fn path_ahead_in_sight(
+        &self,
+        field: &[f32],
+        p: Vec2,
+        cells: usize,
+        sees: impl Fn(Vec2) -> bool,
+    ) -> Option<(Vec2, f32)> {
+        let own = self.cell_of(p);
+        let (mut start, at_p) = self.walk_start(field, p)?;
+        if !self.free(own) {
+            let value = |c: (usize, usize)| field[c.1 * self.nx + c.0];
+            let mut near: Vec<((usize, usize), f32)> = self
+                .cells_within(own, 1.0)
+                .filter(|&c| value(c).is_finite())
+                .map(|c| (c, value(c) + p.distance(self.center(c))))
+                .collect();
+            near.sort_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some(&(seen, _)) = near.iter().find(|(c, _)| sees(self.center(*c))) {
+                start = seen;
+            }
+        }
+        let walk = self.walk_from(field, start, cells);
+        let last = self.center(*walk.last().expect("a walk holds its start"));
+        let seen = walk
+            .iter()
+            .rev()
+            .map(|&c| self.center(c))
+            .find(|&to| sees(to))
+            .unwrap_or(last);
+        Some((seen, at_p))
+    }
+
+    /// Where [`FloorGrid::path_ahead`]'s walk from `p` starts, with the field's value at
+    /// `p`: `p`'s cell, or where it is blocked the cell within 1 m that is cheapest
+    /// counting the straight line to it.
+    fn walk_start(&self, field: &[f32], p: Vec2) -> Option<((usize, usize), f32)> {
         let value = |c: (usize, usize)| field[c.1 * self.nx + c.0];
         let own = self.cell_of(p);
-        let (mut cell, at_p) = if value(own).is_finite() {
-            (own, value(own))
-        } else {
-            self.cells_within(own, 1.0)
-                .map(|c| (c, value(c) + p.distance(self.center(c))))
-                .filter(|(_, v)| v.is_finite())
-                .min_by(|a, b| a.1.total_cmp(&b.1))?
-        };
+        if value(own).is_finite() {
+            return Some((own, value(own)));
+        }
+        self.cells_within(own, 1.0)
+            .map(|c| (c, value(c) + p.distance(self.center(c))))
+            .filter(|(_, v)| v.is_finite())
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// The cells of up to `cells` moves down the field from `start` (each to the
+    /// neighbour with the lowest value, stopping at the goal), `start` first.
+    fn walk_from(&self, field: &[f32], start: (usize, usize), cells: usize) -> Vec<(usize, usize)> {
+        let value = |c: (usize, usize)| field[c.1 * self.nx + c.0];
+        let mut walk = Vec::with_capacity(cells + 1);
+        walk.push(start);
+        let mut cell = start;
         for _ in 0..cells {
             let next = self
                 .steps(cell, cell)
                 .map(|(c, _)| c)
                 .min_by(|a, b| value(*a).total_cmp(&value(*b)));
             match next {
-                Some(c) if value(c) < value(cell) => cell = c,
+                Some(c) if value(c) < value(cell) => {
+                    cell = c;
+                    walk.push(c);
+                }
                 _ => break,
             }
         }
-        Some((self.center(cell), at_p))
+        walk
     }
 
     /// The cells within `radius_m` (a square) of `cell`, on the grid.
@@ -553,15 +634,57 @@ mod tests {
         assert!(grid.costs_to_any(&[]).iter().all(|c| c.is_infinite()));
     }
 
-    fn plan(racks: Vec<Rack>) -> FloorGrid {
-        FloorGrid::of_plan(&FloorPlan {
+    fn floor_plan(racks: Vec<Rack>) -> FloorPlan {
+        FloorPlan {
             size_x_m: 20.0,
             size_z_m: 20.0,
             agv_half_m: (0.35, 0.35),
             racks,
             uav_range_m: None,
             agv_motion: None,
-        })
+        }
+    }
+
+    fn plan(racks: Vec<Rack>) -> FloorGrid {
+        FloorGrid::of_plan(&floor_plan(racks))
+    }
+
+    #[test]
+    fn hugging_a_face_the_look_ahead_in_sight_runs_along_it_not_across_the_corner() {
+        // An 8 × 2 m rack at the centre; the AGV (0.35 m half size) 0.1 m off its −Z
+        // face, 0.5 m short of its +X end; the goal north of it, round that end.
+        let floor = floor_plan(vec![Rack {
+            name: "r".into(),
+            center_m: (0.0, 0.0),
+            size_m: [8.0, 2.0, 2.0],
+        }]);
+        let grid = FloorGrid::of_plan(&floor);
+        let field = grid.costs_to(Vec2::new(3.5, 3.0), f32::INFINITY);
+        let p = Vec2::new(3.5, -1.0 - 0.35 - 0.1);
+        assert!(!grid.free(grid.cell_of(p)));
+        let sees = |to: Vec2| floor.sees(p, to);
+        let (plain, cost) = grid.path_ahead(&field, p, 6).unwrap();
+        assert!(!sees(plain), "{plain}");
+        let (seen, seen_cost) = grid.path_ahead_in_sight(&field, p, 6, sees).unwrap();
+        assert!(sees(seen), "{seen}");
+        let along = (seen - p).normalize();
+        assert!(along.x > 0.9, "{along}");
+        assert_eq!(seen_cost, cost);
+        // Clear of the face, the same point as ever.
+        let clear = Vec2::new(3.5, -2.5);
+        assert_eq!(
+            grid.path_ahead_in_sight(&field, clear, 6, |to| floor.sees(clear, to)),
+            grid.path_ahead(&field, clear, 6)
+        );
+        // The line test: along the face or away from it in sight, into it, across the
+        // corner or closer than it stands not; 0.1 m kept on open floor.
+        assert!(floor.sees(p, p + Vec2::new(0.4, 0.0)));
+        assert!(floor.sees(p, p + Vec2::new(0.0, -1.0)));
+        assert!(!floor.sees(p, p + Vec2::new(0.0, 0.05)));
+        assert!(!floor.sees(p, Vec2::new(4.6, -0.5)));
+        let open = Vec2::new(3.5, -3.0);
+        assert!(floor.sees(open, Vec2::new(3.5, -1.0 - 0.35 - 0.12)));
+        assert!(!floor.sees(open, Vec2::new(3.5, -1.0 - 0.35 - 0.08)));
     }
 
     #[test]

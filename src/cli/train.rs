@@ -285,6 +285,14 @@ pub struct EvalArgs {
     /// (`agv_path_velocity_gain`): what the field alone does to a policy trained without.
     #[arg(long, requires = "checkpoint")]
     pub agv_safety_margin: Option<f32>,
+    /// The release mask (`final_flight_release`: the carried UAV flies off only where one
+    /// flight takes every target left) on or off whatever the checkpoint's config says.
+    #[arg(long, requires = "checkpoint")]
+    pub final_flight_release: Option<bool>,
+    /// The path guide's line of sight (`path_guide_in_sight`: hugging a face, the guide
+    /// points along it, not across the corner ahead) on or off whatever the config says.
+    #[arg(long, requires = "checkpoint")]
+    pub path_guide_in_sight: Option<bool>,
     /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
     #[arg(long)]
     pub scene: Option<PathBuf>,
@@ -322,6 +330,8 @@ impl EvalArgs {
             decision_period,
             stochastic,
             agv_safety_margin,
+            final_flight_release,
+            path_guide_in_sight,
             scene,
             episodes,
             seed,
@@ -342,6 +352,18 @@ impl EvalArgs {
                         .trainer
                         .set_agv_safety_margin(margin, &scene)
                         .map_err(|e| format!("error: --agv-safety-margin: {e}"))?;
+                }
+                if let Some(on) = final_flight_release {
+                    policy
+                        .trainer
+                        .set_final_flight_release(on)
+                        .map_err(|e| format!("error: --final-flight-release: {e}"))?;
+                }
+                if let Some(on) = path_guide_in_sight {
+                    policy
+                        .trainer
+                        .set_path_guide_in_sight(on)
+                        .map_err(|e| format!("error: --path-guide-in-sight: {e}"))?;
                 }
                 (scene, Some(policy))
             }

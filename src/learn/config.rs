@@ -170,6 +170,14 @@ pub struct TrainConfig {
     /// default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub chain_staging: bool,
+    /// With `path_guide`: the guide's near direction points to the farthest point of its
+    /// look-ahead that the AGV reaches in a straight line without touching, along a face
+    /// instead of across the corner the path turns round; an AGV closer to a face than
+    /// the grid's hard clearance (0.2 m) walks from the cheapest such cell within 1 m
+    /// ([`crate::floor_grid::FloorGrid::path_ahead_in_sight`]). Off by default; not
+    /// written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub path_guide_in_sight: bool,
     /// With `next_target`, on a scene whose UAV flies (`Free`): six features more, the
     /// direction and log distance of the next target and of the UAV's own AGV, both seen
     /// from the UAV ([`super::flight_guide::FlightEntries`]), which the observation gives only as
@@ -203,6 +211,13 @@ pub struct TrainConfig {
     /// Off by default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub uav_goal_frame_in_range: bool,
+    /// With `path_guide`, on a scene whose UAV flies (`Free`): the carried UAV flies off
+    /// only where one flight from the standing AGV takes every target left (all over
+    /// racks, each within the UAV's range less 0.5 m), the planner's final flight chain;
+    /// elsewhere its horizontal entries are not sent ([`super::uav_commands`]). Off by
+    /// default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub final_flight_release: bool,
     /// With `path_guide`: while any uncollected target stands on free floor, the next
     /// target, the path guide (and so the flight guide and the goal frame) and the path
     /// shaping count only those; the targets over a rack's top come after, as the
@@ -351,11 +366,13 @@ impl TrainConfig {
             obstacle_guide: false,
             path_guide_far: false,
             chain_staging: false,
+            path_guide_in_sight: false,
             flight_guide: false,
             release_choice: false,
             uav_velocity_gain: 0.0,
             uav_goal_frame: false,
             uav_goal_frame_in_range: false,
+            final_flight_release: false,
             rack_targets_last: false,
             agv_path_velocity_gain: 0.0,
             agv_safety_margin_m: 0.0,

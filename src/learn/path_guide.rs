@@ -59,6 +59,11 @@ pub struct PathGuide {
     /// ([`Fields::chain_field`]). Absent in checkpoints from before it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub chain: bool,
+    /// `path_guide_in_sight`: the near look-ahead is the farthest point of the walk the
+    /// AGV reaches in a straight line ([`FloorGrid::path_ahead_in_sight`]). Absent in
+    /// checkpoints from before it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub in_sight: bool,
     #[serde(skip)]
     cache: FieldCache,
 }
@@ -70,6 +75,7 @@ impl PartialEq for PathGuide {
             && self.obstacles == other.obstacles
             && self.far == other.far
             && self.chain == other.chain
+            && self.in_sight == other.in_sight
     }
 }
 
@@ -119,6 +125,7 @@ impl PathGuide {
             obstacles: false,
             far: false,
             chain: false,
+            in_sight: false,
             cache: FieldCache::default(),
         })
     }
@@ -202,12 +209,15 @@ impl PathGuide {
             .grid
             .get_or_insert_with(|| Arc::new(FloorGrid::of_plan(plan)))
             .clone();
+        let near = |field: &[f32]| match self.in_sight {
+            true => grid.path_ahead_in_sight(field, agv, LOOK_AHEAD_CELLS, |to| plan.sees(agv, to)),
+            false => grid.path_ahead(field, agv, LOOK_AHEAD_CELLS),
+        };
         let nearest = |fields: &mut Fields, offsets: &mut dyn Iterator<Item = Vec2>| {
             offsets
                 .filter_map(|offset| {
                     let field = fields.field(&grid, agv + offset * floor);
-                    grid.path_ahead(&field, agv, LOOK_AHEAD_CELLS)
-                        .map(|(ahead, cost)| (ahead, cost, field))
+                    near(&field).map(|(ahead, cost)| (ahead, cost, field))
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
         };
@@ -221,9 +231,7 @@ impl PathGuide {
                 fields.chain_field(&grid, &targets, range - CHAIN_RANGE_MARGIN_M)
             });
             match staging {
-                Some(field) => grid
-                    .path_ahead(&field, agv, LOOK_AHEAD_CELLS)
-                    .map(|(ahead, cost)| (ahead, cost, field)),
+                Some(field) => near(&field).map(|(ahead, cost)| (ahead, cost, field)),
                 None => nearest(&mut fields, &mut listed.into_iter()),
             }
         } else {

@@ -31,6 +31,15 @@
 //! the UAV's range of its AGV (`TargetFeatures::flight_directions`); beyond it the home
 //! entry alone moves the UAV, so the two cannot cancel at the range's edge.
 //!
+//! **`final_flight_release`** (with `path_guide`): the carried UAV flies off only where
+//! one flight from where its AGV stands takes every target left: all stand over racks,
+//! each within the UAV's range less 0.5 m of the AGV
+//! ([`super::target_features::TargetFeatures::one_flight_takes_all`]), the condition the
+//! planner's final flight chain stages for. Elsewhere the horizontal entries of a carried
+//! UAV are not sent (it lifts and lands on its AGV as a tethered one does). A mask on
+//! an action that, anywhere else, leaves the coalition waiting on a UAV that must fly
+//! home and dock before the AGV may drive on, which no demo shows.
+//!
 //! A demo's action is read the other way ([`UavCommands::policy_action`]), so the
 //! discriminator and behaviour cloning see the policy's own entries.
 
@@ -51,6 +60,7 @@ pub struct UavCommands {
     release_choice: bool,
     velocity_gain: f32,
     goal_frame: bool,
+    final_flight_release: bool,
 }
 
 /// The flight guide's unit directions from the UAV: to the next target, to its AGV.
@@ -70,13 +80,16 @@ impl UavCommands {
                     .into(),
             );
         }
-        if !config.release_choice && config.uav_velocity_gain == 0.0 {
+        if !config.release_choice && config.uav_velocity_gain == 0.0 && !config.final_flight_release
+        {
             return Ok(None);
         }
         let option = if config.release_choice {
             "release_choice"
-        } else {
+        } else if config.uav_velocity_gain > 0.0 {
             "uav_velocity_gain"
+        } else {
+            "final_flight_release"
         };
         let find = |name: &str| {
             names.iter().position(|n| n == name).ok_or_else(|| {
@@ -94,6 +107,7 @@ impl UavCommands {
             release_choice: config.release_choice,
             velocity_gain: config.uav_velocity_gain,
             goal_frame: config.uav_goal_frame,
+            final_flight_release: config.final_flight_release,
         }))
     }
 
@@ -220,19 +234,35 @@ impl UavCommands {
         policy
     }
 
+    /// Switches the release mask on or off (`eval --final-flight-release`).
+    pub fn set_final_flight_release(&mut self, on: bool) {
+        self.final_flight_release = on;
+    }
+
     /// [`UavCommands::env_action`] over rows: `obs` of `obs_dim` entries a row; `dirs`
-    /// gives a row's flight guide directions (called only with the goal frame).
+    /// gives a row's flight guide directions (called only with the goal frame);
+    /// `one_flight_takes_all`, whether a row's carried UAV may fly off (called only with
+    /// `final_flight_release`, for a carried UAV): where not, its horizontal entries are 0.
     pub fn env_actions(
         &self,
         obs: &[f32],
         obs_dim: usize,
         policy: &[f32],
         dirs: impl Fn(&[f32]) -> Option<FlightDirections>,
+        one_flight_takes_all: impl Fn(&[f32]) -> bool,
     ) -> Vec<f32> {
         let k = ENV_ENTRIES + self.extra_entries();
         obs.chunks(obs_dim)
             .zip(policy.chunks(k))
-            .flat_map(|(o, a)| self.env_action(o, a, self.goal_frame.then(|| dirs(o)).flatten()))
+            .flat_map(|(o, a)| {
+                let mut env = self.env_action(o, a, self.goal_frame.then(|| dirs(o)).flatten());
+                let carried = o[self.carried] > 0.5;
+                if self.final_flight_release && carried && !one_flight_takes_all(o) {
+                    env[3] = 0.0;
+                    env[4] = 0.0;
+                }
+                env
+            })
             .collect()
     }
 
@@ -300,6 +330,27 @@ mod tests {
         assert_eq!(held, [0.1, -0.2, 0.5, 0.0, 0.0]);
         let no_direction = c.env_action(&LIFTED, &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0], None);
         assert_eq!(no_direction, [0.0; 5]);
+    }
+
+    #[test]
+    fn the_final_flight_mask_keeps_a_carried_uav_docked_where_one_flight_does_not_finish() {
+        let mut c = commands(true, 0.0, false);
+        c.set_final_flight_release(true);
+        let asked = [0.1, -0.2, 0.5, 0.3, -0.4, 1.0];
+        // Row 1 stands elsewhere (its agv/x): one flight does not take all from there.
+        let elsewhere = [0.5, 0.0, 1.0, 0.0, 0.0, 1.0];
+        let rows: Vec<f32> = [LIFTED, elsewhere, FREE].concat();
+        let policy: Vec<f32> = [asked, asked, asked].concat();
+        let takes_all = |o: &[f32]| o[0] == 0.0;
+        let env = c.env_actions(&rows, 6, &policy, |_| None, takes_all);
+        assert_eq!(&env[..5], &[0.1, -0.2, 0.5, 0.6, -0.8]);
+        assert_eq!(&env[5..10], &[0.1, -0.2, 0.5, 0.0, 0.0]);
+        // A free UAV flies whatever the mask says.
+        assert_eq!(&env[10..], &[0.1, -0.2, 0.5, 0.3, -0.4]);
+        // Off, the same rows all fly off.
+        c.set_final_flight_release(false);
+        let env = c.env_actions(&rows, 6, &policy, |_| None, takes_all);
+        assert_eq!(&env[5..10], &[0.1, -0.2, 0.5, 0.6, -0.8]);
     }
 
     #[test]
@@ -413,7 +464,10 @@ mod tests {
         let env = [0.0, 0.0, 0.2, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
         let rows = c.policy_actions(&obs, 6, &env, |_| None);
         assert_eq!(rows.len(), 12);
-        assert_eq!(c.env_actions(&obs, 6, &rows, |_| None), env.to_vec());
+        assert_eq!(
+            c.env_actions(&obs, 6, &rows, |_| None, |_| true),
+            env.to_vec()
+        );
     }
 
     #[test]

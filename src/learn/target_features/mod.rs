@@ -5,7 +5,7 @@
 
 use super::config::TrainConfig;
 use super::flight_guide::FlightEntries;
-use super::path_guide::PathGuide;
+use super::path_guide::{CHAIN_RANGE_MARGIN_M, PathGuide};
 use crate::floor_grid::FloorPlan;
 use bevy::math::Vec2;
 use serde::{Deserialize, Serialize};
@@ -158,6 +158,8 @@ impl TargetFeatures {
             (config.obstacle_guide, "obstacle_guide"),
             (config.path_guide_far, "path_guide_far"),
             (config.chain_staging, "chain_staging"),
+            (config.final_flight_release, "final_flight_release"),
+            (config.path_guide_in_sight, "path_guide_in_sight"),
             (config.idle_path_guide, "idle_path_guide"),
         ] {
             if on && !config.path_guide {
@@ -212,10 +214,16 @@ impl TargetFeatures {
             features.idle_spares_others = config.idle_guide_spares_others;
             features.rack_targets_last = config.rack_targets_last;
             if config.path_guide {
+                if config.final_flight_release
+                    && floor.as_ref().is_some_and(|f| f.uav_range_m.is_none())
+                {
+                    return Err("final_flight_release needs a scene whose UAV flies (uav.mode: Free); this one's is tethered".into());
+                }
                 let mut guide = PathGuide::new(floor, names)?;
                 guide.obstacles = config.obstacle_guide;
                 guide.far = config.path_guide_far;
                 guide.chain = config.chain_staging;
+                guide.in_sight = config.path_guide_in_sight;
                 features.path = Some(guide);
             }
             Ok(features)
@@ -313,6 +321,30 @@ impl TargetFeatures {
         let mut out = Vec::with_capacity(FlightEntries::LEN);
         flight.append(raw, next, &mut out);
         Some([[out[0], out[1]], [out[3], out[4]]])
+    }
+
+    /// Whether one flight from where the AGV of raw observation `raw` stands takes every
+    /// target left (`final_flight_release`): some are left, all stand over racks, and
+    /// each lies within the UAV's range less [`CHAIN_RANGE_MARGIN_M`] of the AGV, where
+    /// the chain's staging leads. False without the path guide's floor plan or a range.
+    pub fn one_flight_takes_all(&self, raw: &[f32]) -> bool {
+        let Some(guide) = &self.path else {
+            return false;
+        };
+        let Some((plan, range)) = guide.plan.as_ref().and_then(|p| Some((p, p.uav_range_m?)))
+        else {
+            return false;
+        };
+        let floor = Vec2::new(plan.size_x_m, plan.size_z_m);
+        let reach = range - CHAIN_RANGE_MARGIN_M;
+        let mut left = self
+            .targets
+            .iter()
+            .filter(|t| raw[t.collected] <= 0.5)
+            .map(|t| Vec2::new(raw[t.dx], raw[t.dz]))
+            .peekable();
+        left.peek().is_some()
+            && left.all(|o| guide.over_a_rack(raw, o) && (o * floor).length() <= reach)
     }
 
     /// With the path guide: the unit direction its features give the AGV of raw

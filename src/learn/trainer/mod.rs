@@ -334,9 +334,14 @@ impl Trainer {
     pub fn env_actions<'a>(&self, raw_obs: &[f32], actions: &'a [f32]) -> Cow<'a, [f32]> {
         let mut env = match &self.uav_commands {
             Some(commands) => {
-                Cow::Owned(commands.env_actions(raw_obs, self.obs_dim, actions, |row| {
-                    self.state.norm.derived.flight_directions(row)
-                }))
+                let derived = &self.state.norm.derived;
+                Cow::Owned(commands.env_actions(
+                    raw_obs,
+                    self.obs_dim,
+                    actions,
+                    |row| derived.flight_directions(row),
+                    |row| derived.one_flight_takes_all(row),
+                ))
             }
             None => Cow::Borrowed(actions),
         };
@@ -384,6 +389,52 @@ impl Trainer {
         if let Some(plan) = &mut guide.plan {
             plan.agv_motion = plan.agv_motion.or(FloorPlan::of_scene(scene).agv_motion);
         }
+        self.config = config;
+        Ok(())
+    }
+
+    /// Switches the release mask (`final_flight_release`) on or off on a trainer whose
+    /// policy guides the AGV along its path on a scene whose UAV flies
+    /// (`eval --final-flight-release`).
+    pub fn set_final_flight_release(&mut self, on: bool) -> Result<(), String> {
+        let config = TrainConfig {
+            final_flight_release: on,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        let with_range = |g: &super::path_guide::PathGuide| {
+            g.plan.as_ref().is_some_and(|p| p.uav_range_m.is_some())
+        };
+        if !self
+            .state
+            .norm
+            .derived
+            .path
+            .as_ref()
+            .is_some_and(with_range)
+        {
+            return Err("the policy has no path guide over a floor whose UAV flies".into());
+        }
+        let Some(commands) = &mut self.uav_commands else {
+            return Err("the policy does not command a UAV that flies (release_choice or uav_velocity_gain)".into());
+        };
+        commands.set_final_flight_release(on);
+        self.config = config;
+        Ok(())
+    }
+
+    /// Switches the path guide's line of sight (`path_guide_in_sight`) on or off on a
+    /// trainer with a path guide (`eval --path-guide-in-sight`).
+    pub fn set_path_guide_in_sight(&mut self, on: bool) -> Result<(), String> {
+        let config = TrainConfig {
+            path_guide_in_sight: on,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        let Some(guide) = &mut self.state.norm.derived.path else {
+            return Err("the policy has no path guide".into());
+        };
+        guide.in_sight = on;
         self.config = config;
         Ok(())
     }

@@ -379,3 +379,113 @@ fn bc_pretraining_starts_the_policy_at_the_demonstrated_actions() {
     let fresh = Trainer::new(config(0), d, k, expert, 1).unwrap();
     assert!(fresh.act(&probe).0.iter().all(|m| m.abs() < 1e-6));
 }
+
+#[test]
+fn the_final_flight_mask_lets_the_uav_off_only_where_one_flight_takes_every_target_left() {
+    use bevy::math::Vec2;
+    let (scene, names, mut obs) = shelves_start();
+    let at = |name: &str| names.iter().position(|n| n == name).unwrap();
+    let size = Vec2::new(scene.room.size_x_m, scene.room.size_z_m);
+    let agv = |o: &[f32]| Vec2::new(o[at("agv/x")], o[at("agv/z")]) * size / 2.0;
+    let targets = ["green", "red", "purple"];
+    let offset = |t: &str| [at(&format!("target/{t}/dx")), at(&format!("target/{t}/dz"))];
+    let world: Vec<Vec2> = targets
+        .iter()
+        .map(|t| {
+            let [dx, dz] = offset(t);
+            agv(&obs) + Vec2::new(obs[dx], obs[dz]) * size
+        })
+        .collect();
+    // Red stands on A2 (centre (0, −12)), purple on B2 (the floor's centre).
+    assert!(world[1].distance(Vec2::new(0.0, -12.0)) < 2.0, "{world:?}");
+    assert!(world[2].distance(Vec2::ZERO) < 2.0, "{world:?}");
+    let place = |o: &mut Vec<f32>, p: Vec2| {
+        o[at("agv/x")] = p.x / (size.x / 2.0);
+        o[at("agv/z")] = p.y / (size.y / 2.0);
+        for (t, w) in targets.iter().zip(&world) {
+            let [dx, dz] = offset(t);
+            o[dx] = (w.x - p.x) / size.x;
+            o[dz] = (w.y - p.y) / size.y;
+        }
+    };
+    obs[at("uav/carried")] = 1.0;
+    obs[at("uav/airborne")] = 1.0;
+    let config = TrainConfig {
+        release_choice: true,
+        final_flight_release: true,
+        ..agv_path_frame_config()
+    };
+    let plan = Some(FloorPlan::of_scene(&scene));
+    let expert = ExpertData::demonstrated(obs.clone(), vec![0.0; 5], 5);
+    let mut trainer = Trainer::for_layout(config, &names, 5, expert, 1, false, plan).unwrap();
+    // The release asked for, along +X.
+    let release = [0.0, 0.0, 0.0, 1.0, 0.0, 1.0];
+    let flies_off = |t: &Trainer, o: &[f32]| t.env_actions(o, &release)[3] == 1.0;
+    // Between the two racks' tops, 7–8 m from each: a flight takes both, but only once
+    // the floor target is collected.
+    let between = Vec2::new(5.0, -6.0);
+    place(&mut obs, between);
+    assert!(!flies_off(&trainer, &obs));
+    obs[at("target/green/collected")] = 1.0;
+    assert!(flies_off(&trainer, &obs));
+    // North of B2, ≈ 20 m from A2's top: the UAV stays on its AGV.
+    place(&mut obs, Vec2::new(5.0, 8.0));
+    assert!(!flies_off(&trainer, &obs));
+    // Red collected: purple alone is in range from there.
+    obs[at("target/red/collected")] = 1.0;
+    assert!(flies_off(&trainer, &obs));
+    obs[at("target/red/collected")] = 0.0;
+    // `eval --final-flight-release false` lifts the mask.
+    trainer.set_final_flight_release(false).unwrap();
+    assert!(flies_off(&trainer, &obs));
+    // The mask reads the racks off the path guide.
+    let unguided = TrainConfig {
+        path_guide: false,
+        agv_path_velocity_gain: 0.0,
+        release_choice: true,
+        final_flight_release: true,
+        ..agv_path_frame_config()
+    };
+    let err = Trainer::for_inference(unguided, &names, 6).err().unwrap();
+    assert!(
+        err.contains("final_flight_release") && err.contains("path_guide"),
+        "{err}"
+    );
+}
+
+#[test]
+fn in_sight_the_path_direction_runs_along_the_face_the_agv_hugs() {
+    use bevy::math::Vec2;
+    let (scene, names, mut obs) = shelves_start();
+    let at = |name: &str| names.iter().position(|n| n == name).unwrap();
+    let size = Vec2::new(scene.room.size_x_m, scene.room.size_z_m);
+    // The AGV 0.1 m off rack A2's −Z face (A2: 8 × 2 m at (0, −12); the AGV's half size
+    // 0.6 m), 0.08 m short of its +X end; the one target left north of A2, round that end.
+    let agv = Vec2::new(3.92, -12.0 - 1.0 - 0.6 - 0.1);
+    obs[at("agv/x")] = agv.x / (size.x / 2.0);
+    obs[at("agv/z")] = agv.y / (size.y / 2.0);
+    let green = Vec2::new(5.0, 8.0);
+    obs[at("target/green/dx")] = (green.x - agv.x) / size.x;
+    obs[at("target/green/dz")] = (green.y - agv.y) / size.y;
+    obs[at("target/red/collected")] = 1.0;
+    obs[at("target/purple/collected")] = 1.0;
+    let plan = Some(FloorPlan::of_scene(&scene));
+    let expert = ExpertData::demonstrated(obs.clone(), vec![0.0; 5], 5);
+    let config = agv_path_frame_config();
+    let mut trainer = Trainer::for_layout(config, &names, 5, expert, 1, false, plan).unwrap();
+    let plain = trainer.state.norm.derived.path_direction(&obs).unwrap();
+    // Towards a point round the corner: north-east, across A2's end.
+    assert!(plain[0] > 0.3 && plain[1] > 0.5, "{plain:?}");
+    trainer.set_path_guide_in_sight(true).unwrap();
+    let seen = trainer.state.norm.derived.path_direction(&obs).unwrap();
+    assert!(seen[0] > 0.9, "{seen:?}");
+    // Clear of the face, the same direction as ever.
+    obs[at("agv/z")] = (agv.y - 1.5) / (size.y / 2.0);
+    obs[at("target/green/dz")] = (green.y - agv.y + 1.5) / size.y;
+    let in_sight = trainer.state.norm.derived.path_direction(&obs).unwrap();
+    trainer.set_path_guide_in_sight(false).unwrap();
+    assert_eq!(
+        in_sight,
+        trainer.state.norm.derived.path_direction(&obs).unwrap()
+    );
+}
