@@ -49,6 +49,10 @@ pub fn run_in_progress(dir: &Path) -> Option<String> {
 pub struct LoadedPolicy {
     pub meta: CheckpointMeta,
     pub trainer: Trainer,
+    /// Whether switches were set after loading ([`LoadedPolicy::set_final_flight_release`],
+    /// [`LoadedPolicy::set_path_guide_in_sight`]): an export then writes the policy's own
+    /// config and state instead of copying the checkpoint's.
+    switched: bool,
 }
 
 impl std::fmt::Debug for LoadedPolicy {
@@ -74,7 +78,11 @@ impl LoadedPolicy {
         let trainer = Trainer::for_inference(config, &names, meta.act_dim)?
             .load_for_acting(&dir)
             .map_err(|e| format!("{}: {e}", dir.display()))?;
-        Ok(LoadedPolicy { meta, trainer })
+        Ok(LoadedPolicy {
+            meta,
+            trainer,
+            switched: false,
+        })
     }
 
     /// Writes what acting needs (meta, normalisation, the policy's weights; no
@@ -91,11 +99,24 @@ impl LoadedPolicy {
         std::fs::create_dir_all(&partial)
             .map_err(|e| format!("cannot create {}: {e}", partial.display()))?;
         let mut bytes = 0;
+        let mut meta = self.meta.clone();
+        // A policy whose switches were set after loading (`export --final-flight-release`
+        // and the like) writes its own config and state; else the files are copied.
+        let switched = self.switched;
         for name in self.trainer.acting_files() {
+            if switched && name == "trainer.ron" {
+                let text = self.trainer.state_ron()?;
+                bytes += text.len() as u64;
+                std::fs::write(partial.join(name), text)
+                    .map_err(|e| format!("cannot write {}: {e}", partial.join(name).display()))?;
+                continue;
+            }
             bytes += std::fs::copy(from.join(name), partial.join(name))
                 .map_err(|e| format!("cannot copy {}: {e}", from.join(name).display()))?;
         }
-        let mut meta = self.meta.clone();
+        if switched {
+            meta.config = self.trainer.config.to_ron();
+        }
         meta.record_files(&partial)?;
         meta.save(&partial)?;
         bytes += std::fs::metadata(partial.join("meta.ron")).map_or(0, |m| m.len());
@@ -108,6 +129,27 @@ impl LoadedPolicy {
         std::fs::rename(&partial, out)
             .map_err(|e| format!("cannot write {}: {e}", out.display()))?;
         Ok(bytes)
+    }
+
+    /// The release mask on or off (`eval`/`export --final-flight-release`).
+    pub fn set_final_flight_release(&mut self, on: bool) -> Result<(), String> {
+        self.trainer.set_final_flight_release(on)?;
+        self.switched = true;
+        Ok(())
+    }
+
+    /// The lift mask on or off (`eval`/`export --final-flight-lift`).
+    pub fn set_final_flight_lift(&mut self, on: bool) -> Result<(), String> {
+        self.trainer.set_final_flight_lift(on)?;
+        self.switched = true;
+        Ok(())
+    }
+
+    /// The path guide's line of sight on or off (`eval`/`export --path-guide-in-sight`).
+    pub fn set_path_guide_in_sight(&mut self, on: bool) -> Result<(), String> {
+        self.trainer.set_path_guide_in_sight(on)?;
+        self.switched = true;
+        Ok(())
     }
 
     /// The deterministic action (the policy's mean, clipped) for one raw observation.
@@ -127,5 +169,97 @@ impl LoadedPolicy {
             .map(|(m, v)| (m + v.sqrt() * crate::learn::batch::normal(rng)).clamp(-1.0, 1.0))
             .collect();
         action_from(&self.trainer.env_actions(obs, &drawn))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::floor_grid::FloorPlan;
+    use crate::learn::checkpoint::CHECKPOINT_FORMAT_VERSION;
+    use crate::learn::config::Model;
+    use crate::learn::envs::ExpertData;
+
+    /// A small untrained shelves policy with the release choice and the path guide,
+    /// saved as a checkpoint into `dir`.
+    fn shelves_checkpoint(dir: &Path) -> ObsLayout {
+        let scene = crate::scene::Scene::load(Path::new("scenes/warehouse-shelves.ron")).unwrap();
+        let layout = ObsLayout::for_scene(&scene);
+        let names = layout.names();
+        let config = TrainConfig {
+            policy_hidden: vec![8],
+            value_hidden: vec![8],
+            target_directions: true,
+            next_target: true,
+            path_guide: true,
+            release_choice: true,
+            ..TrainConfig::for_model(Model::PpoCmaGail)
+        };
+        let obs = vec![0.0; names.len()];
+        let expert = ExpertData::demonstrated(obs, vec![0.0; 5], 5);
+        let plan = Some(FloorPlan::of_scene(&scene));
+        let trainer = Trainer::for_layout(config, &names, 5, expert, 1, false, plan).unwrap();
+        trainer.save(dir).unwrap();
+        let mut meta = CheckpointMeta {
+            format_version: CHECKPOINT_FORMAT_VERSION,
+            algo: trainer.config.model,
+            layout: layout.clone(),
+            act_dim: trainer.act_dim(),
+            hidden: trainer.config.policy_hidden.clone(),
+            config: trainer.config.to_ron(),
+            files: Vec::new(),
+        };
+        meta.record_files(dir).unwrap();
+        meta.save(dir).unwrap();
+        layout
+    }
+
+    #[test]
+    fn an_export_with_a_switch_set_ships_it_and_one_without_copies_the_checkpoint() {
+        let root = std::env::temp_dir().join(format!("agvuav-export-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let (ckpt, plain, switched) = (root.join("ckpt"), root.join("plain"), root.join("on"));
+        let layout = shelves_checkpoint(&ckpt);
+        let policy = LoadedPolicy::load(&ckpt, &layout).unwrap();
+        policy.export(&ckpt, &plain).unwrap();
+        let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+        assert_eq!(read(&plain, "trainer.ron"), read(&ckpt, "trainer.ron"));
+        assert!(
+            !LoadedPolicy::load(&plain, &layout)
+                .unwrap()
+                .trainer
+                .config
+                .final_flight_release
+        );
+        let mut policy = LoadedPolicy::load(&ckpt, &layout).unwrap();
+        policy.set_final_flight_release(true).unwrap();
+        policy.set_final_flight_lift(true).unwrap();
+        policy.set_path_guide_in_sight(true).unwrap();
+        policy.export(&ckpt, &switched).unwrap();
+        let shipped = LoadedPolicy::load(&switched, &layout).unwrap();
+        let config = &shipped.trainer.config;
+        assert!(config.final_flight_release && config.final_flight_lift);
+        assert!(config.path_guide_in_sight);
+        assert!(
+            shipped
+                .trainer
+                .state
+                .norm
+                .derived
+                .path
+                .as_ref()
+                .unwrap()
+                .in_sight
+        );
+        // It acts as the switched policy did.
+        let mut obs = vec![0.0; layout.names().len()];
+        let carried = layout
+            .names()
+            .iter()
+            .position(|n| n == "uav/carried")
+            .unwrap();
+        obs[carried] = 1.0;
+        assert_eq!(shipped.action(&obs), policy.action(&obs));
+        let _ = std::fs::remove_dir_all(&root);
     }
 }

@@ -21,6 +21,42 @@ pub struct ExportArgs {
     /// Replace an existing --out (it is moved aside to <out>.replaced-N, not deleted).
     #[arg(long)]
     pub force: bool,
+    /// Ship the policy with the release mask (`final_flight_release`) on or off, as
+    /// `eval --final-flight-release` runs it.
+    #[arg(long)]
+    pub final_flight_release: Option<bool>,
+    /// Ship the policy with the lift mask (`final_flight_lift`) on or off.
+    #[arg(long)]
+    pub final_flight_lift: Option<bool>,
+    /// Ship the policy with the path guide's line of sight (`path_guide_in_sight`) on or
+    /// off, as `eval --path-guide-in-sight` runs it.
+    #[arg(long)]
+    pub path_guide_in_sight: Option<bool>,
+}
+
+/// Sets the switches `eval` and `export` take on a loaded policy.
+fn apply_switches(
+    policy: &mut crate::loaded_policy::LoadedPolicy,
+    final_flight_release: Option<bool>,
+    final_flight_lift: Option<bool>,
+    path_guide_in_sight: Option<bool>,
+) -> Result<(), String> {
+    if let Some(on) = final_flight_release {
+        policy
+            .set_final_flight_release(on)
+            .map_err(|e| format!("error: --final-flight-release: {e}"))?;
+    }
+    if let Some(on) = final_flight_lift {
+        policy
+            .set_final_flight_lift(on)
+            .map_err(|e| format!("error: --final-flight-lift: {e}"))?;
+    }
+    if let Some(on) = path_guide_in_sight {
+        policy
+            .set_path_guide_in_sight(on)
+            .map_err(|e| format!("error: --path-guide-in-sight: {e}"))?;
+    }
+    Ok(())
 }
 
 impl ExportArgs {
@@ -29,6 +65,9 @@ impl ExportArgs {
             checkpoint,
             out,
             force,
+            final_flight_release,
+            final_flight_lift,
+            path_guide_in_sight,
         } = self;
         (|| {
             if out.exists() && !force {
@@ -39,7 +78,13 @@ impl ExportArgs {
             }
             let dir = crate::loaded_policy::checkpoint_folder(&resolve_scene_path(&checkpoint));
             let meta = crate::learn::checkpoint::CheckpointMeta::load(&dir)?;
-            let policy = crate::loaded_policy::LoadedPolicy::load(&dir, &meta.layout)?;
+            let mut policy = crate::loaded_policy::LoadedPolicy::load(&dir, &meta.layout)?;
+            apply_switches(
+                &mut policy,
+                final_flight_release,
+                final_flight_lift,
+                path_guide_in_sight,
+            )?;
             let bytes = policy.export(&dir, &out)?;
             println!(
                 "wrote {} ({} model, {:.1} MB)",
@@ -289,6 +334,10 @@ pub struct EvalArgs {
     /// flight takes every target left) on or off whatever the checkpoint's config says.
     #[arg(long, requires = "checkpoint")]
     pub final_flight_release: Option<bool>,
+    /// The lift mask (`final_flight_lift`: where the release is masked, the carried UAV
+    /// is held down) on or off whatever the checkpoint's config says.
+    #[arg(long, requires = "checkpoint")]
+    pub final_flight_lift: Option<bool>,
     /// The path guide's line of sight (`path_guide_in_sight`: hugging a face, the guide
     /// points along it, not across the corner ahead) on or off whatever the config says.
     #[arg(long, requires = "checkpoint")]
@@ -331,6 +380,7 @@ impl EvalArgs {
             stochastic,
             agv_safety_margin,
             final_flight_release,
+            final_flight_lift,
             path_guide_in_sight,
             scene,
             episodes,
@@ -353,18 +403,12 @@ impl EvalArgs {
                         .set_agv_safety_margin(margin, &scene)
                         .map_err(|e| format!("error: --agv-safety-margin: {e}"))?;
                 }
-                if let Some(on) = final_flight_release {
-                    policy
-                        .trainer
-                        .set_final_flight_release(on)
-                        .map_err(|e| format!("error: --final-flight-release: {e}"))?;
-                }
-                if let Some(on) = path_guide_in_sight {
-                    policy
-                        .trainer
-                        .set_path_guide_in_sight(on)
-                        .map_err(|e| format!("error: --path-guide-in-sight: {e}"))?;
-                }
+                apply_switches(
+                    &mut policy,
+                    final_flight_release,
+                    final_flight_lift,
+                    path_guide_in_sight,
+                )?;
                 (scene, Some(policy))
             }
             None => (

@@ -218,6 +218,11 @@ pub struct TrainConfig {
     /// default; not written when off.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub final_flight_release: bool,
+    /// With `final_flight_release`: where the release is masked, the carried UAV is also
+    /// held down on its AGV (its lift entry commands it down), so it is airborne only for
+    /// the final flight ([`super::uav_commands`]). Off by default; not written when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub final_flight_lift: bool,
     /// With `path_guide`: while any uncollected target stands on free floor, the next
     /// target, the path guide (and so the flight guide and the goal frame) and the path
     /// shaping count only those; the targets over a rack's top come after, as the
@@ -373,6 +378,7 @@ impl TrainConfig {
             uav_goal_frame: false,
             uav_goal_frame_in_range: false,
             final_flight_release: false,
+            final_flight_lift: false,
             rack_targets_last: false,
             agv_path_velocity_gain: 0.0,
             agv_safety_margin_m: 0.0,

@@ -40,6 +40,11 @@
 //! an action that, anywhere else, leaves the coalition waiting on a UAV that must fly
 //! home and dock before the AGV may drive on, which no demo shows.
 //!
+//! **`final_flight_lift`** (with `final_flight_release`): where the release is masked,
+//! the carried UAV is also held down on its AGV (its lift entry commands the top speed
+//! down), so it is airborne, at six times the AGV's step cost, only for the final
+//! flight, as the planner's is, not carried aloft across the floor.
+//!
 //! A demo's action is read the other way ([`UavCommands::policy_action`]), so the
 //! discriminator and behaviour cloning see the policy's own entries.
 
@@ -61,6 +66,7 @@ pub struct UavCommands {
     velocity_gain: f32,
     goal_frame: bool,
     final_flight_release: bool,
+    final_flight_lift: bool,
 }
 
 /// The flight guide's unit directions from the UAV: to the next target, to its AGV.
@@ -70,6 +76,9 @@ impl UavCommands {
     /// The mapping `config` asks for, its entries among an observation's `names`; `None`
     /// when it asks for none, an error where the UAV does not fly.
     pub fn for_config(config: &TrainConfig, names: &[String]) -> Result<Option<Self>, String> {
+        if config.final_flight_lift && !config.final_flight_release {
+            return Err("final_flight_lift holds the UAV down where final_flight_release masks the release: set both".into());
+        }
         if config.uav_goal_frame_in_range && !config.uav_goal_frame {
             return Err("uav_goal_frame_in_range narrows uav_goal_frame: set both".into());
         }
@@ -108,6 +117,7 @@ impl UavCommands {
             velocity_gain: config.uav_velocity_gain,
             goal_frame: config.uav_goal_frame,
             final_flight_release: config.final_flight_release,
+            final_flight_lift: config.final_flight_lift,
         }))
     }
 
@@ -239,10 +249,16 @@ impl UavCommands {
         self.final_flight_release = on;
     }
 
+    /// Switches the lift mask on or off (`eval --final-flight-lift`).
+    pub fn set_final_flight_lift(&mut self, on: bool) {
+        self.final_flight_lift = on;
+    }
+
     /// [`UavCommands::env_action`] over rows: `obs` of `obs_dim` entries a row; `dirs`
     /// gives a row's flight guide directions (called only with the goal frame);
     /// `one_flight_takes_all`, whether a row's carried UAV may fly off (called only with
-    /// `final_flight_release`, for a carried UAV): where not, its horizontal entries are 0.
+    /// `final_flight_release`, for a carried UAV): where not, its horizontal entries are 0,
+    /// and with `final_flight_lift` its lift entry takes it down.
     pub fn env_actions(
         &self,
         obs: &[f32],
@@ -260,6 +276,12 @@ impl UavCommands {
                 if self.final_flight_release && carried && !one_flight_takes_all(o) {
                     env[3] = 0.0;
                     env[4] = 0.0;
+                    if self.final_flight_lift {
+                        env[2] = match self.velocity_gain > 0.0 {
+                            true => self.towards(-1.0, o[self.vy]),
+                            false => -1.0,
+                        };
+                    }
                 }
                 env
             })
@@ -347,6 +369,14 @@ mod tests {
         assert_eq!(&env[5..10], &[0.1, -0.2, 0.5, 0.0, 0.0]);
         // A free UAV flies whatever the mask says.
         assert_eq!(&env[10..], &[0.1, -0.2, 0.5, 0.3, -0.4]);
+        // With the lift mask the masked row's UAV is taken down too (no velocity gain:
+        // the full command down); the others keep their lift.
+        c.set_final_flight_lift(true);
+        let env = c.env_actions(&rows, 6, &policy, |_| None, takes_all);
+        assert_eq!(&env[5..10], &[0.1, -0.2, -1.0, 0.0, 0.0]);
+        assert_eq!(env[2], 0.5);
+        assert_eq!(env[12], 0.5);
+        c.set_final_flight_lift(false);
         // Off, the same rows all fly off.
         c.set_final_flight_release(false);
         let env = c.env_actions(&rows, 6, &policy, |_| None, takes_all);

@@ -423,6 +423,25 @@ impl Trainer {
         Ok(())
     }
 
+    /// Switches the lift mask (`final_flight_lift`) on or off on a trainer whose release
+    /// is masked (`eval --final-flight-lift`).
+    pub fn set_final_flight_lift(&mut self, on: bool) -> Result<(), String> {
+        let config = TrainConfig {
+            final_flight_lift: on,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        if on && !config.final_flight_release {
+            return Err("final_flight_lift holds the UAV down where final_flight_release masks the release: set both".into());
+        }
+        let Some(commands) = &mut self.uav_commands else {
+            return Err("the policy does not command a UAV that flies".into());
+        };
+        commands.set_final_flight_lift(on);
+        self.config = config;
+        Ok(())
+    }
+
     /// Switches the path guide's line of sight (`path_guide_in_sight`) on or off on a
     /// trainer with a path guide (`eval --path-guide-in-sight`).
     pub fn set_path_guide_in_sight(&mut self, on: bool) -> Result<(), String> {
@@ -477,10 +496,15 @@ impl Trainer {
                 .save(dir.join("bc_adam"))
                 .map_err(|e| format!("cannot save the BC optimizer: {e}"))?;
         }
-        let text = ron::ser::to_string_pretty(&self.state, ron::ser::PrettyConfig::default())
-            .map_err(|e| e.to_string())?;
+        let text = self.state_ron()?;
         std::fs::write(dir.join("trainer.ron"), text)
             .map_err(|e| format!("cannot write {}/trainer.ron: {e}", dir.display()))
+    }
+
+    /// What `trainer.ron` holds: counters, normalisation and RNG, as RON.
+    pub fn state_ron(&self) -> Result<String, String> {
+        ron::ser::to_string_pretty(&self.state, ron::ser::PrettyConfig::default())
+            .map_err(|e| e.to_string())
     }
 
     /// Loads what [`Trainer::save`] wrote into this trainer's (same-shaped) networks.
