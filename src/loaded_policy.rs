@@ -176,7 +176,6 @@ impl LoadedPolicy {
 mod tests {
     use super::*;
     use crate::floor_grid::FloorPlan;
-    use crate::learn::checkpoint::CHECKPOINT_FORMAT_VERSION;
     use crate::learn::config::Model;
     use crate::learn::envs::ExpertData;
 
@@ -200,15 +199,7 @@ mod tests {
         let plan = Some(FloorPlan::of_scene(&scene));
         let trainer = Trainer::for_layout(config, &names, 5, expert, 1, false, plan).unwrap();
         trainer.save(dir).unwrap();
-        let mut meta = CheckpointMeta {
-            format_version: CHECKPOINT_FORMAT_VERSION,
-            algo: trainer.config.model,
-            layout: layout.clone(),
-            act_dim: trainer.act_dim(),
-            hidden: trainer.config.policy_hidden.clone(),
-            config: trainer.config.to_ron(),
-            files: Vec::new(),
-        };
+        let mut meta = crate::train::checkpoint_meta(&trainer, &layout);
         meta.record_files(dir).unwrap();
         meta.save(dir).unwrap();
         layout

@@ -21,42 +21,56 @@ pub struct ExportArgs {
     /// Replace an existing --out (it is moved aside to <out>.replaced-N, not deleted).
     #[arg(long)]
     pub force: bool,
-    /// Ship the policy with the release mask (`final_flight_release`) on or off, as
-    /// `eval --final-flight-release` runs it.
+    /// The policy ships with these switches set.
+    #[command(flatten)]
+    pub switches: PolicySwitches,
+}
+
+/// Switches a trained policy's action masks and guide on or off whatever its config
+/// says: `eval` runs it so, `export` ships it so.
+#[derive(clap::Args, Debug, Default)]
+pub struct PolicySwitches {
+    /// The release mask (`final_flight_release`: the carried UAV flies off only where one
+    /// flight takes every target left).
     #[arg(long)]
     pub final_flight_release: Option<bool>,
-    /// Ship the policy with the lift mask (`final_flight_lift`) on or off.
+    /// The lift mask (`final_flight_lift`: where the release is masked, the carried UAV
+    /// is held down).
     #[arg(long)]
     pub final_flight_lift: Option<bool>,
-    /// Ship the policy with the path guide's line of sight (`path_guide_in_sight`) on or
-    /// off, as `eval --path-guide-in-sight` runs it.
+    /// The path guide's line of sight (`path_guide_in_sight`: beside a face, the guide
+    /// points along it, not across the corner ahead).
     #[arg(long)]
     pub path_guide_in_sight: Option<bool>,
 }
 
-/// Sets the switches `eval` and `export` take on a loaded policy.
-fn apply_switches(
-    policy: &mut crate::loaded_policy::LoadedPolicy,
-    final_flight_release: Option<bool>,
-    final_flight_lift: Option<bool>,
-    path_guide_in_sight: Option<bool>,
-) -> Result<(), String> {
-    if let Some(on) = final_flight_release {
-        policy
-            .set_final_flight_release(on)
-            .map_err(|e| format!("error: --final-flight-release: {e}"))?;
+impl PolicySwitches {
+    /// Whether any switch is given.
+    fn any(&self) -> bool {
+        self.final_flight_release.is_some()
+            || self.final_flight_lift.is_some()
+            || self.path_guide_in_sight.is_some()
     }
-    if let Some(on) = final_flight_lift {
-        policy
-            .set_final_flight_lift(on)
-            .map_err(|e| format!("error: --final-flight-lift: {e}"))?;
+
+    /// Sets the switches given on `policy`.
+    fn apply(&self, policy: &mut crate::loaded_policy::LoadedPolicy) -> Result<(), String> {
+        if let Some(on) = self.final_flight_release {
+            policy
+                .set_final_flight_release(on)
+                .map_err(|e| format!("error: --final-flight-release: {e}"))?;
+        }
+        if let Some(on) = self.final_flight_lift {
+            policy
+                .set_final_flight_lift(on)
+                .map_err(|e| format!("error: --final-flight-lift: {e}"))?;
+        }
+        if let Some(on) = self.path_guide_in_sight {
+            policy
+                .set_path_guide_in_sight(on)
+                .map_err(|e| format!("error: --path-guide-in-sight: {e}"))?;
+        }
+        Ok(())
     }
-    if let Some(on) = path_guide_in_sight {
-        policy
-            .set_path_guide_in_sight(on)
-            .map_err(|e| format!("error: --path-guide-in-sight: {e}"))?;
-    }
-    Ok(())
 }
 
 impl ExportArgs {
@@ -65,9 +79,7 @@ impl ExportArgs {
             checkpoint,
             out,
             force,
-            final_flight_release,
-            final_flight_lift,
-            path_guide_in_sight,
+            switches,
         } = self;
         (|| {
             if out.exists() && !force {
@@ -79,12 +91,7 @@ impl ExportArgs {
             let dir = crate::loaded_policy::checkpoint_folder(&resolve_scene_path(&checkpoint));
             let meta = crate::learn::checkpoint::CheckpointMeta::load(&dir)?;
             let mut policy = crate::loaded_policy::LoadedPolicy::load(&dir, &meta.layout)?;
-            apply_switches(
-                &mut policy,
-                final_flight_release,
-                final_flight_lift,
-                path_guide_in_sight,
-            )?;
+            switches.apply(&mut policy)?;
             let bytes = policy.export(&dir, &out)?;
             println!(
                 "wrote {} ({} model, {:.1} MB)",
@@ -330,18 +337,9 @@ pub struct EvalArgs {
     /// (`agv_path_velocity_gain`): what the field alone does to a policy trained without.
     #[arg(long, requires = "checkpoint")]
     pub agv_safety_margin: Option<f32>,
-    /// The release mask (`final_flight_release`: the carried UAV flies off only where one
-    /// flight takes every target left) on or off whatever the checkpoint's config says.
-    #[arg(long, requires = "checkpoint")]
-    pub final_flight_release: Option<bool>,
-    /// The lift mask (`final_flight_lift`: where the release is masked, the carried UAV
-    /// is held down) on or off whatever the checkpoint's config says.
-    #[arg(long, requires = "checkpoint")]
-    pub final_flight_lift: Option<bool>,
-    /// The path guide's line of sight (`path_guide_in_sight`: hugging a face, the guide
-    /// points along it, not across the corner ahead) on or off whatever the config says.
-    #[arg(long, requires = "checkpoint")]
-    pub path_guide_in_sight: Option<bool>,
+    /// The policy runs with these switches set.
+    #[command(flatten)]
+    pub switches: PolicySwitches,
     /// Default: the scene the checkpoint was trained on (scenes/<name>.ron).
     #[arg(long)]
     pub scene: Option<PathBuf>,
@@ -379,9 +377,7 @@ impl EvalArgs {
             decision_period,
             stochastic,
             agv_safety_margin,
-            final_flight_release,
-            final_flight_lift,
-            path_guide_in_sight,
+            switches,
             scene,
             episodes,
             seed,
@@ -403,13 +399,13 @@ impl EvalArgs {
                         .set_agv_safety_margin(margin, &scene)
                         .map_err(|e| format!("error: --agv-safety-margin: {e}"))?;
                 }
-                apply_switches(
-                    &mut policy,
-                    final_flight_release,
-                    final_flight_lift,
-                    path_guide_in_sight,
-                )?;
+                switches.apply(&mut policy)?;
                 (scene, Some(policy))
+            }
+            None if switches.any() || agv_safety_margin.is_some() => {
+                return Err("error: --agv-safety-margin, --final-flight-release, --final-flight-lift \
+                     and --path-guide-in-sight switch a trained policy's masks: they need --checkpoint"
+                    .into());
             }
             None => (
                 load_scene(&scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE)))?,

@@ -117,7 +117,8 @@ pub struct TrainSummary {
     pub interrupted: bool,
 }
 
-fn checkpoint_meta(trainer: &Trainer, layout: &ObsLayout) -> CheckpointMeta {
+/// The checkpoint's `meta.ron` for `trainer` on `layout`, its files not yet recorded.
+pub(crate) fn checkpoint_meta(trainer: &Trainer, layout: &ObsLayout) -> CheckpointMeta {
     CheckpointMeta {
         format_version: CHECKPOINT_FORMAT_VERSION,
         algo: trainer.config.model,

@@ -80,4 +80,7 @@ fn the_baselines_act_at_the_models_decision_period_and_the_planner_finishes() {
     assert!(planner["unfinished"].as_array().unwrap().len() <= 1);
     let err = fails(&["eval", "--random", "--decision-period", "0"]);
     assert!(err.contains("at least 1"), "{err}");
+    // A trained policy's switches mean nothing to random actions: refused, not ignored.
+    let err = fails(&["eval", "--random", "--final-flight-release", "true"]);
+    assert!(err.contains("need --checkpoint"), "{err}");
 }
