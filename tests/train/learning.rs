@@ -369,12 +369,13 @@ fn the_shipped_policies_load_and_collect_the_targets() {
     let flown = report["free_flight"]["targets_flown_to_per_episode"].as_f64();
     assert!(flown.unwrap() >= 1.5, "{report}");
     // trained/warehouse-shelves-ppo-cma-gail: cargo on rack tops, from its 10,000-step
-    // keyboard demo (configs/warehouse-shelves/…-chain-finalflight-shape5-bc-aux-45m.ron,
-    // seed 1's kept best, shipped with `--path-guide-in-sight true`), 0.997 and 0.980
-    // over 100 unseen episodes from seeds 1000 and 2000, both rack targets in one flight;
-    // 1.00 on these 3, flying to both, the release mask and the look-ahead in sight on.
+    // keyboard demo (configs/warehouse-shelves/…-chain-finalflight-lift-sight-shape5-bc-aux-45m.ron,
+    // seed 0's kept best at 33.4M env steps), 1.000 and 0.970 over 100 unseen episodes
+    // from seeds 1000 and 2000, both rack targets in one flight; 1.00 on these 3, flying
+    // to both, the release and lift masks and the look-ahead in sight on.
     let meta = std::fs::read_to_string("trained/warehouse-shelves-ppo-cma-gail/meta.ron").unwrap();
     assert!(meta.contains("final_flight_release: true"));
+    assert!(meta.contains("final_flight_lift: true"));
     assert!(meta.contains("path_guide_in_sight: true"));
     let report = json(&ok(&[
         "eval",
