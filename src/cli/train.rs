@@ -54,15 +54,26 @@ impl PolicySwitches {
 
     /// Sets the switches given on `policy`.
     fn apply(&self, policy: &mut crate::loaded_policy::LoadedPolicy) -> Result<(), String> {
-        if let Some(on) = self.final_flight_release {
-            policy
-                .set_final_flight_release(on)
-                .map_err(|e| format!("error: --final-flight-release: {e}"))?;
-        }
-        if let Some(on) = self.final_flight_lift {
-            policy
+        let release =
+            |policy: &mut crate::loaded_policy::LoadedPolicy| match self.final_flight_release {
+                Some(on) => policy
+                    .set_final_flight_release(on)
+                    .map_err(|e| format!("error: --final-flight-release: {e}")),
+                None => Ok(()),
+            };
+        let lift = |policy: &mut crate::loaded_policy::LoadedPolicy| match self.final_flight_lift {
+            Some(on) => policy
                 .set_final_flight_lift(on)
-                .map_err(|e| format!("error: --final-flight-lift: {e}"))?;
+                .map_err(|e| format!("error: --final-flight-lift: {e}")),
+            None => Ok(()),
+        };
+        // The lift mask needs the release mask: on, the release first; off, the lift.
+        if self.final_flight_release == Some(false) {
+            lift(policy)?;
+            release(policy)?;
+        } else {
+            release(policy)?;
+            lift(policy)?;
         }
         if let Some(on) = self.path_guide_in_sight {
             policy

@@ -76,9 +76,6 @@ impl UavCommands {
     /// The mapping `config` asks for, its entries among an observation's `names`; `None`
     /// when it asks for none, an error where the UAV does not fly.
     pub fn for_config(config: &TrainConfig, names: &[String]) -> Result<Option<Self>, String> {
-        if config.final_flight_lift && !config.final_flight_release {
-            return Err("final_flight_lift holds the UAV down where final_flight_release masks the release: set both".into());
-        }
         if config.uav_goal_frame_in_range && !config.uav_goal_frame {
             return Err("uav_goal_frame_in_range narrows uav_goal_frame: set both".into());
         }

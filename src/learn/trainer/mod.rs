@@ -375,11 +375,7 @@ impl Trainer {
         margin_m: f32,
         scene: &crate::scene::Scene,
     ) -> Result<(), String> {
-        let config = TrainConfig {
-            agv_safety_margin_m: margin_m,
-            ..self.config.clone()
-        };
-        config.validate()?;
+        let config = self.switched_config(|c| c.agv_safety_margin_m = margin_m)?;
         let (Some(commands), Some(guide)) =
             (&mut self.agv_commands, &mut self.state.norm.derived.path)
         else {
@@ -393,15 +389,23 @@ impl Trainer {
         Ok(())
     }
 
+    /// This trainer's config with `change` made, validated (what a switch stores once it
+    /// has set its piece).
+    fn switched_config(
+        &self,
+        change: impl FnOnce(&mut TrainConfig),
+    ) -> Result<TrainConfig, String> {
+        let mut config = self.config.clone();
+        change(&mut config);
+        config.validate()?;
+        Ok(config)
+    }
+
     /// Switches the release mask (`final_flight_release`) on or off on a trainer whose
     /// policy guides the AGV along its path on a scene whose UAV flies
     /// (`eval --final-flight-release`).
     pub fn set_final_flight_release(&mut self, on: bool) -> Result<(), String> {
-        let config = TrainConfig {
-            final_flight_release: on,
-            ..self.config.clone()
-        };
-        config.validate()?;
+        let config = self.switched_config(|c| c.final_flight_release = on)?;
         let with_range = |g: &super::path_guide::PathGuide| {
             g.plan.as_ref().is_some_and(|p| p.uav_range_m.is_some())
         };
@@ -426,14 +430,7 @@ impl Trainer {
     /// Switches the lift mask (`final_flight_lift`) on or off on a trainer whose release
     /// is masked (`eval --final-flight-lift`).
     pub fn set_final_flight_lift(&mut self, on: bool) -> Result<(), String> {
-        let config = TrainConfig {
-            final_flight_lift: on,
-            ..self.config.clone()
-        };
-        config.validate()?;
-        if on && !config.final_flight_release {
-            return Err("final_flight_lift holds the UAV down where final_flight_release masks the release: set both".into());
-        }
+        let config = self.switched_config(|c| c.final_flight_lift = on)?;
         let Some(commands) = &mut self.uav_commands else {
             return Err("the policy does not command a UAV that flies".into());
         };
@@ -445,11 +442,7 @@ impl Trainer {
     /// Switches the path guide's line of sight (`path_guide_in_sight`) on or off on a
     /// trainer with a path guide (`eval --path-guide-in-sight`).
     pub fn set_path_guide_in_sight(&mut self, on: bool) -> Result<(), String> {
-        let config = TrainConfig {
-            path_guide_in_sight: on,
-            ..self.config.clone()
-        };
-        config.validate()?;
+        let config = self.switched_config(|c| c.path_guide_in_sight = on)?;
         let Some(guide) = &mut self.state.norm.derived.path else {
             return Err("the policy has no path guide".into());
         };
